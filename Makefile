@@ -1,0 +1,34 @@
+# rotorloss: `make demo`, `make test`, `make generate`, `make bench`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+# Deterministic SymPy/CasADi output does not depend on it, but pin it anyway.
+export PYTHONHASHSEED := 0
+
+.PHONY: venv generate check-generated test demo bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+venv: $(VENV)/.installed
+
+generate: venv
+	$(PY) -m derive.generate
+
+check-generated: venv
+	$(PY) -m derive.generate --check
+
+test: venv
+	$(PY) -m pytest -q
+
+demo: venv
+	$(VENV)/bin/rotorloss info --failed-rotor 2
+
+bench: venv
+	$(PY) bench/bench_inner_law.py
+
+clean:
+	rm -rf out .pytest_cache build *.egg-info runtime/*.egg-info

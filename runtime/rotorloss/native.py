@@ -1,0 +1,257 @@
+"""Load the generated control laws: compiled C (fast path) or CasADi's VM.
+
+* generated/ is found next to the package (editable install / checkout) or
+  at $ROTORLOSS_GENERATED_DIR.
+* The C sources are compiled once with the system C compiler (``$ROTORLOSS_CC``,
+  ``$CC``, ``cc``, ``gcc`` or ``clang``; ``-O2``) into a cache directory
+  ($ROTORLOSS_CACHE_DIR, default ~/.cache/rotorloss) keyed by a hash of the
+  sources, flags and compiler, so an edit of generated/ rebuilds.
+* Calls go through ctypes into the array-in/array-out wrappers with
+  preallocated numpy buffers (a few microseconds a call, not CasADi's ~30 us).
+* Without a compiler it says so once and evaluates the same expression graphs
+  (generated/<unit>.casadi) in CasADi's interpreter via Function.buffer().
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+CSRC_DIR = PACKAGE_DIR / "csrc"
+CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared")
+_WARNED = set()
+
+
+class GeneratedCodeError(RuntimeError):
+    """generated/ is missing or unusable."""
+
+
+def _warn_once(key, message):
+    if key not in _WARNED:
+        _WARNED.add(key)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+def generated_dir() -> Path:
+    env = os.environ.get("ROTORLOSS_GENERATED_DIR")
+    path = Path(env) if env else PACKAGE_DIR.parent.parent / "generated"
+    if not (path / "manifest.json").is_file():
+        raise GeneratedCodeError(
+            f"no generated control laws at {path} (manifest.json missing); run `make generate` "
+            "or set ROTORLOSS_GENERATED_DIR")
+    return path
+
+
+def load_manifest(gen_dir: Path | None = None) -> dict:
+    gen_dir = gen_dir or generated_dir()
+    return json.loads((gen_dir / "manifest.json").read_text())
+
+
+def derive_digest(derive_dir: Path, spec: dict) -> str:
+    """Recompute the manifest's derive/ hash (same rule as derive/codegen.py)."""
+    h = hashlib.new(spec["algorithm"])
+    files = sorted({p for pat in spec["patterns"] for p in derive_dir.glob(pat)})
+    for p in files:
+        h.update(p.relative_to(derive_dir).as_posix().encode() + b"\0")
+        h.update(p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def check_fresh(gen_dir: Path, manifest: dict) -> bool:
+    """Warn (once) when generated/ is stale against a derive/ beside it."""
+    derive_dir = gen_dir.parent / "derive"
+    if not derive_dir.is_dir():
+        return True
+    if derive_digest(derive_dir, manifest["derive_hash"]) != manifest["derive_hash"]["digest"]:
+        _warn_once("stale", f"{gen_dir} is stale against {derive_dir} (hash mismatch): "
+                            "run `make generate`")
+        return False
+    return True
+
+
+def find_compiler() -> str | None:
+    for cand in (os.environ.get("ROTORLOSS_CC"), os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cand:
+            path = shutil.which(cand)
+            if path:
+                return path
+            if cand == os.environ.get("ROTORLOSS_CC"):
+                return None  # an explicit choice that does not exist: no fallback search
+    return None
+
+
+def cache_dir() -> Path:
+    env = os.environ.get("ROTORLOSS_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "rotorloss"
+
+
+def _shim_source(manifest) -> str:
+    """One translation unit that exports every *_eval wrapper."""
+    lines = ["/* rotorloss runtime shim: exports the generated wrappers. */",
+             "#define ROTORLOSS_API"]
+    lines += [f'#include "{u["api_header"]}"' for u in manifest["units"].values()]
+    return "\n".join(lines) + "\n"
+
+
+def build_library(gen_dir: Path, manifest: dict, compiler: str, extra_sources=()) -> Path:
+    """Compile generated C (+ runtime C sources) into a cached shared library."""
+    sources = [gen_dir / u["c_file"] for u in manifest["units"].values()]
+    sources += sorted(extra_sources)
+    headers = sorted(gen_dir.glob("*.h")) + sorted(CSRC_DIR.glob("*.h"))
+    shim = _shim_source(manifest)
+    h = hashlib.sha256()
+    for part in (compiler, *CFLAGS, shim):
+        h.update(part.encode() + b"\0")
+    for p in [*sources, *headers]:
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    key = h.hexdigest()[:20]
+    out = cache_dir() / f"librotorloss-{key}.so"
+    if out.is_file():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+        shim_c = Path(tmp) / "shim.c"
+        shim_c.write_text(shim)
+        tmp_out = Path(tmp) / out.name
+        cmd = [compiler, *CFLAGS, f"-I{gen_dir}", f"-I{CSRC_DIR}", str(shim_c),
+               *map(str, sources), "-o", str(tmp_out), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise GeneratedCodeError(f"compiling the generated code failed:\n{' '.join(cmd)}\n"
+                                     f"{proc.stderr}")
+        os.replace(tmp_out, out)  # atomic: concurrent builders agree
+    return out
+
+
+class _Function:
+    """Common face: call with arrays, get arrays of the manifest's shapes."""
+
+    def __init__(self, entry):
+        self.name = entry["name"]
+        self.in_shapes = [tuple(s["shape"]) for s in entry["inputs"]]
+        self.out_shapes = [tuple(s["shape"]) for s in entry["outputs"]]
+        self._in = [np.zeros(r * c) for r, c in self.in_shapes]
+        self._out = [np.zeros(r * c) for r, c in self.out_shapes]
+
+    def _load_inputs(self, args):
+        if len(args) != len(self._in):
+            raise TypeError(f"{self.name} takes {len(self._in)} inputs, got {len(args)}")
+        for buf, a, shape in zip(self._in, args, self.in_shapes):
+            a = np.asarray(a, dtype=float).reshape(-1, order="F")
+            if a.size != buf.size:
+                raise ValueError(f"{self.name}: input of size {a.size}, expected {shape}")
+            buf[:] = a
+
+    def _results(self):
+        outs = [buf.reshape(shape, order="F").copy() if shape[1] > 1 else buf.copy()
+                for buf, shape in zip(self._out, self.out_shapes)]
+        return outs[0] if len(outs) == 1 else tuple(outs)
+
+
+class CompiledFunction(_Function):
+    backend = "c"
+
+    def __init__(self, entry, lib):
+        super().__init__(entry)
+        self._c = getattr(lib, entry["wrapper"])
+        self._c.restype = ctypes.c_int
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._c.argtypes = [dp] * (len(self._in) + len(self._out))
+        self._ptrs = [b.ctypes.data_as(dp) for b in (*self._in, *self._out)]
+
+    def __call__(self, *args):
+        self._load_inputs(args)
+        if self._c(*self._ptrs) != 0:
+            raise RuntimeError(f"{self.name} returned an error")
+        return self._results()
+
+
+class InterpretedFunction(_Function):
+    backend = "interpreter"
+
+    def __init__(self, entry, casadi_function):
+        super().__init__(entry)
+        self._fun = casadi_function
+        self._buf, self._eval = casadi_function.buffer()
+        for i, b in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(b))
+        for i, b in enumerate(self._out):
+            self._buf.set_res(i, memoryview(b))
+
+    def __call__(self, *args):
+        self._load_inputs(args)
+        self._eval()
+        return self._results()
+
+
+class GeneratedLibrary:
+    """All generated functions, by name, on one backend ('c' or 'interpreter')."""
+
+    def __init__(self, backend="auto", gen_dir=None):
+        self.gen_dir = Path(gen_dir) if gen_dir else generated_dir()
+        self.manifest = load_manifest(self.gen_dir)
+        check_fresh(self.gen_dir, self.manifest)
+        self.entries = {e["name"]: e for e in self.manifest["functions"]}
+        if backend not in ("auto", "c", "interpreter"):
+            raise ValueError(f"backend must be 'auto', 'c' or 'interpreter', got {backend!r}")
+        self.lib = None
+        self.library_path = None
+        if backend in ("auto", "c"):
+            compiler = find_compiler()
+            if compiler is None:
+                if backend == "c":
+                    raise GeneratedCodeError("no C compiler found (set ROTORLOSS_CC or CC)")
+                _warn_once("nocc", "rotorloss: no C compiler found; evaluating the control laws "
+                                   "in CasADi's interpreter (slower). Install gcc or set ROTORLOSS_CC.")
+            else:
+                self.library_path = build_library(self.gen_dir, self.manifest, compiler,
+                                                  extra_sources=CSRC_DIR.glob("*.c"))
+                self.lib = ctypes.CDLL(str(self.library_path))
+        self.backend = "c" if self.lib is not None else "interpreter"
+        self._graphs = None
+        self._cache = {}
+
+    def _graph(self, name):
+        import casadi as ca
+        if self._graphs is None:
+            self._graphs = {}
+            for unit in self.manifest["units"].values():
+                lines = (self.gen_dir / unit["graphs"]).read_text().splitlines()
+                for fname, line in zip(unit["functions"], lines):
+                    self._graphs[fname] = line
+        return ca.Function.deserialize(self._graphs[name])
+
+    def function(self, name):
+        """A callable for generated function ``name`` (buffers preallocated)."""
+        fn = self._cache.get(name)
+        if fn is None:
+            try:
+                entry = self.entries[name]
+            except KeyError:
+                raise KeyError(f"no generated function {name!r}") from None
+            fn = (CompiledFunction(entry, self.lib) if self.lib is not None
+                  else InterpretedFunction(entry, self._graph(name)))
+            self._cache[name] = fn
+        return fn
+
+    def casadi_function(self, name):
+        """The CasADi Function (expression graph) of ``name``."""
+        return self._graph(name)
+
+
+@lru_cache(maxsize=None)
+def default_library(backend="auto") -> GeneratedLibrary:
+    return GeneratedLibrary(backend=backend)
