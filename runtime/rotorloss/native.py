@@ -150,6 +150,9 @@ class _Function:
         if len(args) != len(self._in):
             raise TypeError(f"{self.name} takes {len(self._in)} inputs, got {len(args)}")
         for buf, a, shape in zip(self._in, args, self.in_shapes):
+            if type(a) is np.ndarray and a.shape == buf.shape:
+                np.copyto(buf, a)  # fast path: a vector of the right length
+                continue
             a = np.asarray(a, dtype=float).reshape(-1, order="F")
             if a.size != buf.size:
                 raise ValueError(f"{self.name}: input of size {a.size}, expected {shape}")
@@ -166,11 +169,11 @@ class CompiledFunction(_Function):
 
     def __init__(self, entry, lib):
         super().__init__(entry)
+        # Raw addresses of the preallocated buffers: no per-call conversion.
         self._c = getattr(lib, entry["wrapper"])
         self._c.restype = ctypes.c_int
-        dp = ctypes.POINTER(ctypes.c_double)
-        self._c.argtypes = [dp] * (len(self._in) + len(self._out))
-        self._ptrs = [b.ctypes.data_as(dp) for b in (*self._in, *self._out)]
+        self._c.argtypes = None
+        self._ptrs = [ctypes.c_void_p(b.ctypes.data) for b in (*self._in, *self._out)]
 
     def __call__(self, *args):
         self._load_inputs(args)
