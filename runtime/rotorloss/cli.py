@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -54,6 +55,118 @@ def cmd_info(args):
     return 0
 
 
+def _positive(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (np.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return v
+    return parse
+
+
+def _number(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not np.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text}")
+        return v
+    return parse
+
+
+def vehicle_from_args(args):
+    vehicle = load_vehicle(args.vehicle)
+    overrides = {k: getattr(args, k) for k in ("f_min", "f_max", "rate_limit")
+                 if getattr(args, k, None) is not None}
+    return vehicle.replace(**overrides) if overrides else vehicle
+
+
+def _print_report(rep):
+    fmt = lambda xs: ", ".join("-" if x is None or not np.isfinite(x) else f"{x:.3g}" for x in xs)
+    print(f"failed rotor {rep['failed_rotor']}: Glover-McFarlane inner loop, "
+          f"crossover target {rep['crossover_target']:g} rad/s")
+    print(f"  gamma_min = {rep['gamma_min']:.4f}   gamma = {rep['gamma']:.4f}   "
+          f"emax = {1 / rep['gamma_min']:.4f}")
+    print(f"  achieved crossover (phi, theta, r loops): {fmt(rep['crossover_achieved'])} rad/s")
+    print(f"  gain margins  (loop at a time): {fmt(rep['gain_margin_db'])} dB")
+    print(f"  phase margins (loop at a time): {fmt(rep['phase_margin_deg'])} deg")
+    print(f"  b(Gs, Ks) = {rep['b_shaped']:.4f}   b(G, K) = {rep['b_plant']:.3g} (physical units)")
+    print(f"  peak |S| = {rep['peak_S']:.3f}   peak |T| = {rep['peak_T']:.3f}  (scaled loop)")
+    print(f"  cond W1(j wc), thrust units = {rep['cond_W1_thrust_units']:.2f}   "
+          f"controller order {rep['controller_order']}   closed loop stable: {rep['closed_loop_stable']}")
+
+
+def _prepare_out(path, default):
+    out = Path(path or default)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    return out
+
+
+def cmd_design(args):
+    from . import outputs
+    from .failure_case import FailureCase
+    from .inner_design import design_inner_loop
+    vehicle = vehicle_from_args(args)
+    case = FailureCase(args.failed_rotor, vehicle)
+    design = design_inner_loop(case, args.crossover)
+    design.discretize(args.rate)  # rate check before writing anything
+    rep = design.report()
+    out = _prepare_out(args.out, f"out/design-rotor{case.rotor}")
+    out.mkdir(parents=True, exist_ok=True)
+    _print_report(rep)
+    outputs.write_json(rep, out / "design.json")
+    outputs.plot_singular_values(design, out / "singular_values")
+    print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")
+    return 0
+
+
+def cmd_simulate(args):
+    from . import outputs
+    from .failure_case import FailureCase
+    from .scenarios import run_inner, summarize
+    from .simulator import Simulator
+    vehicle = vehicle_from_args(args)
+    case = FailureCase(args.failed_rotor, vehicle)
+    sim = Simulator(case, crossover=args.crossover, rate_hz=args.rate, dt=args.step)
+    out = _prepare_out(args.out, f"out/{args.scenario}-rotor{case.rotor}")
+    result, _ = run_inner(case, duration=args.duration, sim=sim)
+    summary = summarize(result)
+    out.mkdir(parents=True, exist_ok=True)
+    outputs.write_csv(result, out / "trajectory.csv")
+    outputs.write_json(summary, out / "summary.json")
+    if not args.no_plots:
+        outputs.plot_angular(result, out / "angular_dynamics")
+        outputs.plot_thrusts(result, out / "rotor_thrusts")
+    st = summary["settling_time_s"]
+    last = summary["max_abs_last_5s"]
+    print(f"rotor {case.rotor} failed, {args.scenario} scenario: {summary['status']} after "
+          f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s, "
+          f"crossover {sim.design.crossover:g} rad/s, {args.rate:g} Hz)")
+    print(f"  settling (|phi|,|theta| < 1e-3 rad; |r - r_bar| < 1e-2): "
+          f"{st['phi_1e-3']}, {st['theta_1e-3']}, {st['r_1e-2']} s")
+    print(f"  last 5 s: max |phi| {last['phi']:.2e}, |theta| {last['theta']:.2e}, "
+          f"|r - r_bar| {last['r_minus_r_bar']:.2e}")
+    for j in range(1, 5):
+        sj = summary["saturation_s"][f"f{j}"]
+        tag = " (failed)" if sj.get("failed_rotor") else ""
+        print(f"  f{j}{tag}: {sj['at_f_min_s']:.2f} s at f_min, {sj['at_f_max_s']:.2f} s at f_max")
+    print(f"wrote {out}/trajectory.csv, summary.json" + ("" if args.no_plots else ", figures"))
+    return 0 if result.status == "ok" else 3
+
+
+def _vehicle_args(p):
+    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
+    p.add_argument("--f-min", dest="f_min", type=_number("--f-min"), metavar="N")
+    p.add_argument("--f-max", dest="f_max", type=_positive("--f-max"), metavar="N")
+    p.add_argument("--rate-limit", dest="rate_limit", type=_positive("--rate-limit"), metavar="N/S")
+
+
 def build_parser():
     p = _Parser(prog="rotorloss", description="Quadrotor flight control after the loss of one rotor "
                                               "(Lanzon, Freddi & Longhi, JGCD 2014).")
@@ -62,6 +175,30 @@ def build_parser():
     info.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
     info.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
     info.set_defaults(func=cmd_info)
+
+    from .inner_design import DEFAULT_CROSSOVER, DEFAULT_RATE
+    design = sub.add_parser("design", help="inner-loop H-infinity loop-shaping design (Fig. 4)")
+    design.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
+    design.add_argument("--crossover", type=_positive("--crossover"), default=DEFAULT_CROSSOVER,
+                        metavar="W", help=f"rad/s (default {DEFAULT_CROSSOVER:g})")
+    design.add_argument("--rate", type=_positive("--rate"), default=DEFAULT_RATE, metavar="HZ",
+                        help=f"controller rate (default {DEFAULT_RATE:g} Hz)")
+    design.add_argument("--out", metavar="DIR")
+    _vehicle_args(design)
+    design.set_defaults(func=cmd_design)
+
+    sim = sub.add_parser("simulate", help="fly a scenario on the verification model")
+    sim.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
+    sim.add_argument("--scenario", choices=("inner",), default="inner")
+    sim.add_argument("--duration", type=_positive("--duration"), default=60.0, metavar="S")
+    sim.add_argument("--crossover", type=_positive("--crossover"), default=DEFAULT_CROSSOVER, metavar="W")
+    sim.add_argument("--rate", type=_positive("--rate"), default=DEFAULT_RATE, metavar="HZ")
+    sim.add_argument("--step", type=_positive("--step"), default=5e-4, metavar="S",
+                     help="RK4 integration step (default 0.5 ms)")
+    sim.add_argument("--out", metavar="DIR")
+    sim.add_argument("--no-plots", action="store_true")
+    _vehicle_args(sim)
+    sim.set_defaults(func=cmd_simulate)
     return p
 
 
@@ -70,7 +207,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, VehicleError, ValueError) as e:
+    except (UsageError, VehicleError, ValueError, OSError) as e:
         print(f"rotorloss: error: {e}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,51 @@
+/* rotorloss verification-model simulator: the whole closed loop in C.
+ *
+ * Plant: generated `plant` (12 states, gyroscopic moment), fixed-step RK4.
+ * Actuators, per integration step: saturation [f_min, f_max], then thrust
+ * rate limit |df/dt| <= rate_limit; the failed rotor at 0.
+ * Controller, every steps_per_sample steps (zero-order hold):
+ *   y = (phi, theta, r - r_bar), ref = (phi_d, theta_d, r_d - r_bar)
+ *   z   = W2 y                          (discrete LTI)
+ *   u_s = Ks z - N ref                  (N = Ks(1) W2(1): no derivative kick)
+ *   v   = W1 u_s, in Hanus form driven by the realized v (anti-windup)
+ *   u   = u_eq + alpha(x_hat) + beta(x_hat) v,  f_cmd = allocation(u)
+ * All matrices row-major (numpy C order). */
+#ifndef ROTORLOSS_SIM_H
+#define ROTORLOSS_SIM_H
+
+#define RL_LOG_COLUMNS 30
+
+enum { RL_OK = 0, RL_LOST_CONTROL = 1, RL_CRASHED = 2, RL_BAD_CONFIG = 3 };
+
+typedef struct {
+  int n, m, p;             /* states, inputs, outputs */
+  const double *A, *B, *C, *D;
+} rl_lti;
+
+typedef struct {
+  int rotor;               /* failed rotor 1..4 */
+  long n_samples;          /* controller samples to run */
+  int steps_per_sample;    /* RK4 steps per controller sample */
+  double dt;               /* RK4 step (s) */
+  double params[10];       /* [m, g, Ixx, Izz, l, d, kr, kt, IR, b] */
+  double f_min, f_max, rate_limit;
+  double tilt_limit;       /* |phi| or |theta| beyond: lost control (rad) */
+  int check_ground;        /* z < 0: crashed */
+  rl_lti W2, Ks, W1h;      /* W1h: Hanus form, A - B D^-1 C, B D^-1, C, D */
+  const double *N;         /* 3x3 reference gain */
+  /* outer loop (mode 1): position references -> (phi_d, theta_d, r_d) */
+  int outer;
+  double target[3];
+  double kp_xy, kd_xy, ki_xy, kp_z, kd_z, ki_z;
+  double tilt_ref_max, outer_period;  /* outer loop runs every outer_period s */
+  double ref_const[3];     /* mode 0: constant inner references */
+} rl_sim_config;
+
+/* Runs the loop from x0 (12) and f0 (4 actual thrusts). The work arrays hold
+ * the controller states (zeros at start) and are updated in place.
+ * log: n_samples + 1 rows of RL_LOG_COLUMNS doubles.
+ * Returns the number of rows written; *status one of RL_*. */
+long rl_simulate(const rl_sim_config* cfg, const double* x0, const double* f0,
+                 double* xw2, double* xks, double* xw1, double* log, int* status);
+
+#endif

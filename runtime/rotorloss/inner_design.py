@@ -1,0 +1,204 @@
+"""Inner loop: H-infinity loop shaping on the robust-linearized plant (Sec. III.C.1).
+
+The plant is (A_r, B_r, C_r) from the generated functions: after the robust
+feedback linearization the inner dynamics are exactly this linear system, so
+the Glover-McFarlane design on it carries over (Eq. 19 and Refs. 17, 32).
+
+Weights (the paper's target shape: 60 dB at low frequency, -20 dB/decade
+near crossover, -40 dB/decade at high frequency):
+
+* decoupling: W1 starts with M(0)^-1 (the high-frequency gain C A^(r-1) B,
+  i.e. the decoupling matrix at the hover), so each shaped input drives one
+  output: a yaw-torque command comes with the collective change that keeps
+  the lost torque at zero.  The same rule serves all four failure cases.
+  Read in rotor-thrust units (u_f, tau/l, tau_r/d) it is well conditioned
+  (about 2.4; in raw N and N m units cond ~ 1/d, which is only units);
+* W1 = M(0)^-1 diag(k1 w_angle, k2 w_angle, k3 w_rate), biproper (Hanus
+  anti-windup needs an invertible feedthrough), k_i placing each channel's
+  crossover at wc:
+      w_angle = (s + wc/3)(s + wc/10) / (s (s + 3 wc))   PI + lead around wc
+      w_rate  = (s + wc/10) / s                          PI
+* W2 = diag(1, 1, 3wc/(s + 3wc)): a roll-off on the rate channel (relative
+  degree 1) for -40 dB/decade above 3 wc.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from .failure_case import FailureCase
+from .loopshaping import NcfsynResult, _loop, hinfnorm, ncfmargin, ncfsyn
+
+DEFAULT_CROSSOVER = 30.0   # rad/s, chosen by the crossover study (docs/inner_loop.md)
+DEFAULT_RATE = 1000.0      # Hz
+
+s = control.tf("s")
+
+
+def high_frequency_gain(A, B, C, relative_degree=(2, 2, 1)):
+    """Rows C_i A^(r_i - 1) B: what each output's r_i-th derivative sees of v.
+
+    For the robust-linearized plant this is M(0), the decoupling matrix at the
+    hover (Eq. 25): y_i^(r_i) = [M(0) v]_i + lower-order terms.
+    """
+    return np.vstack([C[i] @ np.linalg.matrix_power(A, r - 1) @ B
+                      for i, r in enumerate(relative_degree)])
+
+
+def thrust_units(vehicle, rotor):
+    """Input scaling to rotor-thrust equivalents: (u_f, tau / l, tau_r / d), in N.
+
+    The inputs (N, N m, N m) differ by 1/d ~ 400 in size; condition numbers
+    are only meaningful once each input is read as the thrust it takes.
+    """
+    return np.diag([1.0, 1.0 / vehicle.l, 1.0 / vehicle.d])
+
+
+def _static(M):
+    M = np.atleast_2d(M)
+    return control.ss(np.zeros((0, 0)), np.zeros((0, M.shape[1])), np.zeros((M.shape[0], 0)), M)
+
+
+def loop_weights(G, crossover):
+    """(W1, W2) for plant G at crossover wc (see module docstring)."""
+    wc = float(crossover)
+    A, B, C = (np.asarray(G.A), np.asarray(G.B), np.asarray(G.C))
+    M0inv = np.linalg.inv(high_frequency_gain(A, B, C))
+    w_angle = (s + wc / 3) * (s + wc / 10) / (s * (s + 3 * wc))
+    w_rate = (s + wc / 10) / s
+    rolloff = 3 * wc / (s + 3 * wc)
+    shapes = [w_angle, w_angle, w_rate * rolloff]
+    # channel gains: |[G(j wc) M0^-1]_ii k_i w_i(j wc)| = 1
+    Gd = np.asarray(G(1j * wc)) @ M0inv
+    k = np.array([1.0 / abs(Gd[i, i] * complex(shapes[i](1j * wc))) for i in range(3)])
+    W1 = _static(M0inv) * control.append(
+        *[control.tf2ss(k[i] * w) for i, w in enumerate((w_angle, w_angle, w_rate))])
+    W2 = control.append(_static([[1.0]]), _static([[1.0]]), control.tf2ss(rolloff))
+    return control.ss(W1), control.ss(W2)
+
+
+@dataclass
+class InnerLoopDesign:
+    """A Glover-McFarlane inner-loop design for one failure case."""
+
+    case: FailureCase
+    crossover: float
+    G: control.StateSpace
+    ncf: NcfsynResult
+    factor: float = 1.1
+    _report: dict = field(default=None, repr=False)
+
+    @property
+    def K(self):
+        return self.ncf.K
+
+    def loop(self):
+        """L = -G K: the loop transfer in negative-feedback convention."""
+        return -self.G * self.K
+
+    def report(self, omega=None):
+        """gamma_min, gamma, achieved crossover, margins, peaks of |S| and |T|.
+
+        Crossovers and gain/phase margins are loop-at-a-time at the plant
+        outputs phi, theta, r (the other loops closed); |S| and |T| are the peaks of the
+        scaled loop Gs Ks (W2 G W1 is the dimension-free plant the design sees).
+        """
+        if self._report is not None:
+            return self._report
+        G, K = self.G, self.K
+        omega = np.logspace(-2, np.log10(max(300.0, 30 * self.crossover)), 500) if omega is None else omega
+        cl = _loop(G, K, +1)
+        stable = bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
+        gm, pm, wcs = self._loop_at_a_time(G, -K, omega)
+        scaled = _loop(self.ncf.Gs, self.ncf.Ks, +1)
+        ny = G.noutputs
+        S = control.ss(scaled.A, scaled.B[:, :ny], scaled.C[:ny], scaled.D[:ny, :ny])
+        T = control.ss(S.A, S.B, -S.C, np.eye(ny) - S.D)
+        self._report = {
+            "failed_rotor": self.case.rotor,
+            "crossover_target": self.crossover,
+            "crossover_achieved": wcs,
+            "gamma_min": float(self.ncf.gamma_min),
+            "gamma": float(self.ncf.gamma),
+            "b_shaped": ncfmargin(self.ncf.Gs, self.ncf.Ks, +1),
+            "b_plant": ncfmargin(G, K, +1),
+            "gain_margin_db": gm,
+            "phase_margin_deg": pm,
+            "peak_S": float(hinfnorm(S)[0]) if stable else float("inf"),
+            "peak_T": float(hinfnorm(T)[0]) if stable else float("inf"),
+            "closed_loop_stable": stable,
+            "controller_order": int(K.nstates),
+            "cond_W1_thrust_units": float(np.linalg.cond(
+                thrust_units(self.case.vehicle, self.case.rotor) @ np.asarray(self.ncf.W1(1j * self.crossover)))),
+        }
+        return self._report
+
+    @staticmethod
+    def _loop_at_a_time(G, Kn, omega):
+        """Margins and crossover at each plant output, the other loops closed."""
+        ny = G.noutputs
+        resp = [(np.asarray(G(1j * w)), np.asarray(Kn(1j * w))) for w in omega]
+        gms, pms, wcs = [], [], []
+        for i in range(ny):
+            Li = []
+            for Gj, Kj in resp:
+                GK = Gj @ Kj
+                TO = np.linalg.solve(np.eye(ny) + GK, GK)  # output compl. sensitivity
+                t = TO[i, i]
+                Li.append(t / (1 - t))
+            Li = np.array(Li)
+            mag, ph = np.abs(Li), np.degrees(np.unwrap(np.angle(Li)))
+            gm, pm, _sm, _wg, wp, _ws = control.stability_margins((mag, ph, omega))
+            gms.append(float(20 * np.log10(gm)) if np.isfinite(gm) else float("inf"))
+            pms.append(float(pm))
+            wcs.append(float(wp))
+        return gms, pms, wcs
+
+    def discretize(self, rate_hz=DEFAULT_RATE):
+        """Tustin (prewarped at crossover) blocks W2, Ks, W1 (Hanus form), and N."""
+        Ts = 1.0 / rate_hz
+        if 2 * np.pi * rate_hz < 10 * self.crossover:
+            raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
+                             f"({self.crossover:g} rad/s needs >= {10 * self.crossover / (2 * np.pi):.1f} Hz)")
+        kw = dict(method="tustin", prewarp_frequency=self.crossover)
+        W2d = control.sample_system(self.ncf.W2, Ts, **kw)
+        Ksd = control.sample_system(self.ncf.Ks, Ts, **kw)
+        W1d = control.sample_system(self.ncf.W1, Ts, **kw)
+        A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (W1d.A, W1d.B, W1d.C, W1d.D))
+        Dinv = np.linalg.inv(D)
+        Ah, Bh = A - B @ Dinv @ C, B @ Dinv      # Hanus: driven by the realized v
+        if Ah.size and np.max(np.abs(np.linalg.eigvals(Ah))) >= 1:
+            raise ValueError("W1 has non-minimum-phase zeros: no Hanus form")
+        dc = lambda sysd: np.asarray(sysd.C) @ np.linalg.solve(
+            np.eye(sysd.nstates) - np.asarray(sysd.A), np.asarray(sysd.B)) + np.asarray(sysd.D) \
+            if sysd.nstates else np.asarray(sysd.D)
+        N = dc(Ksd) @ dc(W2d)                    # reference gain: no derivative kick
+        return DiscreteInnerController(Ts=Ts, W2=_mats(W2d), Ks=_mats(Ksd),
+                                       W1h=(Ah, Bh, C, D), N=N)
+
+
+def _mats(sysd):
+    return tuple(np.ascontiguousarray(np.atleast_2d(np.asarray(M, dtype=float)))
+                 for M in (sysd.A, sysd.B, sysd.C, sysd.D))
+
+
+@dataclass
+class DiscreteInnerController:
+    Ts: float
+    W2: tuple
+    Ks: tuple
+    W1h: tuple
+    N: np.ndarray
+
+
+def design_inner_loop(case: FailureCase, crossover=DEFAULT_CROSSOVER, factor=1.1):
+    """Glover-McFarlane design for ``case`` at the given crossover (rad/s)."""
+    if not (np.isfinite(crossover) and crossover > 0):
+        raise ValueError(f"crossover must be a positive number of rad/s, got {crossover!r}")
+    G = case.state_space()
+    W1, W2 = loop_weights(G, crossover)
+    return InnerLoopDesign(case=case, crossover=float(crossover), G=G,
+                           ncf=ncfsyn(G, W1, W2, factor=factor), factor=factor)
