@@ -149,7 +149,7 @@ def cmd_simulate(args):
           f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s, "
           f"crossover {sim.design.crossover:g} rad/s, {args.rate:g} Hz)")
     print(f"  settling (|phi|,|theta| < 1e-3 rad; |r - r_bar| < 1e-2): "
-          f"{st['phi_1e-3']}, {st['theta_1e-3']}, {st['r_1e-2']} s")
+          + ", ".join("never" if v is None else f"{v:.3g}" for v in st.values()) + " s")
     print(f"  last 5 s: max |phi| {last['phi']:.2e}, |theta| {last['theta']:.2e}, "
           f"|r - r_bar| {last['r_minus_r_bar']:.2e}")
     for j in range(1, 5):
