@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -89,13 +90,14 @@ def main():
     args = ap.parse_args()
     grid = (3, 10, 30, 100) if args.quick else GRID
     rows = study(grid)
-    DOCS.mkdir(exist_ok=True)
-    with open(DOCS / "inner_loop_crossover.csv", "w", newline="") as fh:
+    out = Path(tempfile.mkdtemp(prefix="crossover-")) if args.quick else DOCS  # --quick leaves docs/ alone
+    out.mkdir(exist_ok=True)
+    with open(out / "inner_loop_crossover.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
-    plot(rows, DOCS / "inner_loop_crossover.png")
+    plot(rows, out / "inner_loop_crossover.png")
     print(f"{'wc':>6} " + " ".join(f"{'rotor ' + str(j):>26}" for j in (1, 2, 3, 4)))
     for wc in grid:
         cells = []
@@ -105,7 +107,7 @@ def main():
             cells.append(f"{label:>13} {r['settling_s']:5.2f} s "
                          f"g{r['gamma_min']:.2f}")
         print(f"{wc:>6} " + " ".join(f"{c:>26}" for c in cells))
-    print(f"wrote {DOCS / 'inner_loop_crossover.csv'} and .png")
+    print(f"wrote {out / 'inner_loop_crossover.csv'} and .png")
 
 
 if __name__ == "__main__":

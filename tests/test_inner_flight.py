@@ -156,3 +156,25 @@ def test_cli_errors(tmp_path, args, message):
     assert len(lines) == 1 and message in lines[0], p.stderr
     assert "Traceback" not in p.stderr
     assert not out.exists()
+
+
+def test_reference_step_has_no_derivative_kick(clib):
+    """A 0.05 rad roll-reference step from the hover: the reference error passes
+    the low-pass Ks before W1's lead, so the first-sample command is far below
+    what injecting the step at W1's input (through its lead) would give."""
+    case = FailureCase(2, library=clib)
+    sim = Simulator(case)
+    hover = np.zeros(12)
+    hover[5], hover[8] = case.r_bar, 10.0
+    ref = np.array([0.05, 0.0, 0.0])
+    step = sim.run(0.002, x0=hover, refs=(0.05, 0.0, None))
+    ctl = sim.controller
+    Ks = ctl.Ks
+    dc_ks = Ks[2] @ np.linalg.solve(np.eye(Ks[0].shape[0]) - Ks[0], Ks[1]) + Ks[3]
+    through_lead = np.abs(ctl.W1h[3] @ dc_ks @ ctl.N @ ref).max()  # Ks(1) W2(1) ref at W1's input
+    kick = np.abs(step.log[0, 24:27]).max()
+    assert kick < 0.5 * through_lead, (kick, through_lead)  # measured 0.25: the rest is Tustin feedthrough of Ks
+    # and the step is tracked without steady-state error
+    long = sim.run(20.0, x0=hover, refs=(0.05, 0.0, None), check_ground=False)
+    assert long.status == "ok"
+    assert abs(long["phi"][-1] - 0.05) < 1e-4 and abs(long["theta"][-1]) < 1e-4

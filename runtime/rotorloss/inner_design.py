@@ -158,7 +158,15 @@ class InnerLoopDesign:
         return gms, pms, wcs
 
     def discretize(self, rate_hz=DEFAULT_RATE):
-        """Tustin (prewarped at crossover) blocks W2, Ks, W1 (Hanus form), and N."""
+        """Tustin (prewarped at crossover) blocks W2, Ks, W1 (Hanus form), and N.
+
+        The reference enters as z = W2 y - W2(1) ref, ahead of Ks: Ks is
+        strictly proper (low-pass), so a reference step reaches W1's lead
+        smoothly (no derivative kick), and W1's integrators give zero
+        steady-state error.  (Injecting Ks(1) W2(1) ref at W1's input, as
+        Skogestad & Postlethwaite Sec. 9.4.3 do for a PI weight, sends the step
+        straight through the lead: 4x the first-sample kick here.)
+        """
         Ts = 1.0 / rate_hz
         if 2 * np.pi * rate_hz < 10 * self.crossover:
             raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
@@ -175,7 +183,7 @@ class InnerLoopDesign:
         dc = lambda sysd: np.asarray(sysd.C) @ np.linalg.solve(
             np.eye(sysd.nstates) - np.asarray(sysd.A), np.asarray(sysd.B)) + np.asarray(sysd.D) \
             if sysd.nstates else np.asarray(sysd.D)
-        N = dc(Ksd) @ dc(W2d)                    # reference gain: no derivative kick
+        N = dc(W2d)                              # reference error enters Ks: no derivative kick
         return DiscreteInnerController(Ts=Ts, W2=_mats(W2d), Ks=_mats(Ksd),
                                        W1h=(Ah, Bh, C, D), N=N)
 

@@ -225,9 +225,9 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
     xh[0] = x[0]; xh[1] = x[1]; xh[2] = x[3]; xh[3] = x[4]; xh[4] = x[5] - r_bar;
     y[0] = x[0]; y[1] = x[1]; y[2] = x[5] - r_bar;
     lti_step(&c->W2, xw2, y, z);
-    lti_step(&c->Ks, xks, z, us);
     for (i = 0; i < 3; ++i)
-      us[i] -= c->N[3 * i] * ref[0] + c->N[3 * i + 1] * ref[1] + c->N[3 * i + 2] * ref[2];
+      z[i] -= c->N[3 * i] * ref[0] + c->N[3 * i + 1] * ref[1] + c->N[3 * i + 2] * ref[2];
+    lti_step(&c->Ks, xks, z, us);
     lti_output(&c->W1h, xw1, us, v);
     lc->alpha(xh, c->params, alpha);
     lc->beta(xh, c->params, beta);

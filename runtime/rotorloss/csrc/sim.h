@@ -5,8 +5,9 @@
  * rate limit |df/dt| <= rate_limit; the failed rotor at 0.
  * Controller, every steps_per_sample steps (zero-order hold):
  *   y = (phi, theta, r - r_bar), ref = (phi_d, theta_d, r_d - r_bar)
- *   z   = W2 y                          (discrete LTI)
- *   u_s = Ks z - N ref                  (N = Ks(1) W2(1): no derivative kick)
+ *   z   = W2 y - N ref                  (W2 discrete LTI, N = W2(1))
+ *   u_s = Ks z                          (the reference error passes the low-pass
+ *                                        Ks before W1's lead: no derivative kick)
  *   v   = W1 u_s, in Hanus form driven by the realized v (anti-windup)
  *   u   = u_eq + alpha(x_hat) + beta(x_hat) v,  f_cmd = allocation(u)
  * All matrices row-major (numpy C order). */
@@ -32,7 +33,7 @@ typedef struct {
   double tilt_limit;       /* |phi| or |theta| beyond: lost control (rad) */
   int check_ground;        /* z < 0: crashed */
   rl_lti W2, Ks, W1h;      /* W1h: Hanus form, A - B D^-1 C, B D^-1, C, D */
-  const double *N;         /* 3x3 reference gain */
+  const double *N;         /* 3x3 reference gain W2(1) */
   /* outer loop (mode 1): position references -> (phi_d, theta_d, r_d) */
   int outer;
   double target[3];
