@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # Deterministic SymPy/CasADi output does not depend on it, but pin it anyway.
 export PYTHONHASHSEED := 0
 
-.PHONY: venv generate check-generated test demo bench clean
+.PHONY: venv generate check-generated test demo bench study clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,10 +25,15 @@ test: venv
 	$(PY) -m pytest -q
 
 demo: venv
-	$(VENV)/bin/rotorloss info --failed-rotor 2
+	$(VENV)/bin/rotorloss design --failed-rotor 2 --out out/inner-rotor2
+	$(VENV)/bin/rotorloss simulate --failed-rotor 2 --scenario inner --out out/inner-rotor2
 
 bench: venv
 	$(PY) bench/bench_inner_law.py
+	$(PY) bench/bench_simulator.py
+
+study: venv
+	$(PY) bench/crossover_study.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info runtime/*.egg-info
