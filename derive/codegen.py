@@ -114,8 +114,9 @@ def _render_api(env, unit, funs, specs):
             "name": spec.name, "doc": spec.doc, "ops": operation_counts(fun),
             "inputs": [sig(s) for s in spec.inputs], "outputs": [sig(s) for s in spec.outputs],
         })
-    unit_doc = ("the verification-model plant" if unit == "plant"
-                else f"the failure case of rotor {unit[5:]}")
+    unit_doc = {"plant": "the verification-model plant",
+                "nominal": "the healthy quadrotor (no-failure case)"}.get(
+                    unit, f"the failure case of rotor {unit[5:]}")
     return env.get_template("api.h.j2").render(
         header=f"{unit}_api.h", unit_doc=unit_doc, c_file=f"{unit}.c",
         casadi_header=f"{unit}.h", guard=f"ROTORLOSS_{unit.upper()}_API_H",

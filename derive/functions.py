@@ -89,10 +89,26 @@ def plant_function():
         (x, f, PARAMS_IN), (Signal("xdot", model.verification_plant()),), "plant")
 
 
+def nominal_functions():
+    """The no-failure case (derive/nominal.py): law and output rates."""
+    from .nominal import nominal_linearization
+    w, thrusts, h, rates, _det = nominal_linearization()
+    x = Signal("x", model.STATE, "[phi, theta, psi, p, q, r, x, y, z, vx, vy, vz]")
+    w_in = Signal("w", w, "[phi'', theta'', psi'', z''] commanded")
+    return [
+        GeneratedFunction("nominal_law", "healthy-quadrotor feedback linearization, thrusts for "
+                          "(phi, theta, psi, z)'' = w", (x, w_in, PARAMS_IN),
+                          (Signal("f", thrusts),), "nominal"),
+        GeneratedFunction("nominal_outputs", "outputs (phi, theta, psi, z) and their rates L_f h",
+                          (x, PARAMS_IN), (Signal("y", h), Signal("dy", rates)), "nominal"),
+    ]
+
+
 def all_functions():
     """Every generated function, grouped in C units, in a fixed order."""
     out = []
     for j in ROTORS:
         out.extend(failure_case_functions(j))
     out.append(plant_function())
+    out.extend(nominal_functions())
     return out

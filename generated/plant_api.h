@@ -33,15 +33,15 @@
  *   out xdot[12]
  */
 ROTORLOSS_API int plant_eval(const double x[12], const double f[4], const double params[10], double xdot[12]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(plant_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(plant_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(plant_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(plant_SZ_W)];
-  arg[0] = x;
-  arg[1] = f;
-  arg[2] = params;
-  res[0] = xdot;
-  return plant(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(plant_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(plant_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(plant_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(plant_SZ_W)];
+  rl_arg_[0] = x;
+  rl_arg_[1] = f;
+  rl_arg_[2] = params;
+  rl_res_[0] = xdot;
+  return plant(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 #endif /* ROTORLOSS_PLANT_API_H */

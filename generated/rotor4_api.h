@@ -32,14 +32,14 @@
  *   out f_hat[5]
  */
 ROTORLOSS_API int rotor4_drift_eval(const double xh[5], const double params[10], double f_hat[5]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = f_hat;
-  return rotor4_drift(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_drift_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = f_hat;
+  return rotor4_drift(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_input_matrix: input matrix G_hat(x_hat) of the inner model (Eq. 24).
@@ -49,14 +49,14 @@ ROTORLOSS_API int rotor4_drift_eval(const double xh[5], const double params[10],
  *   out G_hat[15] (5x3, column-major)
  */
 ROTORLOSS_API int rotor4_input_matrix_eval(const double xh[5], const double params[10], double G_hat[15]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = G_hat;
-  return rotor4_input_matrix(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_input_matrix_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = G_hat;
+  return rotor4_input_matrix(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_decoupling: decoupling matrix M(x_hat) (Eqs. 16, 25).
@@ -66,14 +66,14 @@ ROTORLOSS_API int rotor4_input_matrix_eval(const double xh[5], const double para
  *   out M[9] (3x3, column-major)
  */
 ROTORLOSS_API int rotor4_decoupling_eval(const double xh[5], const double params[10], double M[9]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = M;
-  return rotor4_decoupling(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_decoupling_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = M;
+  return rotor4_decoupling(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_alpha: robust linearizing law, alpha(x_hat) (Eq. 21a); u_hat = alpha + beta v.
@@ -83,14 +83,14 @@ ROTORLOSS_API int rotor4_decoupling_eval(const double xh[5], const double params
  *   out alpha[3]
  */
 ROTORLOSS_API int rotor4_alpha_eval(const double xh[5], const double params[10], double alpha[3]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = alpha;
-  return rotor4_alpha(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_alpha_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = alpha;
+  return rotor4_alpha(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_beta: robust linearizing law, beta(x_hat) (Eq. 21b).
@@ -100,14 +100,14 @@ ROTORLOSS_API int rotor4_alpha_eval(const double xh[5], const double params[10],
  *   out beta[9] (3x3, column-major)
  */
 ROTORLOSS_API int rotor4_beta_eval(const double xh[5], const double params[10], double beta[9]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = beta;
-  return rotor4_beta(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_beta_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = beta;
+  return rotor4_beta(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_coords: robust coordinates x_r = phi(x_hat) = T^-1 phi_c(x_hat) (Eq. 21c).
@@ -117,14 +117,14 @@ ROTORLOSS_API int rotor4_beta_eval(const double xh[5], const double params[10], 
  *   out xr[5]
  */
 ROTORLOSS_API int rotor4_coords_eval(const double xh[5], const double params[10], double xr[5]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = xr;
-  return rotor4_coords(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_coords_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = xr;
+  return rotor4_coords(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_coords_jacobian: Jacobian d phi / d x_hat of the robust coordinates.
@@ -134,14 +134,14 @@ ROTORLOSS_API int rotor4_coords_eval(const double xh[5], const double params[10]
  *   out J[25] (5x5, column-major)
  */
 ROTORLOSS_API int rotor4_coords_jacobian_eval(const double xh[5], const double params[10], double J[25]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_W)];
-  arg[0] = xh;
-  arg[1] = params;
-  res[0] = J;
-  return rotor4_coords_jacobian(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_coords_jacobian_SZ_W)];
+  rl_arg_[0] = xh;
+  rl_arg_[1] = params;
+  rl_res_[0] = J;
+  return rotor4_coords_jacobian(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_linearization: Jacobian linearization A_r, B_r, C_r (Eq. 26).
@@ -152,15 +152,15 @@ ROTORLOSS_API int rotor4_coords_jacobian_eval(const double xh[5], const double p
  *   out C[15] (3x5, column-major)
  */
 ROTORLOSS_API int rotor4_linearization_eval(const double params[10], double A[25], double B[15], double C[15]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_W)];
-  arg[0] = params;
-  res[0] = A;
-  res[1] = B;
-  res[2] = C;
-  return rotor4_linearization(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_linearization_SZ_W)];
+  rl_arg_[0] = params;
+  rl_res_[0] = A;
+  rl_res_[1] = B;
+  rl_res_[2] = C;
+  return rotor4_linearization(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_allocation: rotor thrusts from u, f_j = 0 (Eq. 9 and analogues).
@@ -170,14 +170,14 @@ ROTORLOSS_API int rotor4_linearization_eval(const double params[10], double A[25
  *   out f[4]
  */
 ROTORLOSS_API int rotor4_allocation_eval(const double u[3], const double params[10], double f[4]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_W)];
-  arg[0] = u;
-  arg[1] = params;
-  res[0] = f;
-  return rotor4_allocation(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_allocation_SZ_W)];
+  rl_arg_[0] = u;
+  rl_arg_[1] = params;
+  rl_res_[0] = f;
+  return rotor4_allocation(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 /* rotor4_equilibrium: spin rate r_bar of the spinning hover (Eq. 22a, sign derived).
@@ -186,13 +186,13 @@ ROTORLOSS_API int rotor4_allocation_eval(const double u[3], const double params[
  *   out r_bar[1]
  */
 ROTORLOSS_API int rotor4_equilibrium_eval(const double params[10], double r_bar[1]) {
-  const casadi_real* arg[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_ARG)] = {0};
-  casadi_real* res[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_RES)] = {0};
-  casadi_int iw[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_IW)];
-  casadi_real w[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_W)];
-  arg[0] = params;
-  res[0] = r_bar;
-  return rotor4_equilibrium(arg, res, iw, w, 0);
+  const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_ARG)] = {0};
+  casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_RES)] = {0};
+  casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_IW)];
+  casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rotor4_equilibrium_SZ_W)];
+  rl_arg_[0] = params;
+  rl_res_[0] = r_bar;
+  return rotor4_equilibrium(rl_arg_, rl_res_, rl_iw_, rl_w_, 0);
 }
 
 #endif /* ROTORLOSS_ROTOR4_API_H */

@@ -27,6 +27,8 @@ def random_inputs(spec, rng):
         elif s.name == "f":
             v = rng.uniform(0.0, 5.0, n)
             v[rng.integers(n)] = 0.0  # a stopped rotor: w = 0
+        elif s.name == "w":  # nominal law: commanded (phi, theta, psi, z)''
+            v = rng.uniform(-5, 5, n)
         else:  # u
             v = np.array([rng.uniform(2, 12), rng.uniform(-0.3, 0.3), rng.uniform(-0.05, 0.05)])
         vals.append(v)

@@ -18,7 +18,7 @@ from .native import default_library
 
 LOG_COLUMNS = ("t", "phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
                "f1", "f2", "f3", "f4", "phi_ref", "theta_ref", "r_ref",
-               "f1_cmd", "f2_cmd", "f3_cmd", "f4_cmd", "v1", "v2", "v3",
+               "f1_cmd", "f2_cmd", "f3_cmd", "f4_cmd", "v1", "v2", "v3", "mode",
                "x_ref", "y_ref", "z_ref")
 STATUS = {0: "ok", 1: "lost_control", 2: "crashed"}
 STATE_NAMES = LOG_COLUMNS[1:13]
@@ -49,7 +49,12 @@ class _Config(ctypes.Structure):
                 ("kp_xy", ctypes.c_double), ("kd_xy", ctypes.c_double), ("ki_xy", ctypes.c_double),
                 ("kp_z", ctypes.c_double), ("kd_z", ctypes.c_double), ("ki_z", ctypes.c_double),
                 ("tilt_ref_max", ctypes.c_double), ("outer_period", ctypes.c_double),
-                ("ref_const", ctypes.c_double * 3)]
+                ("spin_band", ctypes.c_double), ("phase_advance", ctypes.c_double),
+                ("ref_const", ctypes.c_double * 3),
+                ("failure", ctypes.c_int), ("t_fail", ctypes.c_double), ("detect_delay", ctypes.c_double),
+                ("kp_att", ctypes.c_double), ("kd_att", ctypes.c_double),
+                ("kp_pos", ctypes.c_double), ("kd_pos", ctypes.c_double),
+                ("kp_alt", ctypes.c_double), ("kd_alt", ctypes.c_double)]
 
 
 def _lti(mats, keep):
@@ -153,11 +158,14 @@ class Simulator:
         self._sim.restype = ctypes.c_long
         self._sim.argtypes = [ctypes.POINTER(_Config)] + [ctypes.c_void_p] * 6 + [ctypes.POINTER(ctypes.c_int)]
 
-    def run(self, duration, x0=None, refs=(0.0, 0.0, None), outer=None, check_ground=True, f0=None):
+    def run(self, duration, x0=None, refs=(0.0, 0.0, None), outer=None, check_ground=True, f0=None,
+            failure=None):
         """Fly for ``duration`` seconds from ``x0`` (default Table 3).
 
         refs : (phi_d, theta_d, r_d); r_d None means r_bar (inner scenario).
-        outer : dict with target and gains for the outer loop (issue 4), or None.
+        outer : dict with ``target`` and the gains of OuterLoopDesign.gains(), or None.
+        failure : dict with t_fail, detect_delay and NominalDesign.gains(): the
+            healthy vehicle flies on four rotors until t_fail (needs ``outer``).
         """
         if not (np.isfinite(duration) and duration > 0):
             raise ConfigError(f"duration must be positive, got {duration!r}")
@@ -188,13 +196,18 @@ class Simulator:
         if outer:
             cfg.outer = 1
             cfg.target[:] = list(outer["target"])
-            for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "outer_period"):
+            for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "outer_period",
+                      "spin_band", "phase_advance"):
                 setattr(cfg, k, float(outer[k]))
         else:
             cfg.target[:] = [np.nan, np.nan, np.nan]
+        if failure:
+            cfg.failure = 1
+            for k in ("t_fail", "detect_delay", "kp_att", "kd_att", "kp_pos", "kd_pos", "kp_alt", "kd_alt"):
+                setattr(cfg, k, float(failure[k]))
         states = [np.zeros(max(M[0].shape[0], 1)) for M in (ctl.W2, ctl.Ks, ctl.W1h)]
         if f0 is None:
-            f0 = case.allocation(case.u_eq)
+            f0 = (np.full(4, v.m * v.g / 4) if failure else case.allocation(case.u_eq))
         f0 = np.clip(np.asarray(f0, dtype=float), v.f_min, v.f_max)
         log = np.empty((n_samples + 1, len(LOG_COLUMNS)))
         status = ctypes.c_int(0)
@@ -205,4 +218,5 @@ class Simulator:
         return SimulationResult(log=log[:rows].copy(), status=STATUS[status.value], rotor=case.rotor,
                                 r_bar=case.r_bar, vehicle=v,
                                 settings={"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
-                                          "crossover": self.design.crossover, "outer": bool(outer)})
+                                          "crossover": self.design.crossover, "outer": bool(outer),
+                                          "failure": dict(failure) if failure else None})

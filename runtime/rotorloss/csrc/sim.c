@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "sim.h"
+#include "nominal_api.h"
 #include "plant_api.h"
 #include "rotor1_api.h"
 #include "rotor2_api.h"
@@ -27,6 +28,7 @@ static const rl_case CASES[4] = {
 #define RL_MAX_N 64
 
 static double clamp(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+static double fmin_d(double a, double b) { return a < b ? a : b; }
 
 /* out = C x + D in;  x <- A x + B in  (one step of a discrete LTI block) */
 static void lti_step(const rl_lti* s, double* x, const double* in, double* out) {
@@ -109,13 +111,34 @@ static void inputs_from_thrusts(int rotor, const double* p, const double* f, dou
   u[2] = d * (f[0] - f[1] + f[2] - f[3]);
 }
 
-static void actuator_step(const rl_sim_config* c, const double* f_cmd, double* f, double h) {
+/* failed: index of the stopped rotor (0..3), or -1 while all four work */
+static void actuator_step(const rl_sim_config* c, int failed, const double* f_cmd, double* f,
+                          double h) {
   int i;
   for (i = 0; i < 4; ++i) {
     double target = clamp(f_cmd[i], c->f_min, c->f_max);
     double step = clamp(target - f[i], -c->rate_limit * h, c->rate_limit * h);
-    f[i] = (i == c->rotor - 1) ? 0.0 : clamp(f[i] + step, c->f_min, c->f_max);
+    f[i] = (i == failed) ? 0.0 : clamp(f[i] + step, c->f_min, c->f_max);
   }
+}
+
+/* Healthy quadrotor: position PD -> small-angle attitude set points, and the
+ * derived feedback linearization of (phi, theta, psi, z) (derive/nominal.py). */
+static void nominal_control(const rl_sim_config* c, const double* x, double psi_d, double* ref,
+                            double* f_cmd) {
+  const double g = c->params[1];
+  double y[4], dy[4], w[4], ax, ay, sp = sin(x[2]), cp = cos(x[2]);
+  nominal_outputs_eval(x, c->params, y, dy);
+  ax = c->kp_pos * (c->target[0] - x[6]) - c->kd_pos * x[9];
+  ay = c->kp_pos * (c->target[1] - x[7]) - c->kd_pos * x[10];
+  ref[0] = clamp((sp * ax - cp * ay) / g, -c->tilt_ref_max, c->tilt_ref_max);
+  ref[1] = clamp((cp * ax + sp * ay) / g, -c->tilt_ref_max, c->tilt_ref_max);
+  ref[2] = 0.0;
+  w[0] = -c->kp_att * (y[0] - ref[0]) - c->kd_att * dy[0];
+  w[1] = -c->kp_att * (y[1] - ref[1]) - c->kd_att * dy[1];
+  w[2] = -c->kp_att * (y[2] - psi_d) - c->kd_att * dy[2];
+  w[3] = c->kp_alt * (c->target[2] - y[3]) - c->kd_alt * dy[3];
+  nominal_law_eval(x, w, c->params, f_cmd);
 }
 
 static void rk4(const double* p, double* x, const double* f, double h) {
@@ -152,8 +175,8 @@ static int healthy(const rl_sim_config* c, const double* x, int* status) {
 /* Outer loop (Sec. III.C.2): PID on the Earth-frame accelerations of Eqs.
  * (32a-b) and (30f), rotated by the measured yaw (Eq. 31), inverted through
  * Eq. (29b).  State: integrators oi[3]. */
-static void outer_loop(const rl_sim_config* c, const double* x, double r_bar, double* oi,
-                       double h, double* ref) {
+void rl_outer_references(const rl_sim_config* c, const double* x, double r_bar, double* oi,
+                         double h, double* ref) {
   const double* p = c->params;
   const double m = p[0], g = p[1], d = p[5], kr = p[6], kt = p[7];
   double e[3], a[3], ut3, ux, uy, sp, cp, u1, u2, tmax, lim;
@@ -165,10 +188,10 @@ static void outer_loop(const rl_sim_config* c, const double* x, double r_bar, do
   /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr x6d / (d m) */
   ut3 = a[2] + g;
   tmax = (2.0 * c->f_max) / m; /* what the healthy pair can lift */
-  ut3 = clamp(ut3, 0.2 * g, tmax);
+  ut3 = clamp(ut3, (1.0 - c->spin_band) * g, fmin_d((1.0 + c->spin_band) * g, tmax));
   /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2) */
-  sp = sin(x[2]);
-  cp = cos(x[2]);
+  sp = sin(x[2] + c->phase_advance);
+  cp = cos(x[2] + c->phase_advance);
   ux = a[0];
   uy = a[1];
   u1 = sp * ux - cp * uy;
@@ -194,10 +217,10 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
                  double* xks, double* xw1, double* log, int* status) {
   const rl_case* lc;
   double x[12], f[4], f_cmd[4], r_bar, u_eq[3], oi[3] = {0.0, 0.0, 0.0};
-  double ref[3], y[3], z[3], us[3], v[3], alpha[3], beta[9], u[3], xh[5], f_real[4];
-  double u_real[3], dv[3], v_real[3], t = 0.0, Ts, outer_t = 0.0;
+  double ref[3], y[3], z[3], us[3], v[3] = {0.0, 0.0, 0.0}, alpha[3], beta[9], u[3], xh[5];
+  double f_real[4], u_real[3], dv[3], v_real[3], t = 0.0, Ts, outer_t = 0.0, psi_d;
   long k, rows = 0;
-  int i, s;
+  int i, s, failed, tolerant;
   *status = RL_OK;
   if (c->rotor < 1 || c->rotor > 4 || c->W2.n > RL_MAX_N || c->Ks.n > RL_MAX_N ||
       c->W1h.n > RL_MAX_N || c->steps_per_sample < 1 || !(c->dt > 0.0)) {
@@ -211,36 +234,50 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
   u_eq[2] = c->params[6] * r_bar;
   memcpy(x, x0, sizeof x);
   memcpy(f, f0, sizeof f);
-  f[c->rotor - 1] = 0.0;
+  psi_d = x0[2];
   Ts = c->dt * c->steps_per_sample;
   memcpy(ref, c->ref_const, sizeof ref);
+  failed = c->failure ? -1 : c->rotor - 1;
+  if (failed >= 0) f[failed] = 0.0;
   if (!healthy(c, x, status)) return 0;
 
   for (k = 0; k <= c->n_samples; ++k) {
-    /* -- controller sample -- */
-    if (c->outer && (k == 0 || t + 1e-12 >= outer_t)) {
-      outer_loop(c, x, r_bar, oi, c->outer_period, ref);
-      outer_t += c->outer_period;
+    if (c->failure && failed < 0 && t + 1e-12 >= c->t_fail) {
+      failed = c->rotor - 1;
+      f[failed] = 0.0; /* the rotor stops */
     }
-    xh[0] = x[0]; xh[1] = x[1]; xh[2] = x[3]; xh[3] = x[4]; xh[4] = x[5] - r_bar;
-    y[0] = x[0]; y[1] = x[1]; y[2] = x[5] - r_bar;
-    lti_step(&c->W2, xw2, y, z);
-    for (i = 0; i < 3; ++i)
-      z[i] -= c->N[3 * i] * ref[0] + c->N[3 * i + 1] * ref[1] + c->N[3 * i + 2] * ref[2];
-    lti_step(&c->Ks, xks, z, us);
-    lti_output(&c->W1h, xw1, us, v);
-    lc->alpha(xh, c->params, alpha);
-    lc->beta(xh, c->params, beta);
-    for (i = 0; i < 3; ++i)
-      u[i] = u_eq[i] + alpha[i] + beta[i] * v[0] + beta[i + 3] * v[1] + beta[i + 6] * v[2];
-    lc->allocation(u, c->params, f_cmd);
-    /* realized thrust over the sample -> realized v (Hanus) */
-    memcpy(f_real, f, sizeof f);
-    actuator_step(c, f_cmd, f_real, Ts);
-    inputs_from_thrusts(c->rotor, c->params, f_real, u_real);
-    for (i = 0; i < 3; ++i) dv[i] = u_real[i] - u_eq[i] - alpha[i];
-    if (solve3(beta, dv, v_real)) memcpy(v_real, v, sizeof v);
-    lti_update(&c->W1h, xw1, v_real);
+    tolerant = !c->failure || t + 1e-12 >= c->t_fail + c->detect_delay;
+    if (!tolerant) {
+      /* -- healthy flight (and the detection delay): nominal law -- */
+      nominal_control(c, x, psi_d, ref, f_cmd);
+      for (i = 0; i < 3; ++i) v[i] = 0.0;
+      outer_t = t;
+    } else {
+      /* -- fault-tolerant controller sample -- */
+      if (c->outer && t + 1e-12 >= outer_t) {
+        rl_outer_references(c, x, r_bar, oi, c->outer_period, ref);
+        outer_t += c->outer_period;
+      }
+      xh[0] = x[0]; xh[1] = x[1]; xh[2] = x[3]; xh[3] = x[4]; xh[4] = x[5] - r_bar;
+      y[0] = x[0]; y[1] = x[1]; y[2] = x[5] - r_bar;
+      lti_step(&c->W2, xw2, y, z);
+      for (i = 0; i < 3; ++i)
+        z[i] -= c->N[3 * i] * ref[0] + c->N[3 * i + 1] * ref[1] + c->N[3 * i + 2] * ref[2];
+      lti_step(&c->Ks, xks, z, us);
+      lti_output(&c->W1h, xw1, us, v);
+      lc->alpha(xh, c->params, alpha);
+      lc->beta(xh, c->params, beta);
+      for (i = 0; i < 3; ++i)
+        u[i] = u_eq[i] + alpha[i] + beta[i] * v[0] + beta[i + 3] * v[1] + beta[i + 6] * v[2];
+      lc->allocation(u, c->params, f_cmd);
+      /* realized thrust over the sample -> realized v (Hanus) */
+      memcpy(f_real, f, sizeof f);
+      actuator_step(c, failed, f_cmd, f_real, Ts);
+      inputs_from_thrusts(c->rotor, c->params, f_real, u_real);
+      for (i = 0; i < 3; ++i) dv[i] = u_real[i] - u_eq[i] - alpha[i];
+      if (solve3(beta, dv, v_real)) memcpy(v_real, v, sizeof v);
+      lti_update(&c->W1h, xw1, v_real);
+    }
 
     /* -- log this sample (state at t, thrusts applied from t) -- */
     {
@@ -250,18 +287,19 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
       memcpy(row + 13, f, sizeof f);
       row[17] = ref[0];
       row[18] = ref[1];
-      row[19] = ref[2] + r_bar;
+      row[19] = tolerant ? ref[2] + r_bar : 0.0;
       memcpy(row + 20, f_cmd, sizeof f_cmd);
       memcpy(row + 24, v, sizeof v);
-      row[27] = c->target[0];
-      row[28] = c->target[1];
-      row[29] = c->target[2];
+      row[27] = tolerant ? 1.0 : 0.0;
+      row[28] = c->target[0];
+      row[29] = c->target[1];
+      row[30] = c->target[2];
       ++rows;
     }
     if (k == c->n_samples) break;
     /* -- plant over one sample -- */
     for (s = 0; s < c->steps_per_sample; ++s) {
-      actuator_step(c, f_cmd, f, c->dt);
+      actuator_step(c, failed, f_cmd, f, c->dt);
       rk4(c->params, x, f, c->dt);
       if (!healthy(c, x, status)) return rows;
     }

@@ -14,7 +14,7 @@
 #ifndef ROTORLOSS_SIM_H
 #define ROTORLOSS_SIM_H
 
-#define RL_LOG_COLUMNS 30
+#define RL_LOG_COLUMNS 31
 
 enum { RL_OK = 0, RL_LOST_CONTROL = 1, RL_CRASHED = 2, RL_BAD_CONFIG = 3 };
 
@@ -39,12 +39,27 @@ typedef struct {
   double target[3];
   double kp_xy, kd_xy, ki_xy, kp_z, kd_z, ki_z;
   double tilt_ref_max, outer_period;  /* outer loop runs every outer_period s */
+  double spin_band;        /* |u~3 / g - 1| <= spin_band: r_d within that band of r_bar */
+  double phase_advance;    /* Eq. 31 evaluated at psi + phase_advance (rad), sign of r_bar applied */
   double ref_const[3];     /* mode 0: constant inner references */
+  /* failure scenario: healthy flight under the nominal law until t_fail,
+   * rotor `rotor` stops at t_fail, the fault-tolerant loops take over at
+   * t_fail + detect_delay (their states start from zero then). */
+  int failure;
+  double t_fail, detect_delay;
+  double kp_att, kd_att, kp_pos, kd_pos, kp_alt, kd_alt;
 } rl_sim_config;
+
+/* The outer loop's set points (phi_d, theta_d, r_d - r_bar) for state x:
+ * Eqs. 29b, 31; integrators oi[3] advanced by h.  Exposed for tests. */
+void rl_outer_references(const rl_sim_config* cfg, const double* x, double r_bar, double* oi,
+                         double h, double* ref);
 
 /* Runs the loop from x0 (12) and f0 (4 actual thrusts). The work arrays hold
  * the controller states (zeros at start) and are updated in place.
- * log: n_samples + 1 rows of RL_LOG_COLUMNS doubles.
+ * log: n_samples + 1 rows of RL_LOG_COLUMNS doubles: t, x[12], f[4],
+ * phi_ref, theta_ref, r_ref, f_cmd[4], v[3], mode (0 nominal, 1 fault
+ * tolerant), target[3].
  * Returns the number of rows written; *status one of RL_*. */
 long rl_simulate(const rl_sim_config* cfg, const double* x0, const double* f0,
                  double* xw2, double* xks, double* xw1, double* log, int* status);

@@ -1,0 +1,111 @@
+"""Outer-loop building blocks (Sec. III.C.2) and the failure-scenario plumbing.
+
+The full outer and failure flights do not yet meet issue 4 (docs/outer_loop.md);
+these tests pin down the parts that are done and a measured limitation.
+"""
+import ctypes
+
+import numpy as np
+import pytest
+
+from rotorloss import FailureCase, Vehicle
+from rotorloss.outer_design import NominalDesign, OuterLoopDesign
+from rotorloss.simulator import Simulator, _Config
+
+
+@pytest.fixture(scope="module", params=(1, 2, 3, 4))
+def case(request, clib):
+    return FailureCase(request.param, library=clib)
+
+
+def outer_references(case, x, accel):
+    """Call csrc/sim.c's rl_outer_references with a pure proportional loop so
+    that the commanded Earth-frame acceleration is exactly ``accel``."""
+    lib = case.library.lib
+    fn = lib.rl_outer_references
+    fn.restype = None
+    fn.argtypes = [ctypes.POINTER(_Config), ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
+                   ctypes.c_double, ctypes.c_void_p]
+    v = case.vehicle
+    cfg = _Config()
+    cfg.params[:] = list(v.params)
+    cfg.f_max = v.f_max
+    cfg.kp_xy, cfg.kp_z = 1.0, 1.0
+    cfg.tilt_ref_max, cfg.spin_band = 1.0, 0.9
+    x = np.asarray(x, dtype=float)
+    cfg.target[:] = list(x[6:9] + np.asarray(accel))
+    # cancel the drag compensation (kt/m v) by starting at rest
+    oi, ref = np.zeros(3), np.zeros(3)
+    fn(ctypes.byref(cfg), x.ctypes.data, case.r_bar, oi.ctypes.data, 0.0, ref.ctypes.data)
+    return ref
+
+
+@pytest.mark.parametrize("psi", np.linspace(0, 2 * np.pi, 13)[:-1])
+def test_rotation_of_eq31_produces_the_commanded_acceleration(case, psi):
+    """At every yaw angle, (phi_d, theta_d) from Eq. 31 + 29b give back the
+    commanded Earth-frame acceleration through Eqs. 28d-e."""
+    v = case.vehicle
+    x = np.zeros(12)
+    x[2], x[5], x[6:9] = psi, case.r_bar, (1.0, -2.0, 3.0)
+    a = np.array([0.4, -0.7, 1.1])
+    phi_d, theta_d, dr_d = outer_references(case, x, a)
+    ut3 = a[2] + v.g
+    ax = (theta_d * np.cos(psi) + phi_d * np.sin(psi)) * ut3   # Eq. 28d, u_1/m = u~3
+    ay = (theta_d * np.sin(psi) - phi_d * np.cos(psi)) * ut3   # Eq. 28e
+    np.testing.assert_allclose([ax, ay], a[:2], atol=1e-12)
+    # altitude through the spin rate (Eq. 29b), with this case's spin direction
+    r_d = dr_d + case.r_bar
+    assert np.sign(r_d) == np.sign(case.r_bar)
+    assert abs(r_d) == pytest.approx(ut3 * v.d * v.m / v.kr, rel=1e-12)
+
+
+def test_spin_direction_of_the_set_point(clib):
+    """Rotors 1, 3 spin clockwise (r < 0), rotors 2, 4 counter-clockwise."""
+    for j, sign in ((1, -1), (2, 1), (3, -1), (4, 1)):
+        case = FailureCase(j, library=clib)
+        x = np.zeros(12)
+        x[5] = case.r_bar
+        assert np.sign(outer_references(case, x, (0, 0, 0))[2] + case.r_bar) == sign
+
+
+def test_healthy_quadrotor_holds_hover_under_the_nominal_law(clib):
+    """The no-failure case (derive/nominal.py) before any failure."""
+    case = FailureCase(2, library=clib)
+    sim = Simulator(case)
+    x0 = np.zeros(12)
+    x0[[0, 1, 8]] = (0.05, -0.03, 2.0)
+    outer = {**OuterLoopDesign().gains(), "target": (0.3, -0.2, 2.5)}
+    failure = {"t_fail": 1e9, "detect_delay": 0.1, **NominalDesign().gains()}
+    r = sim.run(15.0, x0=x0, outer=outer, failure=failure)
+    assert r.status == "ok"
+    assert np.all(r["mode"] == 0)
+    np.testing.assert_allclose([r["x"][-1], r["y"][-1], r["z"][-1]], (0.3, -0.2, 2.5), atol=2e-3)
+    assert abs(r["phi"][-1]) < 1e-4 and abs(r["theta"][-1]) < 1e-4
+
+
+def test_failure_is_injected_and_the_controller_switches(clib):
+    case = FailureCase(3, library=clib)
+    sim = Simulator(case)
+    x0 = np.zeros(12)
+    x0[8] = 2.0
+    outer = {**OuterLoopDesign().gains(), "target": (0, 0, 2)}
+    failure = {"t_fail": 2.0, "detect_delay": 0.1, **NominalDesign().gains()}
+    r = sim.run(3.0, x0=x0, outer=outer, failure=failure)
+    t = r.t
+    assert np.all(r["f3"][t >= 2.0] == 0.0) and np.all(r["f3"][t < 1.99] > 1.0)
+    assert np.all(r["mode"][t < 2.1 - 1e-9] == 0) and np.all(r["mode"][t >= 2.1 + 1e-9] == 1)
+    assert np.all(np.isfinite(r.table))
+
+
+def test_roll_authority_is_one_sided_at_the_spinning_hover(clib):
+    """Measured limitation (docs/outer_loop.md): the opposite rotor sits at
+    f_min = 0 at the hover, so a body-roll reference is tracked in one sign only."""
+    case = FailureCase(2, library=clib)
+    sim = Simulator(case)
+    x0 = np.zeros(12)
+    x0[5], x0[8] = case.r_bar, 20.0
+    up = sim.run(20.0, x0=x0, refs=(0.02, 0.0, None), check_ground=False)
+    down = sim.run(20.0, x0=x0, refs=(-0.02, 0.0, None), check_ground=False)
+    assert abs(up["phi"][-1] - 0.02) < 1e-4
+    assert abs(down["phi"][-1]) < 0.1 * 0.02   # not reached: f4 >= 0 cannot roll it back
+    assert np.all(down["f4"] >= 0.0)
