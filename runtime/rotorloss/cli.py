@@ -67,6 +67,18 @@ def _positive(name):
     return parse
 
 
+def _nonneg(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (np.isfinite(v) and v >= 0):
+            raise argparse.ArgumentTypeError(f"{name} must be non-negative, got {text}")
+        return v
+    return parse
+
+
 def _number(name):
     def parse(text):
         try:
@@ -126,32 +138,124 @@ def cmd_design(args):
     return 0
 
 
+STATE_KEYS = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
+
+
+def parse_target(text):
+    parts = text.split(",")
+    try:
+        vals = [float(v) for v in parts]
+    except ValueError:
+        raise UsageError(f"--target must be X,Y,Z in metres, got {text!r}") from None
+    if len(vals) != 3 or not all(np.isfinite(vals)):
+        raise UsageError(f"--target must be three finite numbers X,Y,Z, got {text!r}")
+    if vals[2] < 0:
+        raise UsageError(f"--target is below ground (z = {vals[2]:g} m)")
+    return tuple(vals)
+
+
+def parse_initial(text, base):
+    """12 states as a JSON list or object, or key=value pairs over ``base``."""
+    import json
+    x = np.array(base, dtype=float)
+    text = text.strip()
+    try:
+        if text.startswith(("[", "{")):
+            data = json.loads(text)
+            if isinstance(data, list):
+                if len(data) != 12:
+                    raise UsageError(f"--initial list must have 12 states ({', '.join(STATE_KEYS)})")
+                items = zip(STATE_KEYS, data)
+            else:
+                items = data.items()
+        else:
+            items = [kv.split("=", 1) for kv in text.split(",") if kv.strip()]
+            if any(len(kv) != 2 for kv in items):
+                raise UsageError(f"--initial must be key=value pairs or JSON, got {text!r}")
+        for k, v in items:
+            k = str(k).strip()
+            if k not in STATE_KEYS:
+                raise UsageError(f"--initial: unknown state {k!r} (known: {', '.join(STATE_KEYS)})")
+            val = float(v)
+            if not np.isfinite(val):
+                raise UsageError(f"--initial: {k} must be finite")
+            x[STATE_KEYS.index(k)] = val
+    except json.JSONDecodeError as e:
+        raise UsageError(f"--initial is not valid JSON: {e}") from None
+    except (TypeError, ValueError):
+        raise UsageError(f"--initial values must be numbers, got {text!r}") from None
+    if x[8] < 0:
+        raise UsageError(f"--initial starts below ground (z = {x[8]:g} m)")
+    return x
+
+
 def cmd_simulate(args):
     from . import outputs
     from .failure_case import FailureCase
-    from .scenarios import run_inner, summarize
+    from . import scenarios as sc
     from .simulator import Simulator
     vehicle = vehicle_from_args(args)
     case = FailureCase(args.failed_rotor, vehicle)
-    sim = Simulator(case, crossover=args.crossover, rate_hz=args.rate, dt=args.step)
-    out = _prepare_out(args.out, f"out/{args.scenario}-rotor{case.rotor}")
-    result, _ = run_inner(case, duration=args.duration, sim=sim)
-    summary = summarize(result)
+    scen = args.scenario
+    if scen != "failure" and (args.fail_at is not None or args.detect_delay is not None):
+        raise UsageError("--fail-at and --detect-delay belong to --scenario failure")
+    if scen == "inner" and args.target is not None:
+        raise UsageError("--target needs --scenario outer or failure (the inner loop holds no position)")
+    target = parse_target(args.target) if args.target else (
+        sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
+    base = sc.failure_initial_state() if scen == "failure" else sc.inner_initial_state(case)
+    x0 = parse_initial(args.initial, base) if args.initial else base
+    fail_at = 2.0 if args.fail_at is None else args.fail_at
+    delay = 0.1 if args.detect_delay is None else args.detect_delay
+    if scen == "failure" and fail_at + delay >= args.duration:
+        raise UsageError(f"--fail-at {fail_at:g} s + --detect-delay {delay:g} s is not before the "
+                         f"end of the flight (--duration {args.duration:g} s)")
+    if scen == "inner":
+        sim = Simulator(case, crossover=args.crossover, rate_hz=args.rate, dt=args.step)
+    else:
+        sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step)
+    out = _prepare_out(args.out, f"out/{scen}-rotor{case.rotor}")
+    if scen == "inner":
+        result, _ = sc.run_inner(case, duration=args.duration, sim=sim, x0=x0)
+        summary = sc.summarize(result)
+    elif scen == "outer":
+        result, _ = sc.run_outer(case, duration=args.duration, target=target, x0=x0, sim=sim)
+        summary = sc.summarize_flight(result)
+    else:
+        result, _ = sc.run_failure(case, duration=args.duration, fail_at=fail_at, detect_delay=delay,
+                                   target=target, x0=x0, sim=sim)
+        summary = sc.summarize_flight(result)
+    summary["scenario"] = scen
     out.mkdir(parents=True, exist_ok=True)
     outputs.write_csv(result, out / "trajectory.csv")
     outputs.write_json(summary, out / "summary.json")
     if not args.no_plots:
         outputs.plot_angular(result, out / "angular_dynamics")
         outputs.plot_thrusts(result, out / "rotor_thrusts")
-    st = summary["settling_time_s"]
-    last = summary["max_abs_last_5s"]
-    print(f"rotor {case.rotor} failed, {args.scenario} scenario: {summary['status']} after "
-          f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s, "
-          f"crossover {sim.design.crossover:g} rad/s, {args.rate:g} Hz)")
-    print(f"  settling (|phi|,|theta| < 1e-3 rad; |r - r_bar| < 1e-2): "
-          + ", ".join("never" if v is None else f"{v:.3g}" for v in st.values()) + " s")
-    print(f"  last 5 s: max |phi| {last['phi']:.2e}, |theta| {last['theta']:.2e}, "
-          f"|r - r_bar| {last['r_minus_r_bar']:.2e}")
+        if scen != "inner":
+            outputs.plot_path_3d(result, out / "path_3d")
+            outputs.plot_cyclic_references(result, out / "cyclic_references")
+            outputs.plot_overview(result, summary, out / "overview")
+    print(f"rotor {case.rotor} failed, {scen} scenario: {summary['status']} after "
+          f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s)")
+    if scen == "inner":
+        st = summary["settling_time_s"]
+        last = summary["max_abs_last_5s"]
+        print("  settling (|phi|,|theta| < 1e-3 rad; |r - r_bar| < 1e-2): "
+              + ", ".join("never" if v is None else f"{v:.3g}" for v in st.values()) + " s")
+        print(f"  last 5 s: max |phi| {last['phi']:.2e}, |theta| {last['theta']:.2e}, "
+              f"|r - r_bar| {last['r_minus_r_bar']:.2e}")
+    else:
+        print(f"  target {summary['target']}: final error {summary['final_position_error_m']:.4f} m, "
+              f"last 10 s max error {summary['max_position_error_last_10s_m']:.4f} m, "
+              f"max speed {summary['max_speed_last_10s_mps']:.4f} m/s")
+        print(f"  settling to 0.05 m: {summary['settling_time_0.05m_s']} s; max tilt "
+              f"{summary['max_tilt']:.3f} rad; largest distance "
+              f"{summary['largest_distance_from_target_m']:.2f} m; lowest z {summary['min_altitude_m']:.2f} m")
+        if scen == "failure":
+            print(f"  failure at {fail_at:g} s, detected after {delay:g} s: max tilt "
+                  f"{summary['max_tilt_after_failure_rad']:.3f} rad, altitude lost "
+                  f"{summary['altitude_lost_m']:.2f} m, recovered after {summary['time_to_recover_s']} s")
     for j in range(1, 5):
         sj = summary["saturation_s"][f"f{j}"]
         tag = " (failed)" if sj.get("failed_rotor") else ""
@@ -189,7 +293,14 @@ def build_parser():
 
     sim = sub.add_parser("simulate", help="fly a scenario on the verification model")
     sim.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
-    sim.add_argument("--scenario", choices=("inner",), default="inner")
+    sim.add_argument("--scenario", choices=("inner", "outer", "failure"), default="inner")
+    sim.add_argument("--target", metavar="X,Y,Z", help="hover target (m); outer and failure scenarios")
+    sim.add_argument("--initial", metavar="STATE",
+                     help="initial state: JSON list/object or key=value pairs, e.g. 'x=1,z=3,r=2'")
+    sim.add_argument("--fail-at", dest="fail_at", type=_nonneg("--fail-at"), metavar="T",
+                     help="failure scenario: rotor failure time (default 2 s)")
+    sim.add_argument("--detect-delay", dest="detect_delay", type=_nonneg("--detect-delay"), metavar="S",
+                     help="failure scenario: detection delay (default 0.1 s)")
     sim.add_argument("--duration", type=_positive("--duration"), default=60.0, metavar="S")
     sim.add_argument("--crossover", type=_positive("--crossover"), default=DEFAULT_CROSSOVER, metavar="W")
     sim.add_argument("--rate", type=_positive("--rate"), default=DEFAULT_RATE, metavar="HZ")

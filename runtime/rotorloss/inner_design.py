@@ -185,7 +185,7 @@ class InnerLoopDesign:
             if sysd.nstates else np.asarray(sysd.D)
         N = dc(W2d)                              # reference error enters Ks: no derivative kick
         return DiscreteInnerController(Ts=Ts, W2=_mats(W2d), Ks=_mats(Ksd),
-                                       W1h=(Ah, Bh, C, D), N=N)
+                                       W1h=(Ah, Bh, C, D), N=N, S=np.eye(3))
 
 
 def _mats(sysd):
@@ -195,11 +195,14 @@ def _mats(sysd):
 
 @dataclass
 class DiscreteInnerController:
+    """Matrices of the onboard inner controller (csrc/sim.c), row-major."""
+
     Ts: float
     W2: tuple
     Ks: tuple
     W1h: tuple
     N: np.ndarray
+    S: np.ndarray   # v = S w: identity, or the directions that keep the opposite rotor at 0
 
 
 def design_inner_loop(case: FailureCase, crossover=DEFAULT_CROSSOVER, factor=1.1):
@@ -210,3 +213,73 @@ def design_inner_loop(case: FailureCase, crossover=DEFAULT_CROSSOVER, factor=1.1
     W1, W2 = loop_weights(G, crossover)
     return InnerLoopDesign(case=case, crossover=float(crossover), G=G,
                            ncf=ncfsyn(G, W1, W2, factor=factor), factor=factor)
+
+
+# -- the reduced-input inner loop for the outer-loop flights (docs/outer_loop.md) --
+
+def parked_rotor_directions(case: FailureCase):
+    """Input directions S (3 x 2) that leave the rotor opposite the failed one at 0 N.
+
+    At the spinning hover that rotor carries exactly f_min = 0, so it can push
+    only one way; along S it stays parked and the tilt is steered by the
+    two-sided kept torque, carried round by the spin.  Columns: kept torque,
+    collective with the yaw torque it implies (tau_r = +-d u_f).
+    """
+    opposite = (case.rotor + 1) % 4          # 0-based index of the opposite rotor
+    f0 = case.allocation(np.zeros(3))
+    row = np.array([case.allocation(e)[opposite] - f0[opposite] for e in np.eye(3)])
+    torque = np.array([0.0, 1.0, 0.0])
+    collective = np.array([1.0, 0.0, -row[0] / row[2]])
+    S = np.c_[torque, collective]
+    assert np.allclose(row @ S, 0.0)
+    return S
+
+
+@dataclass
+class ParkedRotorDesign:
+    """Glover-McFarlane loop shaping on (A_r, B_r S, I): state feedback through
+    the two input directions that keep the opposite rotor parked."""
+
+    case: FailureCase
+    S: np.ndarray
+    G: control.StateSpace
+    ncf: NcfsynResult
+    crossover: float
+
+    def discretize(self, rate_hz=DEFAULT_RATE):
+        """Tustin (prewarped at ``crossover``) Ks and W1 (Hanus form); W2 static."""
+        Ts = 1.0 / rate_hz
+        if 2 * np.pi * rate_hz < 10 * self.crossover:
+            raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
+                             f"({self.crossover:g} rad/s)")
+        kw = dict(method="tustin", prewarp_frequency=self.crossover)
+        Ksd = control.sample_system(self.ncf.Ks, Ts, **kw)
+        W1d = control.sample_system(self.ncf.W1, Ts, **kw)
+        A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (W1d.A, W1d.B, W1d.C, W1d.D))
+        Dinv = np.linalg.inv(D)
+        W2 = np.asarray(self.ncf.W2.D, dtype=float)
+        return DiscreteInnerController(
+            Ts=Ts, W2=(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((5, 0)), W2),
+            Ks=_mats(Ksd), W1h=(A - B @ Dinv @ C, B @ Dinv, C, D), N=W2, S=self.S)
+
+
+def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.0, spin_weight=3.0,
+                             integral=0.3, factor=1.1):
+    """The parked-rotor inner loop used by the outer and failure scenarios.
+
+    W2 = diag(tilt, tilt, rate, rate, spin) weights the measured state x_hat,
+    W1 scales the two directions of S and adds integral action (zero at
+    ``integral`` rad/s) on the collective, so the spin set point of the
+    outer loop is held without offset.  Defaults from the scan in
+    docs/outer_loop.md.
+    """
+    A, B, C = case.linearization()
+    S = parked_rotor_directions(case)
+    G = control.ss(A, B @ S, np.eye(5), np.zeros((5, 2)))
+    # input scaling: each direction in units of the high-frequency gain it drives
+    scale = 1.0 / np.linalg.norm(B @ S, axis=0)
+    W1 = _static(np.diag(scale)) * control.append(
+        _static([[1.0]]), control.tf2ss((s + integral) / s))
+    W2 = _static(np.diag([tilt_weight, tilt_weight, rate_weight, rate_weight, spin_weight]))
+    ncf = ncfsyn(G, control.ss(W1), W2, factor=factor)
+    return ParkedRotorDesign(case=case, S=S, G=G, ncf=ncf, crossover=10.0)

@@ -14,17 +14,19 @@ gyroscopic moment).  Why not LQR: with drag compensated the plant is a pure
 double integrator per axis, for which LQR reduces to a PD/PID with the same
 structure; pole placement states the bandwidth directly.
 
-Bandwidths well below the inner loop (30 rad/s) and below the spin rate
-(1.96 rad/s): w_xy = 0.6 rad/s, w_z = 0.8 rad/s.  Set points are bounded:
-|phi_d|, |theta_d| <= 0.15 rad (small-angle assumption of Eq. 28) and
-0.2 g <= u~3 <= 2 f_max / m (what the healthy pair can lift); the integrators
-stop while a set point saturates (conditional integration, csrc/sim.c).
+Bandwidths below the tilt loop of the parked-rotor inner design (closed-loop
+tilt poles near 1-2 rad/s) and below the spin rate (1.96 rad/s):
+w_xy = 0.4 rad/s; the altitude loop is faster, w_z = 1.0 rad/s, because the
+spin and the thrust are one input (u_f = tau_r / d at the hover) and braking
+an over-fast spin costs altitude that must be won back quickly (a slower z
+loop crashes from Table 3, docs/outer_loop.md).  Set points are bounded:
+|phi_d|, |theta_d| <= 0.25 rad (small-angle Eq. 28 still within 1%),
+u~3 within +-30% of g (the spin within 30% of r_bar) and below 2 f_max / m;
+the integrators stop while a set point saturates (conditional integration).
 
-The rotation of Eq. (31) uses the measured yaw without phase advance: the
-inner loop tracks an Earth-fixed tilt, which rotates at the spin rate in the
-body frame, with < 1% gain and < 0.2 deg phase error over 0.7-1.3 r_bar
-(docs/outer_loop.md): the body-frame spin mode is itself an internal model of
-the cyclic reference.
+The rotation of Eq. (31) uses the measured yaw without phase advance: an
+Earth-fixed tilt is an exact zero-input motion of the spinning vehicle
+(p = q = 0), so the state-feedback inner loop tracks it without lag.
 """
 from __future__ import annotations
 
@@ -33,9 +35,9 @@ from dataclasses import asdict, dataclass
 
 @dataclass(frozen=True)
 class OuterLoopDesign:
-    w_xy: float = 0.6          # rad/s
-    w_z: float = 0.8           # rad/s
-    tilt_ref_max: float = 0.15  # rad
+    w_xy: float = 0.4          # rad/s
+    w_z: float = 1.0           # rad/s
+    tilt_ref_max: float = 0.25  # rad
     period: float = 0.01       # s (100 Hz)
     spin_band: float = 0.3     # |u~3/g - 1| <= 0.3: spin set point within 30% of r_bar
     phase_advance: float = 0.0  # rad, Eq. 31 at psi + advance (docs/outer_loop.md: none works)
@@ -58,10 +60,12 @@ class NominalDesign:
     derived feedback linearization of (phi, theta, psi, z) (derive/nominal.py)
     and a PD position loop with small-angle attitude set points."""
 
-    w_att: float = 10.0   # rad/s, critically damped attitude
+    w_att: float = 30.0   # rad/s, critically damped roll and pitch
     w_pos: float = 1.0    # rad/s, critically damped position and altitude
+    w_yaw: float = 2.0    # rad/s: yaw authority is small (tau_r = d (f1 - f2 + f3 - f4))
 
     def gains(self):
         return {"kp_att": self.w_att ** 2, "kd_att": 2 * self.w_att,
+                "kp_yaw": self.w_yaw ** 2, "kd_yaw": 2 * self.w_yaw,
                 "kp_pos": self.w_pos ** 2, "kd_pos": 2 * self.w_pos,
                 "kp_alt": self.w_pos ** 2, "kd_alt": 2 * self.w_pos}

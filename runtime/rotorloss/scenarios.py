@@ -73,3 +73,96 @@ def summarize(result: SimulationResult, window=5.0):
         "altitude_change_m": float(result["z"][-1] - result["z"][0]),
         "saturation_s": sat,
     }
+
+
+# -- Sec. IV.B and the mid-flight failure (issue 4) ---------------------------
+
+OUTER_TARGET = (0.0, 0.0, 1.0)
+FAILURE_START = (0.0, 0.0, 2.0)
+FAILURE_TARGET = (0.0, 0.0, 2.0)
+
+
+def outer_simulator(case: FailureCase, rate_hz=None, dt=5e-4):
+    """A simulator with the parked-rotor inner loop (docs/outer_loop.md)."""
+    from .inner_design import DEFAULT_RATE, design_parked_rotor_loop
+    return Simulator(case, rate_hz=rate_hz or DEFAULT_RATE, dt=dt,
+                     design=design_parked_rotor_loop(case))
+
+
+def run_outer(case: FailureCase, duration=60.0, target=OUTER_TARGET, x0=None, sim=None,
+              outer_design=None):
+    """Sec. IV.B: both loops, from Table 3 to a hover at ``target``."""
+    from .outer_design import OuterLoopDesign
+    sim = sim or outer_simulator(case)
+    x0 = inner_initial_state(case) if x0 is None else x0
+    outer = {**(outer_design or OuterLoopDesign()).gains(), "target": tuple(target)}
+    return sim.run(duration, x0=x0, outer=outer), sim
+
+
+def failure_initial_state(start=FAILURE_START):
+    x0 = np.zeros(12)
+    x0[6:9] = start
+    return x0
+
+
+def run_failure(case: FailureCase, duration=60.0, fail_at=2.0, detect_delay=0.1,
+                target=FAILURE_TARGET, x0=None, sim=None, outer_design=None, nominal_design=None):
+    """Healthy hover under the nominal law, rotor J fails at ``fail_at``, the
+    fault-tolerant loops take over after ``detect_delay`` and fly to ``target``."""
+    from .outer_design import NominalDesign, OuterLoopDesign
+    sim = sim or outer_simulator(case)
+    x0 = failure_initial_state() if x0 is None else x0
+    outer = {**(outer_design or OuterLoopDesign()).gains(), "target": tuple(target)}
+    failure = {"t_fail": fail_at, "detect_delay": detect_delay,
+               **(nominal_design or NominalDesign()).gains()}
+    return sim.run(duration, x0=x0, outer=outer, failure=failure), sim
+
+
+def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
+    """Position-level summary of an outer or failure flight (JSON-ready)."""
+    base = summarize(result, window=window)
+    t = result.t
+    target = np.array([result["x_ref"][-1], result["y_ref"][-1], result["z_ref"][-1]])
+    pos = np.c_[result["x"], result["y"], result["z"]]
+    err = np.linalg.norm(pos - target, axis=1)
+    speed = np.linalg.norm(np.c_[result["vx"], result["vy"], result["vz"]], axis=1)
+    last = t >= t[-1] - window
+    outside = np.where(err > band)[0]
+    settle = (0.0 if outside.size == 0 else
+              float(t[outside[-1] + 1]) if outside[-1] < len(t) - 1 else None)
+    base.update({
+        "target": target.tolist(),
+        "final_position_error_m": float(err[-1]),
+        f"max_position_error_last_{window:g}s_m": float(np.max(err[last])),
+        f"max_speed_last_{window:g}s_mps": float(np.max(speed[last])),
+        f"settling_time_{band:g}m_s": settle,
+        "largest_distance_from_target_m": float(np.max(err)),
+        "min_altitude_m": float(np.min(result["z"])),
+    })
+    fail = result.settings.get("failure")
+    if fail:
+        t_fail = fail["t_fail"]
+        after = t >= t_fail
+        z_fail = float(np.interp(t_fail, t, result["z"]))
+        tilt = np.maximum(np.abs(result["phi"]), np.abs(result["theta"]))
+        # recovered: the spinning hover's inner loop has caught the vehicle, i.e. the
+        # spin is within 5 % of r_bar and roll and pitch within 0.05 rad of their
+        # set points, from then on
+        track = np.maximum(np.abs(result["phi"] - result["phi_ref"]),
+                           np.abs(result["theta"] - result["theta_ref"]))
+        ok = (track < 0.05) & (np.abs(result["r"] - result.r_bar) < 0.05 * abs(result.r_bar))
+        bad = np.where(after & ~ok)[0]
+        recover = (None if bad.size and bad[-1] == len(t) - 1 else
+                   float(t[bad[-1] + 1] - t_fail) if bad.size else 0.0)
+        spun = np.abs(result["r"] - result.r_bar) < 0.05 * abs(result.r_bar)
+        bad_spin = np.where(after & ~spun)[0]
+        spin_up = (None if bad_spin.size and bad_spin[-1] == len(t) - 1 else
+                   float(t[bad_spin[-1] + 1] - t_fail) if bad_spin.size else 0.0)
+        base.update({
+            "fail_at_s": t_fail, "detect_delay_s": fail["detect_delay"],
+            "time_to_spin_up_s": spin_up,
+            "max_tilt_after_failure_rad": float(np.max(tilt[after])) if after.any() else 0.0,
+            "altitude_lost_m": float(max(0.0, z_fail - np.min(result["z"][after]))) if after.any() else 0.0,
+            "time_to_recover_s": recover,
+        })
+    return base

@@ -45,6 +45,7 @@ class _Config(ctypes.Structure):
                 ("rate_limit", ctypes.c_double), ("tilt_limit", ctypes.c_double),
                 ("check_ground", ctypes.c_int),
                 ("W2", _LTI), ("Ks", _LTI), ("W1h", _LTI), ("N", ctypes.c_void_p),
+                ("ny", ctypes.c_int), ("nw", ctypes.c_int), ("S", ctypes.c_void_p), ("Spinv", ctypes.c_void_p),
                 ("outer", ctypes.c_int), ("target", ctypes.c_double * 3),
                 ("kp_xy", ctypes.c_double), ("kd_xy", ctypes.c_double), ("ki_xy", ctypes.c_double),
                 ("kp_z", ctypes.c_double), ("kd_z", ctypes.c_double), ("ki_z", ctypes.c_double),
@@ -54,7 +55,8 @@ class _Config(ctypes.Structure):
                 ("failure", ctypes.c_int), ("t_fail", ctypes.c_double), ("detect_delay", ctypes.c_double),
                 ("kp_att", ctypes.c_double), ("kd_att", ctypes.c_double),
                 ("kp_pos", ctypes.c_double), ("kd_pos", ctypes.c_double),
-                ("kp_alt", ctypes.c_double), ("kd_alt", ctypes.c_double)]
+                ("kp_alt", ctypes.c_double), ("kd_alt", ctypes.c_double),
+                ("kp_yaw", ctypes.c_double), ("kd_yaw", ctypes.c_double)]
 
 
 def _lti(mats, keep):
@@ -189,8 +191,11 @@ class Simulator:
         cfg.Ks = _lti(ctl.Ks, keep)
         cfg.W1h = _lti(ctl.W1h, keep)
         N = np.ascontiguousarray(ctl.N, dtype=float)
-        keep.append(N)
-        cfg.N = N.ctypes.data
+        S = np.ascontiguousarray(ctl.S, dtype=float)
+        Spinv = np.ascontiguousarray(np.linalg.pinv(S), dtype=float)
+        keep.extend([N, S, Spinv])
+        cfg.N, cfg.S, cfg.Spinv = N.ctypes.data, S.ctypes.data, Spinv.ctypes.data
+        cfg.ny, cfg.nw = N.shape[0], S.shape[1]
         r_d = case.r_bar if refs[2] is None else refs[2]
         cfg.ref_const[:] = [refs[0], refs[1], r_d - case.r_bar]
         if outer:
@@ -203,7 +208,8 @@ class Simulator:
             cfg.target[:] = [np.nan, np.nan, np.nan]
         if failure:
             cfg.failure = 1
-            for k in ("t_fail", "detect_delay", "kp_att", "kd_att", "kp_pos", "kd_pos", "kp_alt", "kd_alt"):
+            for k in ("t_fail", "detect_delay", "kp_att", "kd_att", "kp_pos", "kd_pos", "kp_alt", "kd_alt",
+                      "kp_yaw", "kd_yaw"):
                 setattr(cfg, k, float(failure[k]))
         states = [np.zeros(max(M[0].shape[0], 1)) for M in (ctl.W2, ctl.Ks, ctl.W1h)]
         if f0 is None:

@@ -136,7 +136,8 @@ static void nominal_control(const rl_sim_config* c, const double* x, double psi_
   ref[2] = 0.0;
   w[0] = -c->kp_att * (y[0] - ref[0]) - c->kd_att * dy[0];
   w[1] = -c->kp_att * (y[1] - ref[1]) - c->kd_att * dy[1];
-  w[2] = -c->kp_att * (y[2] - psi_d) - c->kd_att * dy[2];
+  /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
+  w[2] = -c->kp_yaw * (y[2] - psi_d) - c->kd_yaw * dy[2];
   w[3] = c->kp_alt * (c->target[2] - y[3]) - c->kd_alt * dy[3];
   nominal_law_eval(x, w, c->params, f_cmd);
 }
@@ -217,13 +218,16 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
                  double* xks, double* xw1, double* log, int* status) {
   const rl_case* lc;
   double x[12], f[4], f_cmd[4], r_bar, u_eq[3], oi[3] = {0.0, 0.0, 0.0};
-  double ref[3], y[3], z[3], us[3], v[3] = {0.0, 0.0, 0.0}, alpha[3], beta[9], u[3], xh[5];
-  double f_real[4], u_real[3], dv[3], v_real[3], t = 0.0, Ts, outer_t = 0.0, psi_d;
+  double ref[3], y[5], yref[5], z[5], us[3], w[3], v[3] = {0.0, 0.0, 0.0}, alpha[3], beta[9];
+  double u[3], xh[5], f_real[4], u_real[3], dv[3], v_real[3], w_real[3];
+  double t = 0.0, Ts, outer_t = 0.0, psi_d;
   long k, rows = 0;
   int i, s, failed, tolerant;
   *status = RL_OK;
   if (c->rotor < 1 || c->rotor > 4 || c->W2.n > RL_MAX_N || c->Ks.n > RL_MAX_N ||
-      c->W1h.n > RL_MAX_N || c->steps_per_sample < 1 || !(c->dt > 0.0)) {
+      c->W1h.n > RL_MAX_N || c->steps_per_sample < 1 || !(c->dt > 0.0) ||
+      (c->ny != 3 && c->ny != 5) || c->nw < 1 || c->nw > 3 || c->W2.m != c->ny ||
+      c->Ks.m != c->ny || c->Ks.p != c->nw || c->W1h.m != c->nw || c->W1h.p != c->nw) {
     *status = RL_BAD_CONFIG;
     return 0;
   }
@@ -259,12 +263,23 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
         outer_t += c->outer_period;
       }
       xh[0] = x[0]; xh[1] = x[1]; xh[2] = x[3]; xh[3] = x[4]; xh[4] = x[5] - r_bar;
-      y[0] = x[0]; y[1] = x[1]; y[2] = x[5] - r_bar;
+      if (c->ny == 5) {
+        /* state feedback: an Earth-fixed tilt spins with p = q = 0 */
+        memcpy(y, xh, sizeof xh);
+        yref[0] = ref[0]; yref[1] = ref[1]; yref[2] = 0.0; yref[3] = 0.0; yref[4] = ref[2];
+      } else {
+        y[0] = xh[0]; y[1] = xh[1]; y[2] = xh[4];
+        yref[0] = ref[0]; yref[1] = ref[1]; yref[2] = ref[2];
+      }
       lti_step(&c->W2, xw2, y, z);
-      for (i = 0; i < 3; ++i)
-        z[i] -= c->N[3 * i] * ref[0] + c->N[3 * i + 1] * ref[1] + c->N[3 * i + 2] * ref[2];
+      for (i = 0; i < c->ny; ++i)
+        for (s = 0; s < c->ny; ++s) z[i] -= c->N[c->ny * i + s] * yref[s];
       lti_step(&c->Ks, xks, z, us);
-      lti_output(&c->W1h, xw1, us, v);
+      lti_output(&c->W1h, xw1, us, w);
+      for (i = 0; i < 3; ++i) {
+        v[i] = 0.0;
+        for (s = 0; s < c->nw; ++s) v[i] += c->S[c->nw * i + s] * w[s];
+      }
       lc->alpha(xh, c->params, alpha);
       lc->beta(xh, c->params, beta);
       for (i = 0; i < 3; ++i)
@@ -276,7 +291,10 @@ long rl_simulate(const rl_sim_config* c, const double* x0, const double* f0, dou
       inputs_from_thrusts(c->rotor, c->params, f_real, u_real);
       for (i = 0; i < 3; ++i) dv[i] = u_real[i] - u_eq[i] - alpha[i];
       if (solve3(beta, dv, v_real)) memcpy(v_real, v, sizeof v);
-      lti_update(&c->W1h, xw1, v_real);
+      for (s = 0; s < c->nw; ++s)
+        w_real[s] = c->Spinv[3 * s] * v_real[0] + c->Spinv[3 * s + 1] * v_real[1] +
+                    c->Spinv[3 * s + 2] * v_real[2];
+      lti_update(&c->W1h, xw1, w_real);
     }
 
     /* -- log this sample (state at t, thrusts applied from t) -- */

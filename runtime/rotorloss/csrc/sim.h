@@ -8,7 +8,9 @@
  *   z   = W2 y - N ref                  (W2 discrete LTI, N = W2(1))
  *   u_s = Ks z                          (the reference error passes the low-pass
  *                                        Ks before W1's lead: no derivative kick)
- *   v   = W1 u_s, in Hanus form driven by the realized v (anti-windup)
+ *   w   = W1 u_s, in Hanus form driven by the realized w (anti-windup)
+ *   v   = S w                           (S = I, or the input directions that
+ *                                        keep the opposite rotor at zero)
  *   u   = u_eq + alpha(x_hat) + beta(x_hat) v,  f_cmd = allocation(u)
  * All matrices row-major (numpy C order). */
 #ifndef ROTORLOSS_SIM_H
@@ -33,7 +35,10 @@ typedef struct {
   double tilt_limit;       /* |phi| or |theta| beyond: lost control (rad) */
   int check_ground;        /* z < 0: crashed */
   rl_lti W2, Ks, W1h;      /* W1h: Hanus form, A - B D^-1 C, B D^-1, C, D */
-  const double *N;         /* 3x3 reference gain W2(1) */
+  const double *N;         /* ny x ny reference gain W2(1) */
+  int ny;                  /* 3: y = (phi, theta, r - r_bar); 5: y = x_hat (state feedback) */
+  int nw;                  /* size of the shaped input w; v = S w */
+  const double *S, *Spinv; /* 3 x nw and nw x 3 (S = I for the full-input design) */
   /* outer loop (mode 1): position references -> (phi_d, theta_d, r_d) */
   int outer;
   double target[3];
@@ -48,6 +53,7 @@ typedef struct {
   int failure;
   double t_fail, detect_delay;
   double kp_att, kd_att, kp_pos, kd_pos, kp_alt, kd_alt;
+  double kp_yaw, kd_yaw;
 } rl_sim_config;
 
 /* The outer loop's set points (phi_d, theta_d, r_d - r_bar) for state x:

@@ -1,0 +1,125 @@
+"""Issue 4: the paper's recovery flight (Sec. IV.B) and a mid-flight failure, every rotor."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rotorloss import FailureCase
+from rotorloss.scenarios import outer_simulator, run_failure, run_outer, summarize_flight
+
+
+@pytest.fixture(scope="module", params=(1, 2, 3, 4))
+def case_sim(request, clib):
+    case = FailureCase(request.param, library=clib)
+    return case, outer_simulator(case)
+
+
+def test_outer_scenario_reaches_the_hover(case_sim):
+    case, sim = case_sim
+    result, _ = run_outer(case, duration=60.0, sim=sim)
+    s = summarize_flight(result)
+    assert s["status"] == "ok"
+    assert s["max_position_error_last_10s_m"] < 0.05
+    assert s["max_speed_last_10s_mps"] < 0.05
+    assert s["min_altitude_m"] > 0.0
+    assert np.all(np.isfinite(result.table))
+    # altitude through the spin rate: the hover spin of this case, sign included
+    assert result["r"][-1] == pytest.approx(case.r_bar, rel=1e-3)
+
+
+def test_failure_scenario_recovers(case_sim):
+    case, sim = case_sim
+    result, _ = run_failure(case, duration=60.0, sim=sim)
+    s = summarize_flight(result)
+    assert s["status"] == "ok"
+    assert s["final_position_error_m"] < 0.1
+    assert s["min_altitude_m"] > 0.5
+    assert s["time_to_recover_s"] is not None and s["time_to_spin_up_s"] is not None
+    assert np.sign(result["r"][-1]) == np.sign(case.r_bar)
+    assert result[f"f{case.rotor}"][result.t >= 2.0].max() == 0.0
+
+
+@pytest.mark.parametrize("rotor", [1, 2])
+def test_cyclic_references_are_tracked_in_the_earth_frame(clib, rotor):
+    """A constant Earth-frame tilt command becomes cyclic body-frame set points
+    (Fig. 10); the parked-rotor inner loop realizes it without lag (the
+    3-input design lagged by ~90 deg, docs/outer_loop.md)."""
+    from rotorloss.outer_design import OuterLoopDesign
+    case = FailureCase(rotor, library=clib)
+    sim = outer_simulator(case)
+    x0 = np.zeros(12)
+    x0[5], x0[8] = case.r_bar, 20.0
+    far = {**OuterLoopDesign().gains(), "kp_xy": 1e-3, "kd_xy": 0.0, "ki_xy": 0.0,
+           "target": (600.0, -800.0, 20.0)}  # ~1 m/s^2 toward (0.6, -0.8): a ~0.1 rad tilt
+    r = sim.run(10.0, x0=x0, outer=far)
+    assert r.status == "ok"
+    psi = r["psi"]
+
+    def earth(phi, theta):
+        return np.c_[theta * np.cos(psi) + phi * np.sin(psi), theta * np.sin(psi) - phi * np.cos(psi)]
+
+    cmd, ach = earth(r["phi_ref"], r["theta_ref"]), earth(r["phi"], r["theta"])
+    sel = r.t > 6
+    lag = np.angle(np.exp(1j * (np.arctan2(cmd[sel, 1], cmd[sel, 0]) - np.arctan2(ach[sel, 1], ach[sel, 0]))))
+    assert np.degrees(np.abs(lag).max()) < 5.0
+    ratio = np.linalg.norm(ach[sel], axis=1) / np.linalg.norm(cmd[sel], axis=1)
+    assert np.all(np.abs(ratio - 1) < 0.05)
+    # ... while the body-frame set points cycle with the spin
+    assert np.sum(np.diff(np.sign(r["phi_ref"][r.t > 2])) != 0) >= 4  # 8 s = 2.5 spin periods
+
+
+def rotorloss(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "rotorloss.cli", *args], cwd=cwd,
+                          capture_output=True, text=True)
+
+
+def test_cli_outer_writes_figures_and_reference_columns(tmp_path):
+    out = tmp_path / "outer"
+    p = rotorloss("simulate", "--failed-rotor", "3", "--scenario", "outer", "--duration", "6",
+                  "--target", "1,0,4", "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[:17] == "t,phi,theta,psi,p,q,r,x,y,z,vx,vy,vz,f1,f2,f3,f4".split(",")
+    for col in ("x_ref", "y_ref", "z_ref", "phi_ref", "theta_ref", "r_ref"):
+        assert col in header
+    s = json.loads((out / "summary.json").read_text())
+    assert s["target"] == [1.0, 0.0, 4.0] and s["scenario"] == "outer"
+    for name in ("path_3d", "rotor_thrusts", "cyclic_references", "overview"):
+        assert (out / f"{name}.png").stat().st_size > 10_000 and (out / f"{name}.svg").is_file()
+
+
+def test_cli_failure_with_options(tmp_path):
+    out = tmp_path / "fail"
+    p = rotorloss("simulate", "--failed-rotor", "1", "--scenario", "failure", "--duration", "8",
+                  "--fail-at", "1", "--detect-delay", "0.05", "--initial", "z=3",
+                  "--target", "0,0,3", "--no-plots", "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["fail_at_s"] == 1.0 and s["detect_delay_s"] == 0.05
+    assert "altitude lost" in p.stdout
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--scenario", "hover"], "invalid choice"),
+    (["--scenario", "outer", "--target", "1,2"], "--target must be three"),
+    (["--scenario", "outer", "--target", "a,b,c"], "--target must be X,Y,Z"),
+    (["--scenario", "outer", "--target", "0,0,-1"], "below ground"),
+    (["--scenario", "failure", "--fail-at", "70"], "not before the end"),
+    (["--scenario", "failure", "--fail-at", "x"], "--fail-at must be a number"),
+    (["--scenario", "failure", "--detect-delay", "-0.1"], "--detect-delay must be non-negative"),
+    (["--scenario", "outer", "--fail-at", "3"], "belong to --scenario failure"),
+    (["--scenario", "outer", "--initial", "x=1,w=2"], "unknown state"),
+    (["--scenario", "outer", "--initial", "[1, 2]"], "12 states"),
+    (["--scenario", "outer", "--initial", "z=high"], "must be numbers"),
+    (["--scenario", "outer", "--initial", "{bad json"], "not valid JSON"),
+    (["--scenario", "inner", "--target", "0,0,1"], "--target needs"),
+])
+def test_cli_scenario_errors(tmp_path, args, message):
+    out = tmp_path / "never"
+    p = rotorloss("simulate", "--failed-rotor", "2", *args, "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], p.stderr
+    assert not out.exists()
