@@ -25,8 +25,8 @@ test: venv
 	$(PY) -m pytest -q
 
 demo: venv
-	$(VENV)/bin/rotorloss design --failed-rotor 2 --out out/inner-rotor2
-	$(VENV)/bin/rotorloss simulate --failed-rotor 2 --scenario inner --out out/inner-rotor2
+	$(VENV)/bin/rotorloss simulate --failed-rotor 2 --scenario outer --out out
+	@echo "open out/overview.png first"
 
 bench: venv
 	$(PY) bench/bench_inner_law.py

@@ -1,8 +1,5 @@
-"""Outer-loop building blocks (Sec. III.C.2) and the failure-scenario plumbing.
-
-The full outer and failure flights do not yet meet issue 4 (docs/outer_loop.md);
-these tests pin down the parts that are done and a measured limitation.
-"""
+"""Outer-loop building blocks (Sec. III.C.2), the failure-scenario plumbing, and
+the measured limitation of the issue-3 inner loop (docs/outer_loop.md)."""
 import ctypes
 
 import numpy as np

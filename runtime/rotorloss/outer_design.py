@@ -40,7 +40,6 @@ class OuterLoopDesign:
     tilt_ref_max: float = 0.25  # rad
     period: float = 0.01       # s (100 Hz)
     spin_band: float = 0.3     # |u~3/g - 1| <= 0.3: spin set point within 30% of r_bar
-    phase_advance: float = 0.0  # rad, Eq. 31 at psi + advance (docs/outer_loop.md: none works)
 
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
@@ -48,7 +47,7 @@ class OuterLoopDesign:
         return {"kp_xy": 3 * wx ** 2, "kd_xy": 3 * wx, "ki_xy": wx ** 3,
                 "kp_z": 3 * wz ** 2, "kd_z": 3 * wz, "ki_z": wz ** 3,
                 "tilt_ref_max": self.tilt_ref_max, "outer_period": self.period,
-                "spin_band": self.spin_band, "phase_advance": self.phase_advance}
+                "spin_band": self.spin_band}
 
     def as_dict(self):
         return asdict(self)

@@ -50,7 +50,7 @@ class _Config(ctypes.Structure):
                 ("kp_xy", ctypes.c_double), ("kd_xy", ctypes.c_double), ("ki_xy", ctypes.c_double),
                 ("kp_z", ctypes.c_double), ("kd_z", ctypes.c_double), ("ki_z", ctypes.c_double),
                 ("tilt_ref_max", ctypes.c_double), ("outer_period", ctypes.c_double),
-                ("spin_band", ctypes.c_double), ("phase_advance", ctypes.c_double),
+                ("spin_band", ctypes.c_double),
                 ("ref_const", ctypes.c_double * 3),
                 ("failure", ctypes.c_int), ("t_fail", ctypes.c_double), ("detect_delay", ctypes.c_double),
                 ("kp_att", ctypes.c_double), ("kd_att", ctypes.c_double),
@@ -202,7 +202,7 @@ class Simulator:
             cfg.outer = 1
             cfg.target[:] = list(outer["target"])
             for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "outer_period",
-                      "spin_band", "phase_advance"):
+                      "spin_band"):
                 setattr(cfg, k, float(outer[k]))
         else:
             cfg.target[:] = [np.nan, np.nan, np.nan]

@@ -191,8 +191,8 @@ void rl_outer_references(const rl_sim_config* c, const double* x, double r_bar, 
   tmax = (2.0 * c->f_max) / m; /* what the healthy pair can lift */
   ut3 = clamp(ut3, (1.0 - c->spin_band) * g, fmin_d((1.0 + c->spin_band) * g, tmax));
   /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2) */
-  sp = sin(x[2] + c->phase_advance);
-  cp = cos(x[2] + c->phase_advance);
+  sp = sin(x[2]);
+  cp = cos(x[2]);
   ux = a[0];
   uy = a[1];
   u1 = sp * ux - cp * uy;

@@ -45,7 +45,6 @@ typedef struct {
   double kp_xy, kd_xy, ki_xy, kp_z, kd_z, ki_z;
   double tilt_ref_max, outer_period;  /* outer loop runs every outer_period s */
   double spin_band;        /* |u~3 / g - 1| <= spin_band: r_d within that band of r_bar */
-  double phase_advance;    /* Eq. 31 evaluated at psi + phase_advance (rad), sign of r_bar applied */
   double ref_const[3];     /* mode 0: constant inner references */
   /* failure scenario: healthy flight under the nominal law until t_fail,
    * rotor `rotor` stops at t_fail, the fault-tolerant loops take over at
