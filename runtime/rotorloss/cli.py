@@ -55,40 +55,29 @@ def cmd_info(args):
     return 0
 
 
-def _positive(name):
+def _float_arg(name, ok=lambda v: True, requirement="finite"):
+    """argparse type: a finite float satisfying ``ok`` (one-line errors)."""
     def parse(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (np.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        if not (np.isfinite(v) and ok(v)):
+            raise argparse.ArgumentTypeError(f"{name} must be {requirement}, got {text}")
         return v
     return parse
+
+
+def _positive(name):
+    return _float_arg(name, lambda v: v > 0, "positive")
 
 
 def _nonneg(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (np.isfinite(v) and v >= 0):
-            raise argparse.ArgumentTypeError(f"{name} must be non-negative, got {text}")
-        return v
-    return parse
+    return _float_arg(name, lambda v: v >= 0, "non-negative")
 
 
 def _number(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not np.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text}")
-        return v
-    return parse
+    return _float_arg(name)
 
 
 def vehicle_from_args(args):

@@ -171,21 +171,29 @@ class InnerLoopDesign:
         if 2 * np.pi * rate_hz < 10 * self.crossover:
             raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
                              f"({self.crossover:g} rad/s needs >= {10 * self.crossover / (2 * np.pi):.1f} Hz)")
-        kw = dict(method="tustin", prewarp_frequency=self.crossover)
-        W2d = control.sample_system(self.ncf.W2, Ts, **kw)
-        Ksd = control.sample_system(self.ncf.Ks, Ts, **kw)
-        W1d = control.sample_system(self.ncf.W1, Ts, **kw)
-        A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (W1d.A, W1d.B, W1d.C, W1d.D))
-        Dinv = np.linalg.inv(D)
-        Ah, Bh = A - B @ Dinv @ C, B @ Dinv      # Hanus: driven by the realized v
-        if Ah.size and np.max(np.abs(np.linalg.eigvals(Ah))) >= 1:
-            raise ValueError("W1 has non-minimum-phase zeros: no Hanus form")
+        W2d = _tustin(self.ncf.W2, Ts, self.crossover)
+        Ksd = _tustin(self.ncf.Ks, Ts, self.crossover)
+        W1h = _hanus(_tustin(self.ncf.W1, Ts, self.crossover))
         dc = lambda sysd: np.asarray(sysd.C) @ np.linalg.solve(
             np.eye(sysd.nstates) - np.asarray(sysd.A), np.asarray(sysd.B)) + np.asarray(sysd.D) \
             if sysd.nstates else np.asarray(sysd.D)
         N = dc(W2d)                              # reference error enters Ks: no derivative kick
-        return DiscreteInnerController(Ts=Ts, W2=_mats(W2d), Ks=_mats(Ksd),
-                                       W1h=(Ah, Bh, C, D), N=N, S=np.eye(3))
+        return DiscreteInnerController(Ts=Ts, W2=_mats(W2d), Ks=_mats(Ksd), W1h=W1h, N=N, S=np.eye(3))
+
+
+def _tustin(sys, Ts, prewarp):
+    return control.sample_system(sys, Ts, method="tustin", prewarp_frequency=prewarp)
+
+
+def _hanus(W1d):
+    """W1 in Hanus (self-conditioned) form, driven by the realized input:
+    (A - B D^-1 C, B D^-1, C, D).  Needs an invertible D and stable zeros."""
+    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (W1d.A, W1d.B, W1d.C, W1d.D))
+    Dinv = np.linalg.inv(D)
+    Ah, Bh = A - B @ Dinv @ C, B @ Dinv
+    if Ah.size and np.max(np.abs(np.linalg.eigvals(Ah))) >= 1:
+        raise ValueError("W1 has non-minimum-phase zeros: no Hanus form")
+    return Ah, Bh, C, D
 
 
 def _mats(sysd):
@@ -252,15 +260,11 @@ class ParkedRotorDesign:
         if 2 * np.pi * rate_hz < 10 * self.crossover:
             raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
                              f"({self.crossover:g} rad/s)")
-        kw = dict(method="tustin", prewarp_frequency=self.crossover)
-        Ksd = control.sample_system(self.ncf.Ks, Ts, **kw)
-        W1d = control.sample_system(self.ncf.W1, Ts, **kw)
-        A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (W1d.A, W1d.B, W1d.C, W1d.D))
-        Dinv = np.linalg.inv(D)
         W2 = np.asarray(self.ncf.W2.D, dtype=float)
         return DiscreteInnerController(
             Ts=Ts, W2=(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((5, 0)), W2),
-            Ks=_mats(Ksd), W1h=(A - B @ Dinv @ C, B @ Dinv, C, D), N=W2, S=self.S)
+            Ks=_mats(_tustin(self.ncf.Ks, Ts, self.crossover)),
+            W1h=_hanus(_tustin(self.ncf.W1, Ts, self.crossover)), N=W2, S=self.S)
 
 
 def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.0, spin_weight=3.0,

@@ -30,25 +30,7 @@ static const rl_case CASES[4] = {
 static double clamp(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 static double fmin_d(double a, double b) { return a < b ? a : b; }
 
-/* out = C x + D in;  x <- A x + B in  (one step of a discrete LTI block) */
-static void lti_step(const rl_lti* s, double* x, const double* in, double* out) {
-  double xn[RL_MAX_N];
-  int i, k;
-  for (i = 0; i < s->p; ++i) {
-    double acc = 0.0;
-    for (k = 0; k < s->n; ++k) acc += s->C[i * s->n + k] * x[k];
-    for (k = 0; k < s->m; ++k) acc += s->D[i * s->m + k] * in[k];
-    out[i] = acc;
-  }
-  for (i = 0; i < s->n; ++i) {
-    double acc = 0.0;
-    for (k = 0; k < s->n; ++k) acc += s->A[i * s->n + k] * x[k];
-    for (k = 0; k < s->m; ++k) acc += s->B[i * s->m + k] * in[k];
-    xn[i] = acc;
-  }
-  memcpy(x, xn, sizeof(double) * (size_t)s->n);
-}
-
+/* out = C x + D in */
 static void lti_output(const rl_lti* s, const double* x, const double* in, double* out) {
   int i, k;
   for (i = 0; i < s->p; ++i) {
@@ -59,6 +41,7 @@ static void lti_output(const rl_lti* s, const double* x, const double* in, doubl
   }
 }
 
+/* x <- A x + B in */
 static void lti_update(const rl_lti* s, double* x, const double* in) {
   double xn[RL_MAX_N];
   int i, k;
@@ -69,6 +52,12 @@ static void lti_update(const rl_lti* s, double* x, const double* in) {
     xn[i] = acc;
   }
   memcpy(x, xn, sizeof(double) * (size_t)s->n);
+}
+
+/* one step of a discrete LTI block */
+static void lti_step(const rl_lti* s, double* x, const double* in, double* out) {
+  lti_output(s, x, in, out);
+  lti_update(s, x, in);
 }
 
 /* Solve the 3x3 system M z = r (M column-major, as CasADi returns it). */
