@@ -143,10 +143,11 @@ def parse_target(text):
     return tuple(vals)
 
 
-def parse_initial(text, base):
-    """12 states as a JSON list or object, or key=value pairs over ``base``."""
+def parse_initial(text):
+    """Initial-state overrides {state: value}: a JSON list of all 12 states, a JSON
+    object, or key=value pairs; applied over the scenario's default state."""
     import json
-    x = np.array(base, dtype=float)
+    overrides = {}
     text = text.strip()
     try:
         if text.startswith(("[", "{")):
@@ -168,37 +169,47 @@ def parse_initial(text, base):
             val = float(v)
             if not np.isfinite(val):
                 raise UsageError(f"--initial: {k} must be finite")
-            x[STATE_KEYS.index(k)] = val
+            overrides[k] = val
     except json.JSONDecodeError as e:
         raise UsageError(f"--initial is not valid JSON: {e}") from None
     except (TypeError, ValueError):
         raise UsageError(f"--initial values must be numbers, got {text!r}") from None
-    if x[8] < 0:
-        raise UsageError(f"--initial starts below ground (z = {x[8]:g} m)")
+    if overrides.get("z", 0.0) < 0:
+        raise UsageError(f"--initial starts below ground (z = {overrides['z']:g} m)")
+    return overrides
+
+
+def _apply(base, overrides):
+    x = np.array(base, dtype=float)
+    for k, v in overrides.items():
+        x[STATE_KEYS.index(k)] = v
     return x
 
 
 def cmd_simulate(args):
-    from . import outputs
-    from .failure_case import FailureCase
-    from . import scenarios as sc
-    from .simulator import Simulator
-    vehicle = vehicle_from_args(args)
-    case = FailureCase(args.failed_rotor, vehicle)
+    # all input checks first: bad input fails fast, before the heavy imports
     scen = args.scenario
     if scen != "failure" and (args.fail_at is not None or args.detect_delay is not None):
         raise UsageError("--fail-at and --detect-delay belong to --scenario failure")
     if scen == "inner" and args.target is not None:
         raise UsageError("--target needs --scenario outer or failure (the inner loop holds no position)")
-    target = parse_target(args.target) if args.target else (
-        sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
-    base = sc.failure_initial_state() if scen == "failure" else sc.inner_initial_state(case)
-    x0 = parse_initial(args.initial, base) if args.initial else base
+    target = parse_target(args.target) if args.target else None
+    overrides = parse_initial(args.initial) if args.initial else {}
     fail_at = 2.0 if args.fail_at is None else args.fail_at
     delay = 0.1 if args.detect_delay is None else args.detect_delay
     if scen == "failure" and fail_at + delay >= args.duration:
         raise UsageError(f"--fail-at {fail_at:g} s + --detect-delay {delay:g} s is not before the "
                          f"end of the flight (--duration {args.duration:g} s)")
+    vehicle = vehicle_from_args(args)
+
+    from . import outputs
+    from . import scenarios as sc
+    from .failure_case import FailureCase
+    from .simulator import Simulator
+    case = FailureCase(args.failed_rotor, vehicle)
+    target = target or (sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
+    base = sc.failure_initial_state() if scen == "failure" else sc.inner_initial_state(case)
+    x0 = _apply(base, overrides)
     if scen == "inner":
         sim = Simulator(case, crossover=args.crossover, rate_hz=args.rate, dt=args.step)
     else:
@@ -269,7 +280,7 @@ def build_parser():
     info.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
     info.set_defaults(func=cmd_info)
 
-    from .inner_design import DEFAULT_CROSSOVER, DEFAULT_RATE
+    from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE
     design = sub.add_parser("design", help="inner-loop H-infinity loop-shaping design (Fig. 4)")
     design.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
     design.add_argument("--crossover", type=_positive("--crossover"), default=DEFAULT_CROSSOVER,

@@ -32,8 +32,7 @@ import numpy as np
 from .failure_case import FailureCase
 from .loopshaping import NcfsynResult, _loop, hinfnorm, ncfmargin, ncfsyn
 
-DEFAULT_CROSSOVER = 30.0   # rad/s, chosen by the crossover study (docs/inner_loop.md)
-DEFAULT_RATE = 1000.0      # Hz
+from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE  # noqa: F401  (re-exported)
 
 s = control.tf("s")
 
