@@ -178,3 +178,12 @@ def test_reference_step_has_no_derivative_kick(clib):
     long = sim.run(20.0, x0=hover, refs=(0.05, 0.0, None), check_ground=False)
     assert long.status == "ok"
     assert abs(long["phi"][-1] - 0.05) < 1e-4 and abs(long["theta"][-1]) < 1e-4
+
+
+def test_simulator_needs_the_compiled_backend(vmlib):
+    """Without a C compiler the laws still evaluate (interpreter), but flying
+    60 s per call is not offered: a clear error instead of a slow loop."""
+    case = FailureCase(2, library=vmlib)
+    assert case.library.backend == "interpreter"
+    with pytest.raises(ConfigError, match="needs the compiled C backend"):
+        Simulator(case)
