@@ -52,7 +52,6 @@ def main():
     args = ap.parse_args()
     j = args.rotor
 
-    import casadi as ca
     import sympy as sp
     from derive.functions import failure_case_functions
     from rotorloss import Vehicle

@@ -23,10 +23,8 @@ from . import model
 
 ROTORS = (1, 2, 3, 4)
 TORQUE_ROWS = (1, 2)  # rows of tau_p and tau_q in model.ALLOCATION
-AXIS_NAMES = {1: "tau_p", 2: "tau_q"}
 
 INNER_STATE_NAMES = ("phi", "theta", "p", "q", "dr")  # dr = r - r_bar
-INNER_OUTPUT_NAMES = ("phi", "theta", "dr")
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from rotorloss import FailureCase, Vehicle
+from rotorloss import FailureCase
 from rotorloss.scenarios import inner_initial_state, run_inner, summarize
 from rotorloss.simulator import ConfigError, Simulator
 

@@ -5,7 +5,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from rotorloss import FailureCase, Vehicle
+from rotorloss import FailureCase
 from rotorloss.outer_design import NominalDesign, OuterLoopDesign
 from rotorloss.simulator import Simulator, _Config
 

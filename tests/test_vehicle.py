@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from rotorloss import PARAMETER_TABLE, Vehicle, VehicleError

@@ -23,7 +23,6 @@ near crossover, -40 dB/decade at high frequency):
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import control
@@ -93,10 +92,6 @@ class InnerLoopDesign:
     @property
     def K(self):
         return self.ncf.K
-
-    def loop(self):
-        """L = -G K: the loop transfer in negative-feedback convention."""
-        return -self.G * self.K
 
     def report(self, omega=None):
         """gamma_min, gamma, achieved crossover, margins, peaks of |S| and |T|.

@@ -76,7 +76,6 @@ def hinfnorm(sys, rtol=1e-9):
         s = sv_max(w)
         if s > lb:
             lb, w_peak = s, w
-    n = A.shape[0]
     for _ in range(200):
         gam = (1 + 2 * rtol) * lb
         R = D.T @ D - gam ** 2 * np.eye(D.shape[1])

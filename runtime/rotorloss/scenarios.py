@@ -6,10 +6,7 @@ import math
 import numpy as np
 
 from .failure_case import FailureCase
-from .simulator import TABLE3, ConfigError, SimulationResult, Simulator
-
-SCENARIOS = ("inner",)
-
+from .simulator import TABLE3, SimulationResult, Simulator
 
 def inner_initial_state(case: FailureCase):
     """Sec. IV.A initial condition: Table 3's attitude and rates (NOTES.md).

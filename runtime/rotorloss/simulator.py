@@ -12,9 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .failure_case import FailureCase, check_rotor
+from .failure_case import FailureCase
 from .inner_design import DEFAULT_CROSSOVER, DEFAULT_RATE, design_inner_loop
-from .native import default_library
 
 LOG_COLUMNS = ("t", "phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
                "f1", "f2", "f3", "f4", "phi_ref", "theta_ref", "r_ref",
