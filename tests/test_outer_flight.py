@@ -123,3 +123,14 @@ def test_cli_scenario_errors(tmp_path, args, message):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], p.stderr
     assert not out.exists()
+
+
+def test_cli_design_of_the_parked_rotor_loop(tmp_path):
+    out = tmp_path / "d"
+    p = rotorloss("design", "--failed-rotor", "1", "--loop", "parked", "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    rep = json.loads((out / "design.json").read_text())
+    assert rep["inner_loop"] == "parked-rotor" and rep["closed_loop_stable"]
+    S = np.array(rep["input_directions_S"])
+    assert S.shape == (3, 2)
+    assert (out / "singular_values.png").is_file()

@@ -109,18 +109,28 @@ def _prepare_out(path, default):
     return out
 
 
+def _print_parked_report(rep):
+    print(f"failed rotor {rep['failed_rotor']}: parked-rotor inner loop (outer and failure scenarios)")
+    print(f"  input directions S (columns; the opposite rotor stays at 0 N): {rep['input_directions_S']}")
+    print(f"  gamma_min = {rep['gamma_min']:.4f}   gamma = {rep['gamma']:.4f}   "
+          f"b(Gs, Ks) = {rep['b_shaped']:.4f}")
+    print(f"  slowest closed-loop pole {rep['slowest_pole']:.3f} rad/s   controller order "
+          f"{rep['controller_order']}   closed loop stable: {rep['closed_loop_stable']}")
+
+
 def cmd_design(args):
     from . import outputs
     from .failure_case import FailureCase
-    from .inner_design import design_inner_loop
+    from .inner_design import design_inner_loop, design_parked_rotor_loop
     vehicle = vehicle_from_args(args)
     case = FailureCase(args.failed_rotor, vehicle)
-    design = design_inner_loop(case, args.crossover)
+    parked = args.loop == "parked"
+    design = design_parked_rotor_loop(case) if parked else design_inner_loop(case, args.crossover)
     design.discretize(args.rate)  # rate check before writing anything
     rep = design.report()
-    out = _prepare_out(args.out, f"out/design-rotor{case.rotor}")
+    out = _prepare_out(args.out, f"out/design-rotor{case.rotor}" + ("-parked" if parked else ""))
     out.mkdir(parents=True, exist_ok=True)
-    _print_report(rep)
+    (_print_parked_report if parked else _print_report)(rep)
     outputs.write_json(rep, out / "design.json")
     outputs.plot_singular_values(design, out / "singular_values")
     print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")
@@ -287,6 +297,9 @@ def build_parser():
                         metavar="W", help=f"rad/s (default {DEFAULT_CROSSOVER:g})")
     design.add_argument("--rate", type=_positive("--rate"), default=DEFAULT_RATE, metavar="HZ",
                         help=f"controller rate (default {DEFAULT_RATE:g} Hz)")
+    design.add_argument("--loop", choices=("full", "parked"), default="full",
+                        help="full: the inner scenario's 3-input design (default); parked: the "
+                             "outer/failure scenarios' design that keeps the opposite rotor at 0 N")
     design.add_argument("--out", metavar="DIR")
     _vehicle_args(design)
     design.set_defaults(func=cmd_design)

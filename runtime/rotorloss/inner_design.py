@@ -88,6 +88,7 @@ class InnerLoopDesign:
     ncf: NcfsynResult
     factor: float = 1.1
     _report: dict = field(default=None, repr=False)
+    name = "glover-mcfarlane"
 
     @property
     def K(self):
@@ -113,6 +114,7 @@ class InnerLoopDesign:
         T = control.ss(S.A, S.B, -S.C, np.eye(ny) - S.D)
         self._report = {
             "failed_rotor": self.case.rotor,
+            "inner_loop": self.name,
             "crossover_target": self.crossover,
             "crossover_achieved": wcs,
             "gamma_min": float(self.ncf.gamma_min),
@@ -246,7 +248,29 @@ class ParkedRotorDesign:
     S: np.ndarray
     G: control.StateSpace
     ncf: NcfsynResult
-    crossover: float
+    crossover: float          # rad/s: the Tustin prewarp frequency of this design
+    name = "parked-rotor"
+
+    @property
+    def K(self):
+        return self.ncf.K
+
+    def report(self):
+        """gamma_min, gamma, b(Gs, Ks), closed-loop poles of the state-feedback loop."""
+        cl = _loop(self.G, self.K, +1)
+        poles = np.linalg.eigvals(np.asarray(cl.A))
+        return {
+            "failed_rotor": self.case.rotor,
+            "inner_loop": self.name,
+            "input_directions_S": self.S.tolist(),
+            "gamma_min": float(self.ncf.gamma_min),
+            "gamma": float(self.ncf.gamma),
+            "b_shaped": ncfmargin(self.ncf.Gs, self.ncf.Ks, +1),
+            "closed_loop_stable": bool(np.max(poles.real) < 0),
+            "slowest_pole": float(np.max(poles.real)),
+            "controller_order": int(self.K.nstates),
+            "prewarp_rad_s": self.crossover,
+        }
 
     def discretize(self, rate_hz=DEFAULT_RATE):
         """Tustin (prewarped at ``crossover``) Ks and W1 (Hanus form); W2 static."""

@@ -96,10 +96,12 @@ def plot_singular_values(design, path: Path, omega=None):
             ax.semilogx(omega, 20 * np.log10(data[:, i]), style, color={"G": "C0", "Gs = W2 G W1": "C1"}.get(name, "C2"),
                         label=name if i == 0 else None)
     ax.axhline(0, color="k", lw=0.6)
-    ax.axvline(design.crossover, color="0.5", ls=":", lw=0.8)
+    if design.name == "glover-mcfarlane":
+        ax.axvline(design.crossover, color="0.5", ls=":", lw=0.8)
     ax.set_xlabel("frequency (rad/s)")
     ax.set_ylabel("singular values (dB)")
-    ax.set_title(f"Inner loop, rotor {design.case.rotor} failed, crossover target {design.crossover:g} rad/s")
+    ax.set_title(f"Inner loop ({design.name}), rotor {design.case.rotor} failed"
+                 + (f", crossover target {design.crossover:g} rad/s" if design.name == "glover-mcfarlane" else ""))
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()

@@ -223,5 +223,6 @@ class Simulator:
         return SimulationResult(log=log[:rows].copy(), status=STATUS[status.value], rotor=case.rotor,
                                 r_bar=case.r_bar, vehicle=v,
                                 settings={"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
+                                          "inner_loop": self.design.name,
                                           "crossover": self.design.crossover, "outer": bool(outer),
                                           "failure": dict(failure) if failure else None})
