@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from .failure_case import FailureCase
-from .simulator import TABLE3, SimulationResult, Simulator
+from .simulator import TABLE3, SimulationResult, Simulator, settled_after
 
 def inner_initial_state(case: FailureCase):
     """Sec. IV.A initial condition: Table 3's attitude and rates (NOTES.md).
@@ -124,9 +124,7 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
     err = np.linalg.norm(pos - target, axis=1)
     speed = np.linalg.norm(np.c_[result["vx"], result["vy"], result["vz"]], axis=1)
     last = t >= t[-1] - window
-    outside = np.where(err > band)[0]
-    settle = (0.0 if outside.size == 0 else
-              float(t[outside[-1] + 1]) if outside[-1] < len(t) - 1 else None)
+    settle = settled_after(t, err <= band)
     base.update({
         "target": target.tolist(),
         "final_position_error_m": float(err[-1]),
@@ -148,13 +146,13 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
         track = np.maximum(np.abs(result["phi"] - result["phi_ref"]),
                            np.abs(result["theta"] - result["theta_ref"]))
         ok = (track < 0.05) & (np.abs(result["r"] - result.r_bar) < 0.05 * abs(result.r_bar))
-        bad = np.where(after & ~ok)[0]
-        recover = (None if bad.size and bad[-1] == len(t) - 1 else
-                   float(t[bad[-1] + 1] - t_fail) if bad.size else 0.0)
+        def since_failure(inside):
+            ts = settled_after(t, ~after | inside)
+            return None if ts is None else max(0.0, ts - t_fail)
+
+        recover = since_failure(ok)
         spun = np.abs(result["r"] - result.r_bar) < 0.05 * abs(result.r_bar)
-        bad_spin = np.where(after & ~spun)[0]
-        spin_up = (None if bad_spin.size and bad_spin[-1] == len(t) - 1 else
-                   float(t[bad_spin[-1] + 1] - t_fail) if bad_spin.size else 0.0)
+        spin_up = since_failure(spun)
         base.update({
             "fail_at_s": t_fail, "detect_delay_s": fail["detect_delay"],
             "time_to_spin_up_s": spin_up,

@@ -26,6 +26,17 @@ STATE_NAMES = LOG_COLUMNS[1:13]
 TABLE3 = np.array([0.075, 0.025, 0.1, 0.03, 0.02, 2.7, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0])
 
 
+def settled_after(t, inside):
+    """First time from which the boolean series ``inside`` holds to the end:
+    t[0] if it always holds, None if it does not hold at the end."""
+    outside = np.where(~np.asarray(inside))[0]
+    if outside.size == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return None
+    return float(t[outside[-1] + 1])
+
+
 class ConfigError(ValueError):
     """A simulation that cannot be set up (bad input)."""
 
@@ -106,12 +117,8 @@ class SimulationResult:
     def settling_time(self, signal, band, ref=None):
         """First time after which |signal - ref| stays within band (nan if never)."""
         e = np.abs(self[signal] - (self[ref] if isinstance(ref, str) else (ref or 0.0)))
-        outside = np.where(e > band)[0]
-        if outside.size == 0:
-            return 0.0
-        if outside[-1] == len(e) - 1:
-            return float("nan")
-        return float(self.t[outside[-1] + 1])
+        ts = settled_after(self.t, e <= band)
+        return float("nan") if ts is None else ts
 
 
 class Simulator:
