@@ -27,14 +27,16 @@ def python_loop_flight(case, ctl, seconds, dt=5e-4):
     for _k in range(int(round(seconds / ctl.Ts))):
         xh = np.array([x[0], x[1], x[3], x[4], x[5] - case.r_bar])
         y = xh[[0, 1, 4]]
-        outs = []
-        for (A, B, C, D), st, inp in zip((ctl.W2, ctl.Ks), xs[:2], (y, None)):
-            inp = y if inp is not None else outs[-1]
-            out = C @ st[:A.shape[0]] + D @ inp
-            st[:A.shape[0]] = A @ st[:A.shape[0]] + B @ inp
-            outs.append(out)
+        def step(block, st, inp):
+            A, B, C, D = block
+            n = A.shape[0]
+            out = C @ st[:n] + D @ inp
+            st[:n] = A @ st[:n] + B @ inp
+            return out
+
+        us = step(ctl.Ks, xs[1], step(ctl.W2, xs[0], y))
         Ah, Bh, C, D = ctl.W1h
-        v = C @ xs[2][:Ah.shape[0]] + D @ outs[-1]
+        v = C @ xs[2][:Ah.shape[0]] + D @ us
         xs[2][:Ah.shape[0]] = Ah @ xs[2][:Ah.shape[0]] + Bh @ v
         u = case.robust_linearizing_law(xh, v)
         f = np.clip(case.allocation(u), 0, 5)
