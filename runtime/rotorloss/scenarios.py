@@ -6,7 +6,8 @@ import math
 import numpy as np
 
 from .failure_case import FailureCase
-from .simulator import TABLE3, SimulationResult, Simulator, settled_after
+from .metrics import settled_after
+from .simulator import TABLE3, SimulationResult, Simulator
 
 def inner_initial_state(case: FailureCase):
     """Sec. IV.A initial condition: Table 3's attitude and rates (NOTES.md).

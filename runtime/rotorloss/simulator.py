@@ -14,6 +14,7 @@ import numpy as np
 
 from .failure_case import FailureCase
 from .inner_design import DEFAULT_CROSSOVER, DEFAULT_RATE, design_inner_loop
+from .metrics import settled_after
 
 LOG_COLUMNS = ("t", "phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
                "f1", "f2", "f3", "f4", "phi_ref", "theta_ref", "r_ref",
@@ -24,17 +25,6 @@ STATE_NAMES = LOG_COLUMNS[1:13]
 
 # Table 3 of the paper (NOTES.md: also the inner-loop initial condition).
 TABLE3 = np.array([0.075, 0.025, 0.1, 0.03, 0.02, 2.7, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0])
-
-
-def settled_after(t, inside):
-    """First time from which the boolean series ``inside`` holds to the end:
-    t[0] if it always holds, None if it does not hold at the end."""
-    outside = np.where(~np.asarray(inside))[0]
-    if outside.size == 0:
-        return float(t[0])
-    if outside[-1] == len(t) - 1:
-        return None
-    return float(t[outside[-1] + 1])
 
 
 class ConfigError(ValueError):

@@ -1,0 +1,161 @@
+/* rotorloss.h: the onboard flight controller of a quadrotor that may lose a rotor.
+ *
+ * One C99 module, compiled from this same source in the simulator and in the
+ * exported firmware bundle.  It knows only its design (an rl_design: the
+ * design vehicle model, the discretized loop-shaping blocks, the gains) and
+ * the measurements it is handed each sample; it never sees the plant.
+ *
+ *   healthy (4 rotors): derived feedback linearization of (phi, theta, psi, z)
+ *     with a position loop;
+ *   fault tolerant (after rl_report_failure or the onboard detector): the
+ *     outer loop (Eqs. 29b, 31) -> (phi_d, theta_d, r_d); the inner loop
+ *     (loop-shaping blocks W2, Ks, W1 in Hanus form) -> v; the robust
+ *     feedback-linearizing law u = u_eq + alpha(x_hat) + beta(x_hat) v
+ *     (Eq. 21); the allocation to three rotors; saturation to [f_min, f_max].
+ *   anti-windup: the realized input is predicted from the controller's own
+ *     actuator model (f_min, f_max, rate limit of the design), never read
+ *     from the vehicle.
+ *
+ * Precision: rl_real is float when RL_FLOAT is defined, double otherwise; one
+ * precision per build.  No malloc, no mutable globals: all state lives in the
+ * caller-owned rl_controller.
+ *
+ * Layout rule (the Python runtime reads the structs below from this file):
+ * one field per line, types int, long or rl_real or an rl_* struct typedef
+ * defined above, array sizes as products of integer literals and RL_*
+ * macros.  Matrices are row-major, packed with their actual sizes from the
+ * start of the array: entry (i, k) of an r x c matrix is at [i * c + k].
+ */
+#ifndef ROTORLOSS_H
+#define ROTORLOSS_H
+
+#ifdef RL_FLOAT
+typedef float rl_real;
+#else
+typedef double rl_real;
+#endif
+
+#include "rl_laws_api.h" /* generated/onboard/<precision>: RL_LAW_NK and the law functions */
+
+/* capacity of the inner-loop blocks (override at build time for a tight bundle) */
+#ifndef RL_NK_MAX
+#define RL_NK_MAX 12 /* order of Ks */
+#endif
+#ifndef RL_NW1_MAX
+#define RL_NW1_MAX 5 /* order of W1 */
+#endif
+#ifndef RL_NW2_MAX
+#define RL_NW2_MAX 1 /* order of W2 */
+#endif
+#define RL_NY_MAX 5 /* measured outputs of the inner loop: 3 or 5 (x_hat) */
+#define RL_NW_MAX 3 /* shaped inputs w, v = S w */
+
+/* modes (rl_step's return value when >= 0) and errors (< 0) */
+#define RL_MODE_HEALTHY 0
+#define RL_MODE_FAULT_TOLERANT 1
+#define RL_ERR_NONFINITE (-1) /* a measurement is NaN or inf: safe command issued */
+#define RL_ERR_SINGULAR (-2)  /* |phi| or |theta| too close to pi/2 for the law: safe command */
+#define RL_ERR_ARG (-3)       /* bad argument (rotor index, design) */
+
+/* One failed rotor's fault-tolerant inner loop (discretized, Tustin). */
+typedef struct {
+  int ny;  /* 3: y = (phi, theta, r - r_bar); 5: y = x_hat (state feedback) */
+  int nw;  /* size of the shaped input w; v = S w */
+  int nw2; /* order of W2 */
+  int nks; /* order of Ks */
+  int nw1; /* order of W1 */
+  rl_real r_bar; /* spinning-hover yaw rate (rad/s), Eq. 22a */
+  rl_real u_eq[3]; /* (m g, 0, kr r_bar) */
+  rl_real W2_A[RL_NW2_MAX * RL_NW2_MAX];
+  rl_real W2_B[RL_NW2_MAX * RL_NY_MAX];
+  rl_real W2_C[RL_NY_MAX * RL_NW2_MAX];
+  rl_real W2_D[RL_NY_MAX * RL_NY_MAX];
+  rl_real N[RL_NY_MAX * RL_NY_MAX]; /* reference gain W2(1): z = W2 y - N ref */
+  rl_real Ks_A[RL_NK_MAX * RL_NK_MAX];
+  rl_real Ks_B[RL_NK_MAX * RL_NY_MAX];
+  rl_real Ks_C[RL_NW_MAX * RL_NK_MAX];
+  rl_real Ks_D[RL_NW_MAX * RL_NY_MAX];
+  rl_real W1_A[RL_NW1_MAX * RL_NW1_MAX]; /* Hanus form: A - B D^-1 C */
+  rl_real W1_B[RL_NW1_MAX * RL_NW_MAX];  /* B D^-1 */
+  rl_real W1_C[RL_NW_MAX * RL_NW1_MAX];
+  rl_real W1_D[RL_NW_MAX * RL_NW_MAX];
+  rl_real S[3 * RL_NW_MAX];     /* 3 x nw */
+  rl_real Spinv[RL_NW_MAX * 3]; /* nw x 3, pseudo-inverse of S */
+} rl_inner_design;
+
+/* Everything the controller knows: baked into firmware, or filled by the simulator. */
+typedef struct {
+  rl_real Ts;             /* controller period (s); rl_step is called once per period */
+  rl_real params[10];     /* design vehicle model [m, g, Ixx, Izz, l, d, kr, kt, IR, b] */
+  rl_real k[RL_LAW_NK];   /* parameter-only constants of the generated laws */
+  rl_real f_min;          /* the controller's model of its actuators (N, N, N/s) */
+  rl_real f_max;
+  rl_real rate_limit;
+  rl_real tilt_max_law;   /* |phi|, |theta| beyond which the law is refused (rad) */
+  /* healthy law: PD on the linearized (phi, theta, psi, z), PD + I position loop */
+  rl_real kp_att;
+  rl_real kd_att;
+  rl_real kp_yaw;
+  rl_real kd_yaw;
+  rl_real kp_pos;
+  rl_real kd_pos;
+  rl_real ki_pos;
+  rl_real kp_alt;
+  rl_real kd_alt;
+  rl_real ki_alt;
+  rl_real tilt_ref_max_healthy; /* rad */
+  /* outer loop of the fault-tolerant mode: PID at (s + w)^3 per axis */
+  rl_real kp_xy;
+  rl_real kd_xy;
+  rl_real ki_xy;
+  rl_real kp_z;
+  rl_real kd_z;
+  rl_real ki_z;
+  rl_real tilt_ref_max; /* rad */
+  rl_real spin_band;    /* |u~3 / g - 1| <= spin_band */
+  int outer_every;      /* the outer loop runs every outer_every samples */
+  rl_inner_design inner[4]; /* one per failed rotor 1..4 */
+} rl_design;
+
+/* The controller: caller-owned, filled by rl_init / rl_init_design. */
+typedef struct {
+  const rl_design* design;
+  int mode;          /* RL_MODE_HEALTHY or RL_MODE_FAULT_TOLERANT */
+  int failed;        /* 0: none; 1..4: the rotor handed over to */
+  int attitude_only; /* 1: inner loop only, references att_ref (paper Sec. IV.A) */
+  long samples;      /* rl_step calls since rl_init */
+  long samples_ft;   /* rl_step calls since the hand-over */
+  rl_real hold[3];   /* position set point (m) */
+  rl_real yaw_hold;  /* healthy yaw set point (rad) */
+  rl_real att_ref[3];  /* attitude-only references: phi_d, theta_d, r_d (rad, rad, rad/s) */
+  rl_real ref[3];      /* inner references in use: phi_d, theta_d, r_d (absolute) */
+  rl_real oi[3];       /* outer-loop integrators */
+  rl_real hi[3];       /* healthy position-loop integrators */
+  rl_real v[3];        /* last linearizing-law input v */
+  rl_real xw2[RL_NW2_MAX];
+  rl_real xks[RL_NK_MAX];
+  rl_real xw1[RL_NW1_MAX];
+  rl_real f_cmd[4];  /* last thrust command (N) */
+  rl_real f_est[4];  /* the controller's model of the realized thrusts (N) */
+} rl_controller;
+
+/* Start healthy, holding `position` (m) and `yaw` (rad), with design `d`. */
+int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real position[3], rl_real yaw);
+#ifdef RL_BAKED_DESIGN
+/* The same with the design baked into this build (exported bundles). */
+int rl_init(rl_controller* ctl, const rl_real position[3], rl_real yaw);
+#endif
+/* Position set point (m). */
+int rl_set_target(rl_controller* ctl, const rl_real target[3]);
+/* Rotor 1..4 has stopped: hand over to the fault-tolerant loops now. */
+int rl_report_failure(rl_controller* ctl, int rotor);
+/* Fly the inner loop only, with references (phi_d, theta_d, r_d) (paper Sec. IV.A). */
+int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]);
+/* Seed the actuator model with known thrusts (N), e.g. from ESC telemetry at start-up. */
+int rl_set_thrust_estimate(rl_controller* ctl, const rl_real f[4]);
+/* One controller period: meas = (phi, theta, psi, p, q, r, x, y, z, vx, vy, vz),
+ * thrust_cmd in N within [f_min, f_max].  Returns the mode, or a negative
+ * RL_ERR_* with a safe command (the last finite command). */
+int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]);
+
+#endif /* ROTORLOSS_H */
