@@ -1,6 +1,7 @@
 """CasADi code generation of the registry in derive/functions.py.
 
-Writes, per C unit (``rotor1`` .. ``rotor4``, ``plant``):
+Writes, per C unit (``rotor1`` .. ``rotor4``, ``plant``, ``nominal``,
+``law_constants``):
 
 * ``<unit>.c`` / ``<unit>.h``: CasADi's generated code (CSE on), with the
   CasADi version stamps removed so that output does not churn;
@@ -9,7 +10,11 @@ Writes, per C unit (``rotor1`` .. ``rotor4``, ``plant``):
 * ``<unit>.casadi``: the serialized expression graphs, one per line, which
   the runtime's interpreter fallback evaluates when no C compiler exists;
 
-and ``manifest.json`` listing every function.
+and ``manifest.json`` listing every function; and the onboard laws
+(derive/onboard.py) once per precision in ``onboard/<double|float>/``:
+``rl_laws.c``, ``rl_laws.h``, ``rl_laws_api.h`` (template onboard_api.h.j2),
+the float flavour rewritten to single-precision literals and libm calls
+(derive/floatc.py).
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ import jinja2
 
 from . import model
 from .casadi_bridge import SympyToCasadi
+from .floatc import to_single_precision
 
 DERIVE_DIR = Path(__file__).resolve().parent
 HASHED_PATTERNS = ("*.py", "templates/*.j2")
@@ -104,31 +110,110 @@ def _strip_version(text, unit):
     return text
 
 
-def _render_api(env, unit, funs, specs):
+def _api_entries(funs, specs, sizes=None):
+    sizes = sizes or {}
     entries = []
     for fun, spec in zip(funs, specs):
         def sig(s):
-            return {"name": s.name, "shape": s.shape, "size": s.shape[0] * s.shape[1],
-                    "doc": s.doc}
+            n = s.shape[0] * s.shape[1]
+            return {"name": s.name, "shape": s.shape, "size": n,
+                    "c_size": sizes.get(s.name, str(n)), "doc": s.doc}
         entries.append({
             "name": spec.name, "doc": spec.doc, "ops": operation_counts(fun),
             "inputs": [sig(s) for s in spec.inputs], "outputs": [sig(s) for s in spec.outputs],
         })
+    return entries
+
+
+def _render_api(env, unit, funs, specs):
     unit_doc = {"plant": "the verification-model plant",
-                "nominal": "the healthy quadrotor (no-failure case)"}.get(
+                "nominal": "the healthy quadrotor (no-failure case)",
+                "law_constants": "the constants k of the onboard laws"}.get(
                     unit, f"the failure case of rotor {unit[5:]}")
     return env.get_template("api.h.j2").render(
         header=f"{unit}_api.h", unit_doc=unit_doc, c_file=f"{unit}.c",
         casadi_header=f"{unit}.h", guard=f"ROTORLOSS_{unit.upper()}_API_H",
-        params=model.PARAM_NAMES, functions=entries)
+        params=model.PARAM_NAMES, functions=_api_entries(funs, specs))
 
 
-def generate(specs, out_dir: Path, progress=None):
-    """Generate every unit of ``specs`` into ``out_dir``; return the manifest."""
+def _environment():
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(DERIVE_DIR / "templates"),
+                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+
+
+def _codegen_unit(unit, funs, out_dir, real="double"):
+    """CasADi C of one unit into out_dir/<unit>.c, .h (version stamps stripped)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{unit}.c", {"with_header": True,
+                                            "casadi_real": real,
+                                            "casadi_int": "long long int"})
+        for f in funs:
+            cg.add(f)
+        cg.generate(tmp + "/")
+        for ext in (".c", ".h"):
+            text = _strip_version((Path(tmp) / f"{unit}{ext}").read_text(), unit)
+            if real == "float":
+                text = to_single_precision(text)
+            (out_dir / f"{unit}{ext}").write_text(text)
+
+
+def _function_entry(fun, spec, unit):
+    return {
+        "name": spec.name,
+        "unit": unit,
+        "c_file": f"{unit}.c",
+        "wrapper": f"{spec.name}_eval",
+        "doc": spec.doc,
+        **spec.extra,
+        "inputs": [{"name": s.name, "shape": list(s.shape), "doc": s.doc}
+                   for s in spec.inputs],
+        "outputs": [{"name": s.name, "shape": list(s.shape)} for s in spec.outputs],
+        "ops": operation_counts(fun),
+        "n_instructions": fun.n_instructions(),
+        "work": {"sz_arg": fun.sz_arg(), "sz_res": fun.sz_res(),
+                 "sz_iw": fun.sz_iw(), "sz_w": fun.sz_w()},
+    }
+
+
+ONBOARD_DIR = "onboard"
+PRECISIONS = ("double", "float")
+
+
+def generate_onboard(table, specs, out_dir: Path, progress=None):
+    """Write out_dir/onboard/<precision>/rl_laws.{c,h}, rl_laws_api.h; return the manifest part."""
+    env = _environment()
+    funs = [casadi_function(s) for s in specs]
+    unit = specs[0].unit
+    part = {"unit": unit, "nk": len(table.entries),
+            "k": [{"name": c.name, "value": str(c.value)} for c in table.entries],
+            "constants_function": "law_constants", "precisions": {}}
+    for real in PRECISIONS:
+        d = Path(out_dir) / ONBOARD_DIR / real
+        d.mkdir(parents=True, exist_ok=True)
+        _codegen_unit(unit, funs, d, real)
+        (d / f"{unit}_api.h").write_text(env.get_template("onboard_api.h.j2").render(
+            header=f"{unit}_api.h", real=real, c_file=f"{unit}.c", casadi_header=f"{unit}.h",
+            guard="ROTORLOSS_RL_LAWS_API_H", nk=len(table.entries),
+            k_names=table.names, params=model.PARAM_NAMES,
+            functions=_api_entries(funs, specs, {"k": "RL_LAW_NK"})))
+        part["precisions"][real] = {
+            "dir": f"{ONBOARD_DIR}/{real}", "c_file": f"{unit}.c", "header": f"{unit}.h",
+            "api_header": f"{unit}_api.h"}
+        if progress:
+            progress(f"{ONBOARD_DIR}/{real}")
+    part["functions"] = [_function_entry(fun, spec, unit) for fun, spec in zip(funs, specs)]
+    return part
+
+
+def generate(specs, out_dir: Path, progress=None, onboard=None):
+    """Generate every unit of ``specs`` into ``out_dir``; return the manifest.
+
+    ``onboard``: (ConstantTable, specs) of derive/onboard.py, written to
+    out_dir/onboard/<precision>/ and listed under the manifest's "onboard".
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(DERIVE_DIR / "templates"),
-                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    env = _environment()
     units = {}
     for spec in specs:
         units.setdefault(spec.unit, []).append(spec)
@@ -143,16 +228,7 @@ def generate(specs, out_dir: Path, progress=None):
     }
     for unit, unit_specs in units.items():
         funs = [casadi_function(s) for s in unit_specs]
-        with tempfile.TemporaryDirectory() as tmp:
-            cg = ca.CodeGenerator(f"{unit}.c", {"with_header": True,
-                                                "casadi_real": "double",
-                                                "casadi_int": "long long int"})
-            for f in funs:
-                cg.add(f)
-            cg.generate(tmp + "/")
-            for ext in (".c", ".h"):
-                text = (Path(tmp) / f"{unit}{ext}").read_text()
-                (out_dir / f"{unit}{ext}").write_text(_strip_version(text, unit))
+        _codegen_unit(unit, funs, out_dir)
         (out_dir / f"{unit}_api.h").write_text(_render_api(env, unit, funs, unit_specs))
         (out_dir / f"{unit}.casadi").write_text(
             "".join(f.serialize() + "\n" for f in funs))
@@ -161,22 +237,10 @@ def generate(specs, out_dir: Path, progress=None):
                                    "graphs": f"{unit}.casadi",
                                    "functions": [s.name for s in unit_specs]}
         for fun, spec in zip(funs, unit_specs):
-            manifest["functions"].append({
-                "name": spec.name,
-                "unit": unit,
-                "c_file": f"{unit}.c",
-                "wrapper": f"{spec.name}_eval",
-                "doc": spec.doc,
-                **spec.extra,
-                "inputs": [{"name": s.name, "shape": list(s.shape), "doc": s.doc}
-                           for s in spec.inputs],
-                "outputs": [{"name": s.name, "shape": list(s.shape)} for s in spec.outputs],
-                "ops": operation_counts(fun),
-                "n_instructions": fun.n_instructions(),
-                "work": {"sz_arg": fun.sz_arg(), "sz_res": fun.sz_res(),
-                         "sz_iw": fun.sz_iw(), "sz_w": fun.sz_w()},
-            })
+            manifest["functions"].append(_function_entry(fun, spec, unit))
         if progress:
             progress(unit)
+    if onboard is not None:
+        manifest["onboard"] = generate_onboard(*onboard, out_dir, progress)
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest

@@ -111,4 +111,6 @@ def all_functions():
         out.extend(failure_case_functions(j))
     out.append(plant_function())
     out.extend(nominal_functions())
+    from .onboard import law_constants_function  # the onboard laws build on this module
+    out.append(law_constants_function())
     return out

@@ -16,14 +16,19 @@ from pathlib import Path
 
 from .codegen import generate
 from .functions import all_functions
+from .onboard import onboard_laws
 
 REPO = Path(__file__).resolve().parent.parent
 GENERATED = REPO / "generated"
 
 
+def _files(root: Path):
+    return {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+
+
 def differing_files(a: Path, b: Path):
-    """Names of files that differ between two generated directories."""
-    names = sorted({p.name for p in a.iterdir()} | {p.name for p in b.iterdir()})
+    """Relative paths of files that differ between two generated directories (recursive)."""
+    names = sorted(_files(a) | _files(b))
     return [n for n in names
             if not ((a / n).is_file() and (b / n).is_file()
                     and filecmp.cmp(a / n, b / n, shallow=False))]
@@ -37,18 +42,21 @@ def main(argv=None):
     t0 = time.perf_counter()
     print("deriving control laws (SymPy) ...", flush=True)
     specs = all_functions()
+    onboard = onboard_laws()
     t1 = time.perf_counter()
     print(f"  {len(specs)} functions derived in {t1 - t0:.1f} s", flush=True)
     if args.check:
         with tempfile.TemporaryDirectory() as tmp:
-            generate(specs, Path(tmp), progress=lambda u: print(f"  generated {u}", flush=True))
+            generate(specs, Path(tmp), progress=lambda u: print(f"  generated {u}", flush=True),
+                     onboard=onboard)
             diff = differing_files(GENERATED, Path(tmp))
         if diff:
             print("generated/ is out of date; run `make generate`. Differs: " + ", ".join(diff))
             return 1
         print("generated/ is up to date")
         return 0
-    generate(specs, args.out, progress=lambda u: print(f"  generated {u}", flush=True))
+    generate(specs, args.out, progress=lambda u: print(f"  generated {u}", flush=True),
+             onboard=onboard)
     print(f"wrote {args.out} in {time.perf_counter() - t0:.1f} s total")
     return 0
 

@@ -28,7 +28,7 @@ def test_each_api_header_compiles_strictly(unit, cc, tmp_path):
 
 
 def test_no_version_or_time_stamps():
-    for p in GEN.iterdir():
+    for p in (p for p in GEN.rglob("*") if p.is_file()):
         text = p.read_text(errors="replace") if p.suffix != ".casadi" else ""
         assert "casadi_version" not in text and "CasADi 3." not in text, p.name
 
