@@ -1,8 +1,10 @@
 """Level 1: symbolic identities of the derivation (SymPy, exact)."""
+import numpy as np
 import pytest
 import sympy as sp
 
 from derive import model
+from newton_euler import P, thrusts_for_inputs, xdot_reference
 from derive.failure import FailedQuadrotor
 from derive.linearization import InnerLinearization
 
@@ -104,19 +106,51 @@ def test_robust_law_lands_on_jacobian_linearization(lin):
     assert zero(phi.jacobian(lin.states).subs(at0) - sp.eye(5))
 
 
-def test_verification_plant_reduces_to_control_model():
-    """With I_R = 0 the plant is Eq. (3); with rotor 2 failed it is Eq. (14)."""
-    fq = FailedQuadrotor(2)
-    plant = model.verification_plant().subs(model.IR, 0)
-    thrusts = dict(zip(model.THRUSTS, fq.thrusts))
-    assert zero(plant.subs(thrusts) - fq.rhs)
+def _numeric_point(rng):
+    """A random state, input and parameter set as SymPy substitutions (and as numbers)."""
+    x = np.r_[rng.uniform(-1.2, 1.2, 2), rng.uniform(-3, 3, 1), rng.uniform(-5, 5, 3),
+              rng.uniform(-5, 5, 3), rng.uniform(-4, 4, 3)]
+    u = np.array([rng.uniform(2, 8), rng.uniform(-0.3, 0.3), rng.uniform(-0.02, 0.02)])
+    q = {k: P[k] * rng.uniform(0.5, 2.0) for k in P}
+    subs = dict(zip(model.STATE, x))
+    subs.update({sym: q[name] for sym, name in zip(model.PARAMS, model.PARAM_NAMES)})
+    return x, u, q, subs
+
+
+@pytest.mark.parametrize("rotor", ROTORS)
+def test_control_model_is_newton_euler_without_gyroscope(rotor):
+    """Eq. (14) (the control model with rotor j stopped, driven by u) equals the
+    independent Newton-Euler model of tests/newton_euler.py with I_R = 0 and the
+    thrusts from Eq. (4) solved there, at random states and parameters."""
+    fq = FailedQuadrotor(rotor)
+    rng = np.random.default_rng(rotor)
+    for _ in range(5):
+        x, u, q, subs = _numeric_point(rng)
+        subs.update(dict(zip(fq.inputs, u)))
+        got = np.array([float(e) for e in fq.rhs.subs(subs).evalf(30)])
+        ref = xdot_reference(x, thrusts_for_inputs(u, rotor, q), {**q, "IR": 0.0})
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_verification_plant_is_newton_euler_with_gyroscope():
+    """The symbolic verification plant (Eq. 5 included) equals the independent model."""
+    plant = model.verification_plant()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        x, _u, q, subs = _numeric_point(rng)
+        f = rng.uniform(0.0, 5.0, 4)
+        subs.update(dict(zip(model.THRUSTS, f)))
+        got = np.array([float(e) for e in plant.subs(subs).evalf(30)])
+        np.testing.assert_allclose(got, xdot_reference(x, f, q), rtol=1e-12, atol=1e-12)
 
 
 def test_gyroscopic_moment_sign():
-    """Eq. (5): m_g = I_R (Omega x e_z)(w1 + w3 - w2 - w4)."""
-    f = model.THRUSTS
-    mg = model.gyroscopic_moment(f)
-    p, q = model.STATE[3], model.STATE[4]
-    w = model.rotor_speeds(f)
-    net = w[0] + w[2] - w[1] - w[3]
-    assert zero(sp.Matrix(mg) - model.IR * net * sp.Matrix([q, -p, 0]))
+    """Eq. (5) is the reaction -Omega x h of the propellers' angular momentum
+    h = I_R sum_j s_j w_j e_z, w_j = sqrt(f_j / b), with s = (-1, +1, -1, +1):
+    M1, M3 clockwise, M2, M4 counter-clockwise seen from above (Fig. 1)."""
+    F = sp.symbols("F1:5", positive=True)
+    mg = sp.Matrix(model.gyroscopic_moment(model.THRUSTS)).subs(dict(zip(model.THRUSTS, F)))
+    p, q, r = model.STATE[3:6]
+    h = model.IR * sum(s * sp.sqrt(Fj / model.b) for s, Fj in zip((-1, 1, -1, 1), F))
+    expected = -sp.Matrix([p, q, r]).cross(sp.Matrix([0, 0, h]))
+    assert zero(mg - expected)

@@ -5,6 +5,7 @@ d/dt phi(x_hat) = J_phi (f_hat + G_hat (alpha + beta v)) = A_r phi(x_hat) + B_r 
 import numpy as np
 import pytest
 
+from newton_euler import P, thrusts_for_inputs, xdot_reference
 from rotorloss import FailureCase
 
 ROTORS = (1, 2, 3, 4)
@@ -30,11 +31,50 @@ def test_identity_at_random_points(case, rng):
     assert worst < 1e-8, worst
 
 
+def inner_rates_physics(case, xh, u_hat):
+    """x_hat' from the independent Newton-Euler model (tests/newton_euler.py),
+    I_R = 0 (the control model), thrusts from Eq. (4) with rotor j stopped."""
+    q = {**P, "IR": 0.0}
+    x = np.zeros(12)
+    x[[0, 1, 3, 4, 5]] = xh + np.r_[0, 0, 0, 0, case.r_bar]
+    f = thrusts_for_inputs(case.u_eq + u_hat, case.rotor, q)
+    return xdot_reference(x, f, q)[[0, 1, 3, 4, 5]]
+
+
+def test_inner_model_is_the_physics(case, rng):
+    """f_hat + G_hat u_hat (generated C) = the Newton-Euler rates, I_R = 0, at random points."""
+    for _ in range(100):
+        xh = np.concatenate([rng.uniform(-1.2, 1.2, 2), rng.uniform(-5, 5, 3)])
+        u_hat = rng.normal(size=3) * np.array([2.0, 0.2, 0.01])
+        got = case.drift(xh) + case.input_matrix(xh) @ u_hat
+        np.testing.assert_allclose(got, inner_rates_physics(case, xh, u_hat), rtol=1e-11, atol=1e-11)
+
+
+def _jacobian(fun, x0, h):
+    return np.column_stack([(fun(x0 + h * e) - fun(x0 - h * e)) / (2 * h) for e in np.eye(len(x0))])
+
+
 def test_law_at_origin(case):
+    """At the spinning hover the robust law is the identity to first order and
+    (A_r, B_r) is the physics' Jacobian linearization (Eq. 26).
+
+    alpha(0) = 0 and beta(0) = I hold by construction of Eq. (21) whatever the
+    model; what can fail: d alpha / d x_hat (0) = 0 (else L of Eq. 21 is wrong),
+    and A_r, B_r against central differences of the independent Newton-Euler
+    model (else the model or its linearization is wrong)."""
     z = np.zeros(5)
     np.testing.assert_allclose(case.alpha(z), 0, atol=1e-12)
     np.testing.assert_allclose(case.beta(z), np.eye(3), atol=1e-12)
     np.testing.assert_allclose(case.coords(z), 0, atol=1e-15)
+    A, B, _C = case.linearization()
+    dalpha = _jacobian(case.alpha, z, 1e-5)       # measured ~1e-11; B^+ A (the size of a
+    scale = np.abs(np.linalg.pinv(B) @ A).max()   # feedback that moves A_r) is 2.5
+    assert np.abs(dalpha).max() < 1e-8 * scale, dalpha
+    A_fd = _jacobian(lambda xh: inner_rates_physics(case, xh, np.zeros(3)), z, 1e-6)
+    B_fd = _jacobian(lambda uh: inner_rates_physics(case, z, uh), np.zeros(3), 1e-6)
+    np.testing.assert_allclose(A, A_fd, rtol=1e-7, atol=1e-7 * np.abs(A).max())
+    np.testing.assert_allclose(B, B_fd, rtol=1e-7, atol=1e-7 * np.abs(B).max())
+    np.testing.assert_allclose(inner_rates_physics(case, z, np.zeros(3)), 0, atol=1e-12)
 
 
 def test_coords_are_identity_to_first_order(case, rng):

@@ -1,8 +1,8 @@
 """The verification plant (Sec. II.B, Eqs. 2-5) written a second time, from first principles.
 
-The generated ``plant`` comes from derive/model.py.  Here the same physics is
-written independently in plain numpy, from the geometry rather than from the
-paper's closed forms, and the two are compared at random points; physical
+The generated ``plant`` comes from derive/model.py.  tests/newton_euler.py
+writes the same physics independently in plain numpy, from the geometry rather
+than from the paper's closed forms, and the two are compared at random points; physical
 invariants (free fall, drag opposing motion, conservation of angular momentum,
 the gyroscopic moment as the reaction to turning the rotors' angular momentum)
 then check that the *physics* is right, not only that two codes agree.
@@ -19,77 +19,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from newton_euler import P, params_vector, rotation, rotor_angular_momentum, xdot_reference
 from rotorloss.native import default_library
-from rotorloss.vehicle import Vehicle
-
-P = dict(zip(("m", "g", "Ixx", "Izz", "l", "d", "kr", "kt", "IR", "b"), Vehicle.paper().params))
-
-# rotor positions in the body frame (Eq. 2's torques follow from r x f e_z)
-ARM = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-# spin about +z_B seen from above: M1, M3 clockwise (-1), M2, M4 counter-clockwise (+1)
-SPIN = np.array([-1.0, +1.0, -1.0, +1.0])
-EZ = np.array([0.0, 0.0, 1.0])
-
-
-def params_vector(**override):
-    q = {**P, **override}
-    return np.array([q[k] for k in ("m", "g", "Ixx", "Izz", "l", "d", "kr", "kt", "IR", "b")])
-
-
-def rotation(phi, theta, psi):
-    """Body-to-Earth rotation, Z-Y-X Euler angles: Rz(psi) Ry(theta) Rx(phi)."""
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
-    Rx = np.array([[1, 0, 0], [0, cf, -sf], [0, sf, cf]])
-    Ry = np.array([[ct, 0, st], [0, 1, 0], [-st, 0, ct]])
-    Rz = np.array([[cp, -sp, 0], [sp, cp, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
-
-
-def euler_rate_map(phi, theta):
-    """W with (p, q, r) = W (phi', theta', psi'): the body rate is the sum of
-    psi' about z_Earth, theta' about the intermediate y and phi' about x_B,
-    each expressed in the body frame."""
-    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    Rx = np.array([[1, 0, 0], [0, cf, -sf], [0, sf, cf]])
-    Ry = np.array([[ct, 0, st], [0, 1, 0], [-st, 0, ct]])
-    e1, e2, e3 = np.eye(3)
-    return np.c_[e1, Rx.T @ e2, Rx.T @ Ry.T @ e3]
-
-
-def rotor_angular_momentum(f, q):
-    """Body-frame angular momentum of the four propellers, I_R sum_j s_j w_j e_z, f_j = b w_j^2."""
-    w = np.sqrt(np.maximum(np.asarray(f, dtype=float), 0.0) / q["b"])
-    return q["IR"] * np.dot(SPIN, w) * EZ
-
-
-def body_wrench(f, q):
-    """(total thrust, body torque) of the four rotors from the geometry.
-
-    Each rotor pushes f_j along z_B at its arm (r_j x f_j e_z) and its drag
-    torque, d f_j, turns the body against the rotor's spin (-s_j d f_j e_z)."""
-    f = np.asarray(f, dtype=float)
-    torque = sum(np.cross(q["l"] * ARM[j], f[j] * EZ) - SPIN[j] * q["d"] * f[j] * EZ for j in range(4))
-    return f.sum(), torque
-
-
-def gyroscopic_moment(omega, f, q):
-    """Reaction of the spinning propellers on the body: their angular momentum h
-    is fixed in the body, so turning the body at omega needs d h/dt = omega x h
-    from the body, which feels -omega x h (Euler's equation of body + rotors)."""
-    return -np.cross(omega, rotor_angular_momentum(f, q))
-
-
-def xdot_reference(x, f, q=P):
-    """12-state verification model by Newton-Euler, x = (phi, theta, psi, p, q, r, x, y, z, vx, vy, vz)."""
-    phi, theta, psi = x[0:3]
-    omega, vel = np.asarray(x[3:6]), np.asarray(x[9:12])
-    I = np.diag([q["Ixx"], q["Ixx"], q["Izz"]])
-    thrust, tau = body_wrench(f, q)
-    accel = (rotation(phi, theta, psi) @ (thrust * EZ) - q["m"] * q["g"] * EZ - q["kt"] * vel) / q["m"]
-    domega = np.linalg.solve(I, tau - np.cross(omega, I @ omega) - q["kr"] * omega
-                             + gyroscopic_moment(omega, f, q))
-    deuler = np.linalg.solve(euler_rate_map(phi, theta), omega)
-    return np.concatenate([deuler, domega, vel, accel])
 
 
 @pytest.fixture(scope="module")
