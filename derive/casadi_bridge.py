@@ -80,6 +80,15 @@ class SympyToCasadi:
             for a in args[1:]:
                 acc = op(acc, a)
             return acc
+        if isinstance(e, sp.sec):
+            # One division, shared by every use (memoized): 1/cos would be an
+            # OP_INV node, which CasADi folds into each product (x * inv(c) ->
+            # x / c, a division per use).  2 / (2 cos) is bitwise the same
+            # value (scaling by 2 is exact) and is not folded.
+            return 2 / (2 * ca.cos(self(e.args[0])))
+        if type(e).__name__ == "versin":   # derive/trig_normal.py: 1 - cos, no cancellation
+            x = self(e.args[0])
+            return ca.sin(x) ** 2 / (1 + ca.cos(x))
         for fn, cfn in _UNARY.items():
             if isinstance(e, fn):
                 return cfn(self(e.args[0]))

@@ -185,7 +185,7 @@ def generate_onboard(table, specs, out_dir: Path, progress=None):
     funs = [casadi_function(s) for s in specs]
     unit = specs[0].unit
     part = {"unit": unit, "nk": len(table.entries),
-            "k": [{"name": c.name, "value": str(c.value)} for c in table.entries],
+            "k": table.layout,
             "constants_function": "law_constants", "precisions": {}}
     for real in PRECISIONS:
         d = Path(out_dir) / ONBOARD_DIR / real
@@ -194,7 +194,7 @@ def generate_onboard(table, specs, out_dir: Path, progress=None):
         (d / f"{unit}_api.h").write_text(env.get_template("onboard_api.h.j2").render(
             header=f"{unit}_api.h", real=real, c_file=f"{unit}.c", casadi_header=f"{unit}.h",
             guard="ROTORLOSS_RL_LAWS_API_H", nk=len(table.entries),
-            k_names=table.names, params=model.PARAM_NAMES,
+            k_layout=table.layout, params=model.PARAM_NAMES,
             functions=_api_entries(funs, specs, {"k": "RL_LAW_NK"})))
         part["precisions"][real] = {
             "dir": f"{ONBOARD_DIR}/{real}", "c_file": f"{unit}.c", "header": f"{unit}.h",

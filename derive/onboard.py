@@ -10,7 +10,11 @@ k = law_constants(params), computed once in double (the ``law_constants``
 unit of generated/), so that the per-sample code does no parameter
 arithmetic.
 
-This first cut uses k = params and their obvious reciprocals.
+Each entry of every output is brought to the canonical form of
+derive/trig_normal.py, sum_i c_i(params) s_i(x): the exact cancellations
+(sin^2 + cos^2 = 1, -1/d + 1/d) happen there, symbolically; each distinct
+coefficient c_i (up to sign) becomes one entry of k; the only divisions left
+are sec(phi), sec(theta) = 1 / cos, once per function.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ from .failure import ROTORS
 from .functions import GeneratedFunction, PARAMS_IN, Signal
 from .linearization import InnerLinearization
 from .nominal import nominal_linearization
+from .trig_normal import normal_form
 
 ONBOARD_UNIT = "rl_laws"
 CONSTANTS_UNIT = "law_constants"
@@ -30,31 +35,36 @@ CONSTANTS_UNIT = "law_constants"
 
 @dataclass(frozen=True)
 class Constant:
-    """One entry of k: its name and its value as a function of params."""
+    """One entry of k: its symbol and its value as a function of params."""
 
-    name: str
     symbol: sp.Symbol
     value: sp.Expr
 
+    @property
+    def name(self):
+        return self.symbol.name
+
 
 class ConstantTable:
-    """The layout of k, built up as expressions are rewritten."""
+    """The layout of k, in order of first use; one entry per distinct coefficient up to sign."""
 
     def __init__(self):
         self.entries = []
-        for name, sym in zip(model.PARAM_NAMES, model.PARAMS):
-            self.entries.append(Constant(name, sp.Symbol(f"k_{name}", real=True), sym))
-        self._by_value = {c.value: c for c in self.entries}
+        self._by_value = {}
 
-    def symbol(self, value, name=None):
-        """The k symbol standing for the parameter-only expression ``value``."""
-        hit = self._by_value.get(value)
+    def term(self, coefficient):
+        """``coefficient`` (parameter-only) as +-k_i, or as itself when it is a number."""
+        if coefficient.is_Number:
+            return coefficient
+        sign = 1
+        if coefficient.could_extract_minus_sign():
+            sign, coefficient = -1, -coefficient
+        hit = self._by_value.get(coefficient)
         if hit is None:
-            name = name or f"k{len(self.entries)}"
-            hit = Constant(name, sp.Symbol(f"k_{name}", real=True), value)
+            hit = Constant(sp.Symbol(f"k{len(self.entries)}", real=True), coefficient)
             self.entries.append(hit)
-            self._by_value[value] = hit
-        return hit.symbol
+            self._by_value[coefficient] = hit
+        return sign * hit.symbol
 
     @property
     def symbols(self):
@@ -65,47 +75,51 @@ class ConstantTable:
         return tuple(c.name for c in self.entries)
 
     @property
+    def layout(self):
+        """[{"name": "k0", "value": "2*Ixx/l"}, ...] for manifest.json and the header."""
+        return [{"name": c.name, "value": str(c.value)} for c in self.entries]
+
+    @property
     def values(self):
         return sp.Matrix([c.value for c in self.entries])
 
 
-def _rewrite_first_cut(expr, table):
-    """Parameters -> k entries; negative powers of a parameter -> its reciprocal."""
-    repl = {}
-    for name, p in zip(model.PARAM_NAMES, model.PARAMS):
-        inv = table.symbol(1 / p, f"inv_{name}")
-        for n in range(1, 7):
-            repl[p ** -n] = inv ** n
-    expr = expr.xreplace(repl)
-    return expr.xreplace({c.value: c.symbol for c in table.entries[:len(model.PARAMS)]})
+def with_constants(expr, variables, table):
+    """``expr`` as sum of +-k_i * monomial (derive/trig_normal.py), k_i entries of ``table``."""
+    nf = normal_form(expr, list(variables), model.PARAMS)
+    return sp.Add(*[table.term(c) * mono for c, mono in nf.terms_with_versine()])
 
 
 def _onboard_specs(table):
-    rewrite = lambda mat: mat.applyfunc(lambda e: _rewrite_first_cut(e, table))  # noqa: E731
     specs = []
-    k_in = None  # filled after the table is complete (see onboard_functions)
     for j in ROTORS:
         il = InnerLinearization(j)
         fq = il.vehicle
         alpha, beta, _coords = il.robust_linearizing_law
         xh = Signal("xh", il.states, "[phi, theta, p, q, r - r_bar]")
         u_in = Signal("u", fq.inputs, "[" + ", ".join(fq.input_names) + "]")
+        def rewrite(mat, variables):
+            return mat.applyfunc(lambda e: with_constants(e, variables, table))
         specs.append(("law", j, f"rl_rotor{j}_law",
                       f"rotor {j} failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v",
-                      (xh,), (Signal("alpha", rewrite(alpha)), Signal("beta", rewrite(beta)))))
+                      (xh,), (Signal("alpha", rewrite(alpha, il.states)),
+                              Signal("beta", rewrite(beta, il.states)))))
         specs.append(("allocation", j, f"rl_rotor{j}_allocation",
                       f"rotor {j} failed: thrusts from u, f_{j} = 0 (Eq. 9 and analogues)",
-                      (u_in,), (Signal("f", rewrite(fq.thrusts)),)))
+                      (u_in,), (Signal("f", rewrite(fq.thrusts, fq.inputs)),)))
     w, thrusts, h, rates, _det = nominal_linearization()
     x = Signal("x", model.STATE, "[phi, theta, psi, p, q, r, x, y, z, vx, vy, vz]")
     w_in = Signal("w", w, "[phi'', theta'', psi'', z''] commanded")
+    xw = (*model.STATE, *w)
     specs.append(("nominal_law", None, "rl_nominal_law",
                   "healthy quadrotor: thrusts for (phi, theta, psi, z)'' = w",
-                  (x, w_in), (Signal("f", rewrite(thrusts)),)))
+                  (x, w_in), (Signal("f", thrusts.applyfunc(
+                      lambda e: with_constants(e, xw, table))),)))
     specs.append(("nominal_outputs", None, "rl_nominal_outputs",
                   "healthy quadrotor: outputs (phi, theta, psi, z) and their rates L_f h",
-                  (x,), (Signal("y", rewrite(h)), Signal("dy", rewrite(rates)))))
-    del k_in
+                  (x,), (Signal("y", h.applyfunc(lambda e: with_constants(e, model.STATE, table))),
+                         Signal("dy", rates.applyfunc(
+                             lambda e: with_constants(e, model.STATE, table))))))
     return specs
 
 
@@ -137,4 +151,4 @@ def law_constants_function():
         "law_constants", "parameter-only constants k of the onboard laws "
         "(generated/onboard/<precision>/rl_laws_api.h)",
         (PARAMS_IN,), (Signal("k", table.values),), CONSTANTS_UNIT,
-        {"k": list(table.names)})
+        {"k": table.layout})

@@ -28,6 +28,7 @@ extern "C" {
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
+#define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -44,56 +45,192 @@ extern "C" {
   #endif
 #endif
 
+casadi_real casadi_sq(casadi_real x) { return x*x;}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT int law_constants_casadi_int_size(void) { return (int) sizeof(casadi_int); }
 CASADI_SYMBOL_EXPORT int law_constants_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {10, 1, 1};
-static const casadi_int casadi_s1[3] = {20, 1, 1};
+static const casadi_int casadi_s1[3] = {48, 1, 1};
 
-/* law_constants:(params[10])->(k[20]) */
+/* law_constants:(params[10])->(k[48]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
-  a0=arg[0]? arg[0][0] : 0;
-  if (res[0]!=0) res[0][0]=a0;
-  a1=arg[0]? arg[0][1] : 0;
-  if (res[0]!=0) res[0][1]=a1;
-  a2=arg[0]? arg[0][2] : 0;
-  if (res[0]!=0) res[0][2]=a2;
-  a3=arg[0]? arg[0][3] : 0;
-  if (res[0]!=0) res[0][3]=a3;
-  a4=arg[0]? arg[0][4] : 0;
-  if (res[0]!=0) res[0][4]=a4;
-  a5=arg[0]? arg[0][5] : 0;
-  if (res[0]!=0) res[0][5]=a5;
-  a6=arg[0]? arg[0][6] : 0;
-  if (res[0]!=0) res[0][6]=a6;
-  a7=arg[0]? arg[0][7] : 0;
-  if (res[0]!=0) res[0][7]=a7;
-  a8=arg[0]? arg[0][8] : 0;
-  if (res[0]!=0) res[0][8]=a8;
-  a9=arg[0]? arg[0][9] : 0;
-  if (res[0]!=0) res[0][9]=a9;
-  a0=(1./a0);
-  if (res[0]!=0) res[0][10]=a0;
-  a1=(1./a1);
-  if (res[0]!=0) res[0][11]=a1;
-  a2=(1./a2);
-  if (res[0]!=0) res[0][12]=a2;
-  a3=(1./a3);
-  if (res[0]!=0) res[0][13]=a3;
-  a4=(1./a4);
-  if (res[0]!=0) res[0][14]=a4;
-  a5=(1./a5);
-  if (res[0]!=0) res[0][15]=a5;
-  a6=(1./a6);
-  if (res[0]!=0) res[0][16]=a6;
-  a7=(1./a7);
-  if (res[0]!=0) res[0][17]=a7;
-  a8=(1./a8);
-  if (res[0]!=0) res[0][18]=a8;
-  a9=(1./a9);
-  if (res[0]!=0) res[0][19]=a9;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18;
+  a00=arg[0]? arg[0][5] : 0;
+  a01=(2.*a00);
+  a02=arg[0]? arg[0][1] : 0;
+  a01=(a01*a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a01=(a01*a03);
+  a04=arg[0]? arg[0][2] : 0;
+  a05=(2.*a04);
+  a06=arg[0]? arg[0][3] : 0;
+  a07=(a05-a06);
+  a08=(a01*a07);
+  a09=arg[0]? arg[0][6] : 0;
+  a08=(a08/a09);
+  a10=arg[0]? arg[0][4] : 0;
+  a11=(a08/a10);
+  if (res[0]!=0) res[0][0]=a11;
+  a11=(a05/a10);
+  if (res[0]!=0) res[0][1]=a11;
+  a11=(2.*a07);
+  a11=(a11/a10);
+  if (res[0]!=0) res[0][2]=a11;
+  a11=(2.*a09);
+  a12=(a04-a06);
+  a11=(a11*a12);
+  a11=(a11/a06);
+  a11=(a11/a10);
+  if (res[0]!=0) res[0][3]=a11;
+  a11=4.;
+  a13=(a11*a04);
+  a14=(a13/a10);
+  if (res[0]!=0) res[0][4]=a14;
+  a14=casadi_sq(a00);
+  a15=(a05*a14);
+  a16=casadi_sq(a02);
+  a15=(a15*a16);
+  a17=casadi_sq(a03);
+  a15=(a15*a17);
+  a18=casadi_sq(a09);
+  a15=(a15/a18);
+  a15=(a15/a10);
+  if (res[0]!=0) res[0][5]=a15;
+  a13=(a13*a00);
+  a13=(a13*a02);
+  a13=(a13*a03);
+  a13=(a13/a09);
+  a13=(a13/a10);
+  if (res[0]!=0) res[0][6]=a13;
+  a01=(a01/a10);
+  if (res[0]!=0) res[0][7]=a01;
+  a01=(2.*a14);
+  a01=(a01*a16);
+  a01=(a01*a17);
+  a13=(a01*a12);
+  a13=(a13/a18);
+  a13=(a13/a10);
+  if (res[0]!=0) res[0][8]=a13;
+  a01=(a01*a07);
+  a01=(a01/a18);
+  a13=(a01/a10);
+  if (res[0]!=0) res[0][9]=a13;
+  a13=(a00*a02);
+  a13=(a13*a03);
+  a15=(a13*a07);
+  a15=(a15/a09);
+  if (res[0]!=0) res[0][10]=a15;
+  a15=(a09*a12);
+  a15=(a15/a06);
+  if (res[0]!=0) res[0][11]=a15;
+  if (res[0]!=0) res[0][12]=a13;
+  a13=(a14*a16);
+  a13=(a13*a17);
+  a12=(a13*a12);
+  a12=(a12/a18);
+  if (res[0]!=0) res[0][13]=a12;
+  if (res[0]!=0) res[0][14]=a08;
+  if (res[0]!=0) res[0][15]=a01;
+  a13=(a13*a07);
+  a13=(a13/a18);
+  if (res[0]!=0) res[0][16]=a13;
+  if (res[0]!=0) res[0][17]=a06;
+  if (res[0]!=0) res[0][18]=a07;
+  if (res[0]!=0) res[0][19]=a05;
+  if (res[0]!=0) res[0][20]=a04;
+  a13=(a06*a00);
+  a13=(a13*a02);
+  a13=(a13*a03);
+  a13=(a13/a09);
+  if (res[0]!=0) res[0][21]=a13;
+  a13=(a05*a00);
+  a13=(a13*a02);
+  a13=(a13*a03);
+  a13=(a13/a09);
+  if (res[0]!=0) res[0][22]=a13;
+  a13=(a04*a14);
+  a13=(a13*a16);
+  a13=(a13*a17);
+  a13=(a13/a18);
+  if (res[0]!=0) res[0][23]=a13;
+  a13=5.0000000000000000e-01;
+  a01=(a13*a10);
+  if (res[0]!=0) res[0][24]=a01;
+  a08=(a04/a06);
+  if (res[0]!=0) res[0][25]=a08;
+  a01=(a01/a00);
+  if (res[0]!=0) res[0][26]=a01;
+  a01=(1./a00);
+  if (res[0]!=0) res[0][27]=a01;
+  a05=(a05/a06);
+  a05=(a05/a10);
+  if (res[0]!=0) res[0][28]=a05;
+  a05=2.5000000000000000e-01;
+  a01=(a05/a00);
+  if (res[0]!=0) res[0][29]=a01;
+  a01=(a13/a10);
+  if (res[0]!=0) res[0][30]=a01;
+  a01=(a13/a00);
+  if (res[0]!=0) res[0][31]=a01;
+  a01=(2.*a06);
+  a08=(a01/a10);
+  if (res[0]!=0) res[0][32]=a08;
+  a01=(a01*a00);
+  a01=(a01*a02);
+  a01=(a01*a03);
+  a01=(a01/a09);
+  a01=(a01/a10);
+  if (res[0]!=0) res[0][33]=a01;
+  a01=(a11*a00);
+  a01=(a01*a02);
+  a01=(a01*a03);
+  a01=(a01*a07);
+  a01=(a01/a09);
+  a01=(a01/a10);
+  if (res[0]!=0) res[0][34]=a01;
+  a11=(a11*a14);
+  a11=(a11*a16);
+  a11=(a11*a17);
+  a11=(a11*a07);
+  a11=(a11/a18);
+  a11=(a11/a10);
+  if (res[0]!=0) res[0][35]=a11;
+  a11=2.;
+  a11=(a11/a10);
+  if (res[0]!=0) res[0][36]=a11;
+  a11=(a05*a06);
+  a11=(a11/a00);
+  if (res[0]!=0) res[0][37]=a11;
+  a11=(a06/a00);
+  if (res[0]!=0) res[0][38]=a11;
+  a06=(a13*a06);
+  a06=(a06/a00);
+  if (res[0]!=0) res[0][39]=a06;
+  a06=(a05*a03);
+  if (res[0]!=0) res[0][40]=a06;
+  a02=(a05*a02);
+  a02=(a02*a03);
+  if (res[0]!=0) res[0][41]=a02;
+  a02=arg[0]? arg[0][7] : 0;
+  a02=(a05*a02);
+  if (res[0]!=0) res[0][42]=a02;
+  a02=(a13*a04);
+  a02=(a02/a10);
+  if (res[0]!=0) res[0][43]=a02;
+  a07=(a13*a07);
+  a07=(a07/a10);
+  if (res[0]!=0) res[0][44]=a07;
+  a13=(a13*a09);
+  a13=(a13/a10);
+  if (res[0]!=0) res[0][45]=a13;
+  a04=(a04/a10);
+  if (res[0]!=0) res[0][46]=a04;
+  a05=(a05*a09);
+  a05=(a05/a00);
+  if (res[0]!=0) res[0][47]=a05;
   return 0;
 }
 

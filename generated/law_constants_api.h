@@ -27,11 +27,11 @@
 
 
 /* law_constants: parameter-only constants k of the onboard laws (generated/onboard/<precision>/rl_laws_api.h).
- * total ops: 10 (div 10)
+ * total ops: 113 (add 2, div 47, mul 64)
  *   in  params[10]: [m, g, Ixx, Izz, l, d, kr, kt, IR, b]
- *   out k[20]
+ *   out k[48]
  */
-ROTORLOSS_API int law_constants_eval(const casadi_real params[10], casadi_real k[20]) {
+ROTORLOSS_API int law_constants_eval(const casadi_real params[10], casadi_real k[48]) {
   const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(law_constants_SZ_ARG)] = {0};
   casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(law_constants_SZ_RES)] = {0};
   casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(law_constants_SZ_IW)];

@@ -13,26 +13,54 @@
  * parameter-only subexpressions of the laws, computed once in double by the
  * regular unit law_constants (generated/law_constants_api.h), then stored as
  * casadi_real.  Layout (manifest.json, "onboard"."k"):
- *   k[0] m
- *   k[1] g
- *   k[2] Ixx
- *   k[3] Izz
- *   k[4] l
- *   k[5] d
- *   k[6] kr
- *   k[7] kt
- *   k[8] IR
- *   k[9] b
- *   k[10] inv_m
- *   k[11] inv_g
- *   k[12] inv_Ixx
- *   k[13] inv_Izz
- *   k[14] inv_l
- *   k[15] inv_d
- *   k[16] inv_kr
- *   k[17] inv_kt
- *   k[18] inv_IR
- *   k[19] inv_b
+ *   k[0] = 2*d*g*m*(2*Ixx - Izz)/(kr*l)
+ *   k[1] = 2*Ixx/l
+ *   k[2] = 2*(2*Ixx - Izz)/l
+ *   k[3] = 2*kr*(Ixx - Izz)/(Izz*l)
+ *   k[4] = 4*Ixx/l
+ *   k[5] = 2*Ixx*d**2*g**2*m**2/(kr**2*l)
+ *   k[6] = 4*Ixx*d*g*m/(kr*l)
+ *   k[7] = 2*d*g*m/l
+ *   k[8] = 2*d**2*g**2*m**2*(Ixx - Izz)/(kr**2*l)
+ *   k[9] = 2*d**2*g**2*m**2*(2*Ixx - Izz)/(kr**2*l)
+ *   k[10] = d*g*m*(2*Ixx - Izz)/kr
+ *   k[11] = kr*(Ixx - Izz)/Izz
+ *   k[12] = d*g*m
+ *   k[13] = d**2*g**2*m**2*(Ixx - Izz)/kr**2
+ *   k[14] = 2*d*g*m*(2*Ixx - Izz)/kr
+ *   k[15] = 2*d**2*g**2*m**2*(2*Ixx - Izz)/kr**2
+ *   k[16] = d**2*g**2*m**2*(2*Ixx - Izz)/kr**2
+ *   k[17] = Izz
+ *   k[18] = 2*Ixx - Izz
+ *   k[19] = 2*Ixx
+ *   k[20] = Ixx
+ *   k[21] = Izz*d*g*m/kr
+ *   k[22] = 2*Ixx*d*g*m/kr
+ *   k[23] = Ixx*d**2*g**2*m**2/kr**2
+ *   k[24] = l/2
+ *   k[25] = Ixx/Izz
+ *   k[26] = l/(2*d)
+ *   k[27] = 1/d
+ *   k[28] = 2*Ixx/(Izz*l)
+ *   k[29] = 1/(4*d)
+ *   k[30] = 1/(2*l)
+ *   k[31] = 1/(2*d)
+ *   k[32] = 2*Izz/l
+ *   k[33] = 2*Izz*d*g*m/(kr*l)
+ *   k[34] = 4*d*g*m*(2*Ixx - Izz)/(kr*l)
+ *   k[35] = 4*d**2*g**2*m**2*(2*Ixx - Izz)/(kr**2*l)
+ *   k[36] = 2/l
+ *   k[37] = Izz/(4*d)
+ *   k[38] = Izz/d
+ *   k[39] = Izz/(2*d)
+ *   k[40] = m/4
+ *   k[41] = g*m/4
+ *   k[42] = kt/4
+ *   k[43] = Ixx/(2*l)
+ *   k[44] = (2*Ixx - Izz)/(2*l)
+ *   k[45] = kr/(2*l)
+ *   k[46] = Ixx/l
+ *   k[47] = kr/(4*d)
  *
  * Define ROTORLOSS_API before including to change the linkage of the
  * wrappers (default: static inline).
@@ -42,7 +70,7 @@
 
 #include "rl_laws.h"
 
-#define RL_LAW_NK 20
+#define RL_LAW_NK 48
 
 #ifndef ROTORLOSS_API
 #define ROTORLOSS_API static inline
@@ -52,7 +80,7 @@
 #endif
 
 /* rl_rotor1_law: rotor 1 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 273 (add 60, div 10, mul 200, trig 3)
+ * total ops: 250 (add 54, div 3, mul 189, trig 4)
  *   in  xh[5]: [phi, theta, p, q, r - r_bar]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
@@ -71,7 +99,7 @@ ROTORLOSS_API int rl_rotor1_law_eval(const casadi_real xh[5], const casadi_real 
 }
 
 /* rl_rotor1_allocation: rotor 1 failed: thrusts from u, f_1 = 0 (Eq. 9 and analogues).
- * total ops: 19 (add 5, mul 14)
+ * total ops: 10 (add 5, mul 5)
  *   in  u[3]: [u_f, tau_p, tau_r]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out f[4]
@@ -88,7 +116,7 @@ ROTORLOSS_API int rl_rotor1_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_rotor2_law: rotor 2 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 263 (add 59, div 8, mul 193, trig 3)
+ * total ops: 242 (add 52, div 3, mul 183, trig 4)
  *   in  xh[5]: [phi, theta, p, q, r - r_bar]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
@@ -107,7 +135,7 @@ ROTORLOSS_API int rl_rotor2_law_eval(const casadi_real xh[5], const casadi_real 
 }
 
 /* rl_rotor2_allocation: rotor 2 failed: thrusts from u, f_2 = 0 (Eq. 9 and analogues).
- * total ops: 19 (add 5, mul 14)
+ * total ops: 9 (add 4, mul 5)
  *   in  u[3]: [u_f, tau_q, tau_r]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out f[4]
@@ -124,7 +152,7 @@ ROTORLOSS_API int rl_rotor2_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_rotor3_law: rotor 3 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 273 (add 60, div 10, mul 200, trig 3)
+ * total ops: 248 (add 52, div 3, mul 189, trig 4)
  *   in  xh[5]: [phi, theta, p, q, r - r_bar]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
@@ -143,7 +171,7 @@ ROTORLOSS_API int rl_rotor3_law_eval(const casadi_real xh[5], const casadi_real 
 }
 
 /* rl_rotor3_allocation: rotor 3 failed: thrusts from u, f_3 = 0 (Eq. 9 and analogues).
- * total ops: 19 (add 5, mul 14)
+ * total ops: 10 (add 5, mul 5)
  *   in  u[3]: [u_f, tau_p, tau_r]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out f[4]
@@ -160,7 +188,7 @@ ROTORLOSS_API int rl_rotor3_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_rotor4_law: rotor 4 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 263 (add 59, div 8, mul 193, trig 3)
+ * total ops: 240 (add 50, div 3, mul 183, trig 4)
  *   in  xh[5]: [phi, theta, p, q, r - r_bar]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
@@ -179,7 +207,7 @@ ROTORLOSS_API int rl_rotor4_law_eval(const casadi_real xh[5], const casadi_real 
 }
 
 /* rl_rotor4_allocation: rotor 4 failed: thrusts from u, f_4 = 0 (Eq. 9 and analogues).
- * total ops: 19 (add 5, mul 14)
+ * total ops: 9 (add 4, mul 5)
  *   in  u[3]: [u_f, tau_q, tau_r]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out f[4]
@@ -196,7 +224,7 @@ ROTORLOSS_API int rl_rotor4_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_nominal_law: healthy quadrotor: thrusts for (phi, theta, psi, z)'' = w.
- * total ops: 245 (add 60, div 24, mul 156, trig 5)
+ * total ops: 278 (add 128, div 2, mul 144, trig 4)
  *   in  x[12]: [phi, theta, psi, p, q, r, x, y, z, vx, vy, vz]
  *   in  w[4]: [phi'', theta'', psi'', z''] commanded
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
@@ -215,7 +243,7 @@ ROTORLOSS_API int rl_nominal_law_eval(const casadi_real x[12], const casadi_real
 }
 
 /* rl_nominal_outputs: healthy quadrotor: outputs (phi, theta, psi, z) and their rates L_f h.
- * total ops: 16 (add 4, div 2, mul 6, trig 4)
+ * total ops: 18 (add 4, div 1, mul 9, trig 4)
  *   in  x[12]: [phi, theta, psi, p, q, r, x, y, z, vx, vy, vz]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out y[4]
