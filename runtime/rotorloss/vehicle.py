@@ -52,8 +52,54 @@ PARAMETER_TABLE = {
 }
 PARAM_ORDER = ("m", "g", "Ixx", "Izz", "l", "d", "kr", "kt", "IR", "b")
 
-_POSITIVE = ("m", "g", "Ixx", "Izz", "l", "d", "kr", "b", "rate_limit")
-_NON_NEGATIVE = ("kt", "IR", "f_min")
+# The physical range accepted for each parameter (inclusive, SI units): wide
+# enough for any quadrotor from a 10 g toy to a 100 kg lifter, narrow enough
+# that a typo (a missing "e-3", a value in the wrong unit) is refused instead of
+# flown.  docs/guarantees.md documents the same table.
+PHYSICAL_RANGE = {
+    "m": (0.01, 100.0),
+    "g": (0.5, 30.0),
+    "Ixx": (1e-6, 10.0),
+    "Izz": (1e-6, 20.0),
+    "l": (0.01, 5.0),
+    "d": (1e-5, 0.1),
+    "kr": (1e-5, 1.0),
+    "kt": (0.0, 10.0),
+    "IR": (0.0, 0.1),
+    "b": (1e-8, 1e-2),
+    "f_max": (0.01, 5000.0),
+    "f_min": (0.0, 5000.0),
+    "rate_limit": (0.1, 1e5),
+}
+# |r_bar| = m g d / k_r, the hover spin after the failure (rad/s): above this a
+# rotor-failure hover is not a flight but a centrifuge.
+MAX_SPIN_RATE = 100.0
+MAX_NAME_LENGTH = 80
+MAX_FILE_BYTES = 1 << 20
+
+
+def _number(key, v, source):
+    """``v`` as a finite float, or a VehicleError naming ``key`` (one line)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise VehicleError(f"{source}: {key} must be a number, got {_short(v)}")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise VehicleError(f"{source}: {key} = {_short(v)} is out of range "
+                           f"{_range_text(key)}") from None
+    if not math.isfinite(x):
+        raise VehicleError(f"{source}: {key} must be a finite number, got {x!r}")
+    return x
+
+
+def _short(v, n=40):
+    text = repr(v)
+    return text if len(text) <= n else f"{text[:n - 12]}...({len(text)} chars)"
+
+
+def _range_text(key):
+    lo, hi = PHYSICAL_RANGE[key]
+    return f"[{lo:g}, {hi:g}] {PARAMETER_TABLE[key].unit}"
 
 
 @dataclass(frozen=True)
@@ -92,28 +138,40 @@ class Vehicle:
 
     @classmethod
     def from_toml(cls, path):
-        """Load a vehicle from a TOML file (see module docstring)."""
+        """Load a vehicle from a TOML file (see module docstring); at most 1 MiB."""
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
+            with open(path, "rb") as fh:
+                raw = fh.read(MAX_FILE_BYTES + 1)
         except FileNotFoundError:
             raise VehicleError(f"vehicle file not found: {path}") from None
+        except OSError as e:
+            raise VehicleError(f"cannot read vehicle file {path}: {e.strerror or e}") from None
+        if len(raw) > MAX_FILE_BYTES:
+            raise VehicleError(f"vehicle file {path} is larger than {MAX_FILE_BYTES >> 20} MiB")
+        try:
+            data = tomllib.loads(raw.decode("utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise VehicleError(f"vehicle file {path} is not valid TOML: {e}") from None
+        except RecursionError:
+            raise VehicleError(f"vehicle file {path} is not valid TOML: nested too deeply") from None
         return cls.from_mapping(data, source=str(path))
 
     @classmethod
     def from_mapping(cls, data, source="vehicle"):
+        """A vehicle from {key: number}, ``name`` and ``extends`` (TOML's keys)."""
         data = dict(data)
         name = data.pop("name", Path(source).stem)
         extends = data.pop("extends", None)
+        if not isinstance(name, str):
+            raise VehicleError(f"{source}: name must be a string, got {_short(name)}")
         unknown = sorted(set(data) - set(PARAMETER_TABLE))
         if unknown:
-            raise VehicleError(f"{source}: unknown key(s) {', '.join(unknown)}; "
+            raise VehicleError(f"{source}: unknown key(s) {_short(', '.join(unknown), 120)}; "
                                f"known: {', '.join(PARAMETER_TABLE)}")
         if extends is not None:
             if extends != "paper":
-                raise VehicleError(f"{source}: extends = {extends!r}; only 'paper' is known")
+                raise VehicleError(f"{source}: extends = {_short(extends)}; only 'paper' is known")
             base = {k: p.value for k, p in PARAMETER_TABLE.items()}
         else:
             base = {}
@@ -121,36 +179,48 @@ class Vehicle:
         if missing:
             raise VehicleError(f"{source}: missing key(s) {', '.join(missing)} "
                                "(or set extends = \"paper\")")
-        values = {**base, **data}
-        for k, v in values.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise VehicleError(f"{source}: {k} must be a number, got {v!r}")
-        return cls(name=str(name), **{k: float(v) for k, v in values.items()})
+        values = {k: _number(k, v, source) for k, v in {**base, **data}.items()}
+        try:
+            return cls(name=name, **values)
+        except VehicleError as e:
+            raise VehicleError(f"{source}: {e}") from None
 
     def replace(self, **changes):
+        """A copy with ``changes`` (validated like any vehicle)."""
+        unknown = sorted(set(changes) - set(PARAMETER_TABLE) - {"name"})
+        if unknown:
+            raise VehicleError(f"unknown vehicle parameter(s): {', '.join(unknown)}")
         return replace(self, **changes)
 
     # -- checks --------------------------------------------------------------
     def validate(self):
-        for f in fields(self):
-            if f.name == "name":
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise VehicleError(f"vehicle parameter {f.name} must be a finite number, got {v!r}")
-        for k in _POSITIVE:
-            if getattr(self, k) <= 0:
-                raise VehicleError(f"vehicle parameter {k} must be positive, got {getattr(self, k)!r}")
-        for k in _NON_NEGATIVE:
-            if getattr(self, k) < 0:
-                raise VehicleError(f"vehicle parameter {k} must be non-negative, got {getattr(self, k)!r}")
+        """Refuse what cannot be flown: non-numbers, NaN/inf, values outside
+        PHYSICAL_RANGE, f_min >= f_max, Izz > 2 Ixx (no rigid body has it),
+        a hover the two remaining opposite rotors cannot hold (2 f_max < m g)
+        and a hover spin |r_bar| above MAX_SPIN_RATE."""
+        if not isinstance(self.name, str) or not self.name.strip() or len(self.name) > MAX_NAME_LENGTH \
+                or not self.name.isprintable():
+            raise VehicleError(f"vehicle name must be 1 to {MAX_NAME_LENGTH} printable characters, "
+                               f"got {_short(self.name)}")
+        for k in PARAMETER_TABLE:
+            v = _number(k, getattr(self, k), "vehicle")
+            lo, hi = PHYSICAL_RANGE[k]
+            if not lo <= v <= hi:
+                raise VehicleError(f"vehicle parameter {k} = {v:g} {PARAMETER_TABLE[k].unit} is outside "
+                                   f"its physical range {_range_text(k)}")
         if self.f_min >= self.f_max:
-            raise VehicleError(f"f_min ({self.f_min} N) must be below f_max ({self.f_max} N)")
+            raise VehicleError(f"f_min ({self.f_min:g} N) must be below f_max ({self.f_max:g} N)")
+        if self.Izz > 2 * self.Ixx * (1 + 1e-9):
+            raise VehicleError(f"Izz = {self.Izz:g} kg m^2 exceeds Ixx + Iyy = {2 * self.Ixx:g} kg m^2 "
+                               "(no rigid body has that)")
         weight = self.m * self.g
         if 2 * self.f_max < weight:
             raise VehicleError(
                 f"the two remaining opposite rotors cannot hover this vehicle: "
                 f"2 f_max = {2 * self.f_max:g} N < m g = {weight:g} N")
+        if self.spin_rate > MAX_SPIN_RATE:
+            raise VehicleError(f"hover spin |r_bar| = m g d / kr = {self.spin_rate:.4g} rad/s exceeds "
+                               f"{MAX_SPIN_RATE:g} rad/s (check d and kr)")
 
     # -- views -----------------------------------------------------------------
     @property
