@@ -13,9 +13,24 @@ from rotorloss.simulator import ConfigError, Simulator
 
 @pytest.fixture(scope="module", params=(1, 2, 3, 4))
 def flight(request, clib):
+    """Sec. IV.A with the crossover-study inner loop (the paper's design, 30 rad/s)."""
     case = FailureCase(request.param, library=clib)
-    result, sim = run_inner(case, duration=60.0)
+    result, sim = run_inner(case, duration=60.0, crossover=30.0)
     return case, result, summarize(result)
+
+
+@pytest.mark.parametrize("rotor", (1, 2, 3, 4))
+@pytest.mark.parametrize("precision", ("double", "float"))
+def test_inner_scenario_converges_with_the_flight_loop(clib, rotor, precision):
+    """The parked-rotor loop, which flies every scenario, also meets Sec. IV.A's
+    criteria, in both builds of the onboard controller."""
+    case = FailureCase(rotor, library=clib)
+    sim = Simulator(case, precision=precision)
+    assert sim.design.name == "parked-rotor"
+    result, _ = run_inner(case, duration=60.0, sim=sim)
+    last = summarize(result)["max_abs_last_5s"]
+    assert result.status == "ok"
+    assert last["phi"] < 1e-3 and last["theta"] < 1e-3 and last["r_minus_r_bar"] < 1e-2
 
 
 def test_inner_scenario_converges(flight):
@@ -81,7 +96,8 @@ def test_ground_impact_is_detected(clib):
 @pytest.mark.parametrize("kwargs,message", [
     ({"dt": 0.0}, "integration step must be positive"),
     ({"dt": -1e-3}, "integration step must be positive"),
-    ({"rate_hz": 20.0}, "slower than 10x the crossover"),
+    ({"rate_hz": 20.0, "crossover": 30.0}, "slower than 10x the crossover"),
+    ({"rate_hz": 10.0}, "slower than 10x the crossover"),
     ({"dt": 3e-4}, "whole number"),
     ({"crossover": -5.0}, "crossover must be a positive"),
 ])
@@ -163,7 +179,7 @@ def test_reference_step_has_no_derivative_kick(clib):
     the low-pass Ks before W1's lead, so the first-sample command is far below
     what injecting the step at W1's input (through its lead) would give."""
     case = FailureCase(2, library=clib)
-    sim = Simulator(case)
+    sim = Simulator(case, inner="full")
     hover = np.zeros(12)
     hover[5], hover[8] = case.r_bar, 10.0
     ref = np.array([0.05, 0.0, 0.0])

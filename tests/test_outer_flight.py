@@ -46,13 +46,13 @@ def test_cyclic_references_are_tracked_in_the_earth_frame(clib, rotor):
     """A constant Earth-frame tilt command becomes cyclic body-frame set points
     (Fig. 10); the parked-rotor inner loop realizes it without lag (the
     3-input design lagged by ~90 deg, docs/outer_loop.md)."""
-    from rotorloss.outer_design import OuterLoopDesign
     case = FailureCase(rotor, library=clib)
     sim = outer_simulator(case)
+    D = sim.onboard.struct   # the design the controller flies: a pure P loop in x, y
+    D.kp_xy, D.kd_xy, D.ki_xy = 1e-3, 0.0, 0.0
     x0 = np.zeros(12)
     x0[5], x0[8] = case.r_bar, 20.0
-    far = {**OuterLoopDesign().gains(), "kp_xy": 1e-3, "kd_xy": 0.0, "ki_xy": 0.0,
-           "target": (600.0, -800.0, 20.0)}  # ~1 m/s^2 toward (0.6, -0.8): a ~0.1 rad tilt
+    far = {"target": (600.0, -800.0, 20.0)}  # ~1 m/s^2 toward (0.6, -0.8): a ~0.1 rad tilt
     r = sim.run(10.0, x0=x0, outer=far)
     assert r.status == "ok"
     psi = r["psi"]

@@ -1,13 +1,13 @@
 """Outer-loop building blocks (Sec. III.C.2), the failure-scenario plumbing, and
 the measured limitation of the issue-3 inner loop (docs/outer_loop.md)."""
-import ctypes
-
 import numpy as np
 import pytest
 
 from rotorloss import FailureCase
 from rotorloss.outer_design import NominalDesign, OuterLoopDesign
-from rotorloss.simulator import Simulator, _Config
+from rotorloss.controller import OnboardController
+from rotorloss.design import build_design
+from rotorloss.simulator import Simulator
 
 
 @pytest.fixture(scope="module", params=(1, 2, 3, 4))
@@ -16,25 +16,24 @@ def case(request, clib):
 
 
 def outer_references(case, x, accel):
-    """Call csrc/sim.c's rl_outer_references with a pure proportional loop so
-    that the commanded Earth-frame acceleration is exactly ``accel``."""
-    lib = case.library.lib
-    fn = lib.rl_outer_references
-    fn.restype = None
-    fn.argtypes = [ctypes.POINTER(_Config), ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
-                   ctypes.c_double, ctypes.c_void_p]
+    """The onboard controller's outer loop (Eqs. 29b, 31), through its public
+    API, with a pure proportional loop of gain 1 so that the commanded
+    Earth-frame acceleration is exactly ``accel``: one rl_step in the fault-
+    tolerant mode, then read the references it set."""
     v = case.vehicle
-    cfg = _Config()
-    cfg.params[:] = list(v.params)
-    cfg.f_max = v.f_max
-    cfg.kp_xy, cfg.kp_z = 1.0, 1.0
-    cfg.tilt_ref_max, cfg.spin_band = 1.0, 0.9
+    design = build_design(v)
+    D = design.struct
+    D.kp_xy, D.kd_xy, D.ki_xy, D.kp_z, D.kd_z, D.ki_z = 1.0, 0.0, 0.0, 1.0, 0.0, 0.0
+    D.tilt_ref_max, D.spin_band = 1.0, 0.9
     x = np.asarray(x, dtype=float)
-    cfg.target[:] = list(x[6:9] + np.asarray(accel))
-    # cancel the drag compensation (kt/m v) by starting at rest
-    oi, ref = np.zeros(3), np.zeros(3)
-    fn(ctypes.byref(cfg), x.ctypes.data, case.r_bar, oi.ctypes.data, 0.0, ref.ctypes.data)
-    return ref
+    ctl = OnboardController(design, position=x[6:9], yaw=x[2])
+    ctl.set_target(x[6:9] + np.asarray(accel))
+    ctl.report_failure(case.rotor)
+    # at rest: the drag compensation (kt/m v) is zero
+    code, _f = ctl.step(x)
+    assert code == 1
+    phi_d, theta_d, r_d = ctl.references
+    return np.array([phi_d, theta_d, r_d - case.r_bar])
 
 
 @pytest.mark.parametrize("psi", np.linspace(0, 2 * np.pi, 13)[:-1])
@@ -98,7 +97,7 @@ def test_roll_authority_is_one_sided_at_the_spinning_hover(clib):
     """Measured limitation (docs/outer_loop.md): the opposite rotor sits at
     f_min = 0 at the hover, so a body-roll reference is tracked in one sign only."""
     case = FailureCase(2, library=clib)
-    sim = Simulator(case)
+    sim = Simulator(case, inner="full")
     x0 = np.zeros(12)
     x0[5], x0[8] = case.r_bar, 20.0
     up = sim.run(20.0, x0=x0, refs=(0.02, 0.0, None), check_ground=False)

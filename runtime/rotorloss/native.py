@@ -106,34 +106,98 @@ def _shim_source(manifest) -> str:
     return "\n".join(lines) + "\n"
 
 
-def build_library(gen_dir: Path, manifest: dict, compiler: str, extra_sources=()) -> Path:
-    """Compile generated C (+ runtime C sources) into a cached shared library."""
-    sources = [gen_dir / u["c_file"] for u in manifest["units"].values()]
-    sources += sorted(extra_sources)
-    headers = sorted(gen_dir.glob("*.h")) + sorted(CSRC_DIR.glob("*.h"))
-    shim = _shim_source(manifest)
+def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
+    """Compile ``sources`` (+ an optional shim translation unit) into a shared
+    library in the cache, keyed by a hash of everything that goes into it.
+
+    The library's own sha256 is recorded beside it; :func:`load_cached`
+    checks it before loading, so a truncated or altered cache entry is
+    rebuilt instead of crashing the process."""
+    headers = sorted({h for d in include_dirs for h in Path(d).glob("*.h")})
     h = hashlib.sha256()
-    for part in (compiler, *CFLAGS, shim):
+    for part in (compiler, *CFLAGS, *flags, shim):
         h.update(part.encode() + b"\0")
     for p in [*sources, *headers]:
         h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     key = h.hexdigest()[:20]
-    out = cache_dir() / f"librotorloss-{key}.so"
-    if out.is_file():
+    out = cache_dir() / f"{stem}-{key}.so"
+    if out.is_file() and _recorded_digest(out) == _file_digest(out):
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
-        shim_c = Path(tmp) / "shim.c"
-        shim_c.write_text(shim)
+        srcs = list(map(str, sources))
+        if shim:
+            shim_c = Path(tmp) / "shim.c"
+            shim_c.write_text(shim)
+            srcs.insert(0, str(shim_c))
         tmp_out = Path(tmp) / out.name
-        cmd = [compiler, *CFLAGS, f"-I{gen_dir}", f"-I{CSRC_DIR}", str(shim_c),
-               *map(str, sources), "-o", str(tmp_out), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise GeneratedCodeError(f"compiling the generated code failed:\n{' '.join(cmd)}\n"
-                                     f"{proc.stderr}")
+        cmd = [compiler, *CFLAGS, *flags, *(f"-I{d}" for d in include_dirs), *srcs,
+               "-o", str(tmp_out), "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as e:
+            raise GeneratedCodeError(f"cannot run the C compiler {compiler}: {e}") from None
+        if proc.returncode != 0 or not tmp_out.is_file():
+            first = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[0]
+            raise GeneratedCodeError(f"compiling the C sources with {compiler} failed: {first}")
+        digest = _file_digest(tmp_out)
+        sidecar = Path(tmp) / (out.name + ".sha256")
+        sidecar.write_text(digest + "\n")
         os.replace(tmp_out, out)  # atomic: concurrent builders agree
+        os.replace(sidecar, out.with_name(out.name + ".sha256"))
     return out
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _recorded_digest(path: Path):
+    try:
+        return path.with_name(path.name + ".sha256").read_text().strip()
+    except OSError:
+        return None
+
+
+def load_cached(build):
+    """ctypes.CDLL of ``build()``'s library; a cache entry that fails its hash
+    or fails to load is removed and rebuilt once, with a one-line warning."""
+    path = build()
+    try:
+        if _recorded_digest(path) != _file_digest(path):
+            raise OSError("recorded hash does not match")
+        return path, ctypes.CDLL(str(path))
+    except OSError as e:
+        warnings.warn(f"rotorloss: cached library {path.name} is unusable ({e}); rebuilding it",
+                      RuntimeWarning, stacklevel=2)
+        for p in (path, path.with_name(path.name + ".sha256")):
+            p.unlink(missing_ok=True)
+        path = build()
+        try:
+            return path, ctypes.CDLL(str(path))
+        except OSError as e2:
+            raise GeneratedCodeError(f"cannot load the compiled library {path}: {e2}") from None
+
+
+def build_library(gen_dir: Path, manifest: dict, compiler: str, extra_sources=()) -> Path:
+    """Compile the generated C units (+ extra C sources) into a cached shared library."""
+    sources = [gen_dir / u["c_file"] for u in manifest["units"].values()] + sorted(extra_sources)
+    return _compile_cached("librotorloss", sources, [gen_dir, CSRC_DIR], [], compiler,
+                           shim=_shim_source(manifest))
+
+
+PRECISIONS = ("double", "float")
+
+
+def build_flight_library(gen_dir: Path, compiler: str, precision: str) -> Path:
+    """The onboard controller (csrc/rotorloss.c) in one precision, with the
+    world around it (csrc/world.c, the double plant), as one shared library."""
+    onboard = gen_dir / "onboard" / precision
+    sources = [CSRC_DIR / "rotorloss.c", CSRC_DIR / "world.c", gen_dir / "plant.c",
+               onboard / "rl_laws.c"]
+    flags = ["-DRL_FLOAT"] if precision == "float" else []
+    return _compile_cached(f"librotorloss-flight-{precision}", sources,
+                           [onboard, gen_dir, CSRC_DIR], flags, compiler)
 
 
 class _Function:
@@ -220,9 +284,8 @@ class GeneratedLibrary:
                 _warn_once("nocc", "rotorloss: no C compiler found; evaluating the control laws "
                                    "in CasADi's interpreter (slower). Install gcc or set ROTORLOSS_CC.")
             else:
-                self.library_path = build_library(self.gen_dir, self.manifest, compiler,
-                                                  extra_sources=CSRC_DIR.glob("*.c"))
-                self.lib = ctypes.CDLL(str(self.library_path))
+                self.library_path, self.lib = load_cached(lambda: build_library(
+                    self.gen_dir, self.manifest, compiler))
         self.backend = "c" if self.lib is not None else "interpreter"
         self._graphs = None
         self._cache = {}
@@ -258,3 +321,43 @@ class GeneratedLibrary:
 @lru_cache(maxsize=None)
 def default_library(backend="auto") -> GeneratedLibrary:
     return GeneratedLibrary(backend=backend)
+
+
+class FlightLibrary:
+    """The onboard controller and the world, compiled in one precision.
+
+    Attributes: ``lib`` (ctypes.CDLL), ``structs`` (ctypes classes of the
+    shared structs, parsed from the headers), ``real`` (ctypes type of
+    rl_real), ``columns`` (the log's column names), ``precision``.
+    """
+
+    def __init__(self, precision="double", gen_dir=None):
+        from . import cstruct
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be 'double' or 'float', got {precision!r}")
+        self.precision = precision
+        self.gen_dir = Path(gen_dir) if gen_dir else generated_dir()
+        compiler = find_compiler()
+        if compiler is None:
+            raise GeneratedCodeError("the simulator needs a C compiler (none found; set ROTORLOSS_CC or CC)")
+        self.library_path, self.lib = load_cached(
+            lambda: build_flight_library(self.gen_dir, compiler, precision))
+        self.real = ctypes.c_float if precision == "float" else ctypes.c_double
+        self.headers = [self.gen_dir / "onboard" / precision / "rl_laws_api.h",
+                        CSRC_DIR / "rotorloss.h", CSRC_DIR / "world.h"]
+        self.structs = cstruct.load_layout(self.headers, self.real)
+        cstruct.check_layout(self.lib, self.structs)
+        for name in ("rl_log_column_names", "rl_precision"):
+            getattr(self.lib, name).restype = ctypes.c_char_p
+        if self.lib.rl_precision().decode() != precision:
+            raise GeneratedCodeError(f"flight library {self.library_path} is not a {precision} build")
+        self.columns = tuple(self.lib.rl_log_column_names().decode().split(","))
+        run = self.lib.rl_world_run
+        run.restype = ctypes.c_long
+        run.argtypes = [ctypes.c_void_p] * 8
+
+
+@lru_cache(maxsize=None)
+def flight_library(precision="double") -> FlightLibrary:
+    return FlightLibrary(precision)
+

@@ -80,21 +80,20 @@ FAILURE_START = (0.0, 0.0, 2.0)
 FAILURE_TARGET = (0.0, 0.0, 2.0)
 
 
-def outer_simulator(case: FailureCase, rate_hz=None, dt=5e-4):
-    """A simulator with the parked-rotor inner loop (docs/outer_loop.md)."""
-    from .inner_design import DEFAULT_RATE, design_parked_rotor_loop
-    return Simulator(case, rate_hz=rate_hz or DEFAULT_RATE, dt=dt,
-                     design=design_parked_rotor_loop(case))
+def outer_simulator(case: FailureCase, rate_hz=None, dt=5e-4, **kw):
+    """A simulator of the outer and failure scenarios (parked-rotor inner
+    loop, docs/outer_loop.md); ``kw``: Simulator's true_vehicle, precision,
+    world, outer_design, nominal_design."""
+    from .inner_design import DEFAULT_RATE
+    return Simulator(case, rate_hz=rate_hz or DEFAULT_RATE, dt=dt, inner="parked", **kw)
 
 
 def run_outer(case: FailureCase, duration=60.0, target=OUTER_TARGET, x0=None, sim=None,
-              outer_design=None):
+              outer_design=None, **run_kw):
     """Sec. IV.B: both loops, from Table 3 to a hover at ``target``."""
-    from .outer_design import OuterLoopDesign
-    sim = sim or outer_simulator(case)
+    sim = sim or outer_simulator(case, outer_design=outer_design)
     x0 = inner_initial_state(case) if x0 is None else x0
-    outer = {**(outer_design or OuterLoopDesign()).gains(), "target": tuple(target)}
-    return sim.run(duration, x0=x0, outer=outer), sim
+    return sim.run(duration, x0=x0, outer={"target": tuple(target)}, **run_kw), sim
 
 
 def failure_initial_state(start=FAILURE_START):
@@ -104,16 +103,15 @@ def failure_initial_state(start=FAILURE_START):
 
 
 def run_failure(case: FailureCase, duration=60.0, fail_at=2.0, detect_delay=0.1,
-                target=FAILURE_TARGET, x0=None, sim=None, outer_design=None, nominal_design=None):
+                target=FAILURE_TARGET, x0=None, sim=None, outer_design=None, nominal_design=None,
+                fail_fraction=None, **run_kw):
     """Healthy hover under the nominal law, rotor J fails at ``fail_at``, the
-    fault-tolerant loops take over after ``detect_delay`` and fly to ``target``."""
-    from .outer_design import NominalDesign, OuterLoopDesign
-    sim = sim or outer_simulator(case)
+    world reports it ``detect_delay`` later (None: the controller must detect
+    it) and the fault-tolerant loops fly to ``target``."""
+    sim = sim or outer_simulator(case, outer_design=outer_design, nominal_design=nominal_design)
     x0 = failure_initial_state() if x0 is None else x0
-    outer = {**(outer_design or OuterLoopDesign()).gains(), "target": tuple(target)}
-    failure = {"t_fail": fail_at, "detect_delay": detect_delay,
-               **(nominal_design or NominalDesign()).gains()}
-    return sim.run(duration, x0=x0, outer=outer, failure=failure), sim
+    failure = {"t_fail": fail_at, "detect_delay": detect_delay, "fail_fraction": fail_fraction}
+    return sim.run(duration, x0=x0, outer={"target": tuple(target)}, failure=failure, **run_kw), sim
 
 
 def summarize_flight(result: SimulationResult, window=10.0, band=0.05):

@@ -1,74 +1,68 @@
-"""Closed-loop simulation on the verification model (Sec. II.B, IV).
+"""Closed-loop simulation: the onboard controller in a verification world.
 
-The whole loop (RK4 plant with gyroscopic moment, actuator saturation and
-rate limits, the sampled controller with the generated linearizing law) runs
-in compiled C (csrc/sim.c); Python only prepares the matrices and reads the
-log.  60 s of flight at 0.5 ms steps takes a few milliseconds.
+The controller (csrc/rotorloss.c) is the module a vehicle would fly: it is
+built from a :class:`~rotorloss.design.Design` on the *design* vehicle and
+sees only measurements.  The world (csrc/world.c) has its own *true*
+vehicle, motors (lag, rate limit, saturation), sensors (noise, gyro bias,
+latency) and the failure; it calls the controller through its public C API
+once per controller period.  Python prepares both and reads the log; 60 s of
+flight at 0.5 ms steps takes a few tens of milliseconds.
 """
 from __future__ import annotations
 
 import ctypes
+import re
+import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from .defaults import DEFAULT_RATE
 from .failure_case import FailureCase
-from .inner_design import DEFAULT_CROSSOVER, DEFAULT_RATE, design_inner_loop
 from .metrics import settled_after
 
-LOG_COLUMNS = ("t", "phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
-               "f1", "f2", "f3", "f4", "phi_ref", "theta_ref", "r_ref",
-               "f1_cmd", "f2_cmd", "f3_cmd", "f4_cmd", "v1", "v2", "v3", "mode",
-               "x_ref", "y_ref", "z_ref")
-STATUS = {0: "ok", 1: "lost_control", 2: "crashed"}
+_CSRC = Path(__file__).resolve().parent / "csrc"
+
+
+def _log_columns():
+    """The log's column names, read from csrc/world.h (the C side writes them)."""
+    text = (_CSRC / "world.h").read_text()
+    m = re.search(r"#define RL_LOG_COLUMN_NAMES((?:\s*\\\s*\n\s*\"[^\"]*\")+)", text)
+    return tuple("".join(re.findall(r"\"([^\"]*)\"", m.group(1))).split(","))
+
+
+LOG_COLUMNS = _log_columns()
+STATUS = {0: "ok", 1: "lost_control", 2: "crashed", 4: "interrupted"}
 STATE_NAMES = LOG_COLUMNS[1:13]
 
-# Table 3 of the paper (NOTES.md: also the inner-loop initial condition).
+# Table 3 of the paper (also the inner-loop initial condition, docs/derivation.md).
 TABLE3 = np.array([0.075, 0.025, 0.1, 0.03, 0.02, 2.7, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0])
+
+# Limits on the work one flight may take (README, "Guarantees").
+MAX_LOG_BYTES = 2 << 30          # the per-sample log
+MAX_RK4_STEPS = 4_000_000_000    # integration steps of one flight
+MAX_STEPS_PER_SAMPLE = 1_000_000
+
+WORLD_KEYS = {"tau_motor": (0.0, 1.0), "noise_attitude": (0.0, 1.0), "noise_rate": (0.0, 10.0),
+              "noise_position": (0.0, 10.0), "noise_velocity": (0.0, 10.0),
+              "gyro_bias": (0.0, 1.0), "latency_samples": (0, 64), "seed": (0, 2 ** 63 - 1),
+              "fail_fraction": (0.0, 1.0)}
 
 
 class ConfigError(ValueError):
     """A simulation that cannot be set up (bad input)."""
 
 
-class _LTI(ctypes.Structure):
-    _fields_ = [("n", ctypes.c_int), ("m", ctypes.c_int), ("p", ctypes.c_int),
-                ("A", ctypes.c_void_p), ("B", ctypes.c_void_p),
-                ("C", ctypes.c_void_p), ("D", ctypes.c_void_p)]
-
-
-class _Config(ctypes.Structure):
-    _fields_ = [("rotor", ctypes.c_int), ("n_samples", ctypes.c_long),
-                ("steps_per_sample", ctypes.c_int), ("dt", ctypes.c_double),
-                ("params", ctypes.c_double * 10),
-                ("f_min", ctypes.c_double), ("f_max", ctypes.c_double),
-                ("rate_limit", ctypes.c_double), ("tilt_limit", ctypes.c_double),
-                ("check_ground", ctypes.c_int),
-                ("W2", _LTI), ("Ks", _LTI), ("W1h", _LTI), ("N", ctypes.c_void_p),
-                ("ny", ctypes.c_int), ("nw", ctypes.c_int), ("S", ctypes.c_void_p), ("Spinv", ctypes.c_void_p),
-                ("outer", ctypes.c_int), ("target", ctypes.c_double * 3),
-                ("kp_xy", ctypes.c_double), ("kd_xy", ctypes.c_double), ("ki_xy", ctypes.c_double),
-                ("kp_z", ctypes.c_double), ("kd_z", ctypes.c_double), ("ki_z", ctypes.c_double),
-                ("tilt_ref_max", ctypes.c_double), ("outer_period", ctypes.c_double),
-                ("spin_band", ctypes.c_double),
-                ("ref_const", ctypes.c_double * 3),
-                ("failure", ctypes.c_int), ("t_fail", ctypes.c_double), ("detect_delay", ctypes.c_double),
-                ("kp_att", ctypes.c_double), ("kd_att", ctypes.c_double),
-                ("kp_pos", ctypes.c_double), ("kd_pos", ctypes.c_double),
-                ("kp_alt", ctypes.c_double), ("kd_alt", ctypes.c_double),
-                ("kp_yaw", ctypes.c_double), ("kd_yaw", ctypes.c_double)]
-
-
-def _lti(mats, keep):
-    A, B, C, D = (np.ascontiguousarray(M, dtype=float) for M in mats)
-    keep.extend([A, B, C, D])
-    n = A.shape[0] if A.size else 0
-    return _LTI(n, D.shape[1], D.shape[0], A.ctypes.data, B.ctypes.data, C.ctypes.data, D.ctypes.data)
-
-
 @dataclass
 class SimulationResult:
-    """A flight: the log (one row per controller sample) and its status."""
+    """A flight: the log (one row per controller sample), its status and summary.
+
+    ``vehicle`` is the true vehicle (the plant), ``design_vehicle`` the
+    controller's; ``r_bar`` is the controller's hover spin.  ``summary`` is
+    what the world computed on the fly; ``measurements`` (when asked for) the
+    12 measurements the controller received each sample.
+    """
 
     log: np.ndarray
     status: str
@@ -76,6 +70,9 @@ class SimulationResult:
     r_bar: float
     vehicle: object
     settings: dict = field(default_factory=dict)
+    design_vehicle: object = None
+    summary: dict = field(default_factory=dict)
+    measurements: np.ndarray | None = None
 
     @property
     def columns(self):
@@ -111,115 +108,246 @@ class SimulationResult:
         return float("nan") if ts is None else ts
 
 
+def _finite(name, value, lo=None, hi=None):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ConfigError(f"{name} = {v:g} is outside [{lo:g}, {hi:g}]")
+    return v
+
+
+def _vector(name, value, n):
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {n} numbers") from None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} must be {n} finite numbers, got shape {a.shape}")
+    return a
+
+
 class Simulator:
-    """Verification-model flight of ``case`` under the inner (and outer) loop.
+    """The onboard controller of ``case.vehicle`` flying a world of its own.
 
     Parameters
     ----------
     case : FailureCase
-    crossover : float
-        Inner-loop crossover (rad/s).
+        The failed rotor (and the design vehicle ``case.vehicle``).
+    crossover : float, optional
+        Inner-loop crossover (rad/s) of the ``inner='full'`` loop.
     rate_hz : float
-        Controller rate (default 1 kHz); must be >= 10x the crossover.
+        Controller rate (default 1 kHz).
     dt : float
         RK4 step (s), default 0.5 ms; the controller period must be a whole
         number of steps.
+    tilt_limit : float
+        |phi| or |theta| beyond this is loss of control (rad).
+    inner : {'parked', 'full', None}
+        The inner loop: 'parked' flies every scenario; 'full' is the
+        crossover-study loop (Sec. IV.A). None: 'full' when a crossover is
+        given, else 'parked'.
+    true_vehicle : Vehicle, optional
+        The plant's vehicle (default: the design vehicle).
+    precision : {'double', 'float'}
+        Which build of the controller flies.
+    world : dict, optional
+        Motors and sensors: tau_motor (s), noise_attitude (rad), noise_rate
+        (rad/s), noise_position (m), noise_velocity (m/s) - standard
+        deviations per sample -, gyro_bias (rad/s, a per-axis constant, or its
+        uniform bound when drawn), latency_samples, seed, fail_fraction.
+        Default: ideal (the paper's scenarios).
+    outer_design, nominal_design : OuterLoopDesign, NominalDesign, optional
     """
 
-    def __init__(self, case: FailureCase, crossover=DEFAULT_CROSSOVER, rate_hz=DEFAULT_RATE,
-                 dt=5e-4, tilt_limit=1.2, design=None):
-        if not (np.isfinite(dt) and dt > 0):
+    def __init__(self, case: FailureCase, crossover=None, rate_hz=DEFAULT_RATE, dt=5e-4,
+                 tilt_limit=1.2, inner=None, true_vehicle=None, precision="double", world=None,
+                 outer_design=None, nominal_design=None):
+        from .design import build_design, discretized_inner_loop
+        from .native import GeneratedCodeError, flight_library
+        dt = _finite("integration step", dt)
+        rate_hz = _finite("controller rate", rate_hz)
+        if not dt > 0:
             raise ConfigError(f"integration step must be positive, got {dt!r}")
-        if not (np.isfinite(rate_hz) and rate_hz > 0):
+        if not rate_hz > 0:
             raise ConfigError(f"controller rate must be positive, got {rate_hz!r}")
+        self.tilt_limit = _finite("tilt limit", tilt_limit, 1e-3, 1.4)
+        if case.library.lib is None:
+            raise ConfigError("the simulator needs the compiled C backend (no C compiler found)")
         self.case = case
         self.vehicle = case.vehicle
+        self.true_vehicle = true_vehicle or case.vehicle
         Ts = 1.0 / rate_hz
         steps = Ts / dt
         if steps < 1 - 1e-9:
             raise ConfigError(f"integration step {dt:g} s is longer than the controller period {Ts:g} s")
+        if steps > MAX_STEPS_PER_SAMPLE:
+            raise ConfigError(f"integration step {dt:g} s gives {steps:.3g} steps per controller "
+                              f"period (limit {MAX_STEPS_PER_SAMPLE:g})")
         if abs(steps - round(steps)) > 1e-6:
             raise ConfigError(f"controller period {Ts:g} s is not a whole number of {dt:g} s steps")
         self.steps_per_sample = int(round(steps))
         self.dt = Ts / self.steps_per_sample
+        self.rate_hz = rate_hz
+        inner = inner or ("full" if crossover is not None else "parked")
         try:
-            self.design = design or design_inner_loop(case, crossover)
-            self.controller = self.design.discretize(rate_hz)
+            self.onboard = build_design(self.vehicle, rate_hz=rate_hz, precision=precision,
+                                        inner=inner, crossover=crossover,
+                                        outer=outer_design, nominal=nominal_design)
+            _case, self.design, self.controller = discretized_inner_loop(
+                self.vehicle, case.rotor, inner, crossover, float(rate_hz))
+            self._flight = flight_library(precision)
+        except GeneratedCodeError as e:
+            raise ConfigError(str(e)) from None
         except ValueError as e:
             raise ConfigError(str(e)) from None
-        self.rate_hz = rate_hz
-        self.tilt_limit = tilt_limit
-        lib = case.library.lib
-        if lib is None:
-            raise ConfigError("the simulator needs the compiled C backend (no C compiler found)")
-        self._sim = lib.rl_simulate
-        self._sim.restype = ctypes.c_long
-        self._sim.argtypes = [ctypes.POINTER(_Config)] + [ctypes.c_void_p] * 6 + [ctypes.POINTER(ctypes.c_int)]
+        self.precision = precision
+        self.inner = inner
+        self.world = self._check_world(world or {})
+
+    @staticmethod
+    def _check_world(world):
+        unknown = sorted(set(world) - set(WORLD_KEYS))
+        if unknown:
+            raise ConfigError(f"unknown world key(s) {', '.join(unknown)}; known: {', '.join(WORLD_KEYS)}")
+        out = {}
+        for k, v in world.items():
+            lo, hi = WORLD_KEYS[k]
+            if k == "gyro_bias" and not np.isscalar(v):
+                out[k] = [_finite(f"world.{k}", x, -hi, hi) for x in _vector(f"world.{k}", v, 3)]
+                continue
+            out[k] = _finite(f"world.{k}", v, lo, hi)
+            if k in ("latency_samples", "seed"):
+                if out[k] != int(out[k]):
+                    raise ConfigError(f"world.{k} must be a whole number, got {v!r}")
+                out[k] = int(out[k])
+        return out
 
     def run(self, duration, x0=None, refs=(0.0, 0.0, None), outer=None, check_ground=True, f0=None,
-            failure=None):
+            failure=None, measurements=False, log=True):
         """Fly for ``duration`` seconds from ``x0`` (default Table 3).
 
-        refs : (phi_d, theta_d, r_d); r_d None means r_bar (inner scenario).
-        outer : dict with ``target`` and the gains of OuterLoopDesign.gains(), or None.
-        failure : dict with t_fail, detect_delay and NominalDesign.gains(): the
-            healthy vehicle flies on four rotors until t_fail (needs ``outer``).
+        refs : (phi_d, theta_d, r_d) of the inner-loop-only flight; r_d None means r_bar.
+        outer : dict with ``target`` (position set point, m): fly both loops.
+        failure : dict with ``t_fail`` and ``detect_delay`` (s): the healthy
+            vehicle flies on four rotors until t_fail; the world reports the
+            failure to the controller detect_delay later (needs ``outer``).
+            Optional ``fail_fraction``: thrust the failed rotor keeps.
+        measurements : also return the measurements the controller received.
+        log : False returns only the on-the-fly summary (campaigns).
         """
-        if not (np.isfinite(duration) and duration > 0):
+        duration = _finite("duration", duration)
+        if not duration > 0:
             raise ConfigError(f"duration must be positive, got {duration!r}")
-        case, v, ctl = self.case, self.vehicle, self.controller
-        x0 = TABLE3.copy() if x0 is None else np.asarray(x0, dtype=float)
-        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
-            raise ConfigError("initial state must be 12 finite numbers "
-                              "(phi, theta, psi, p, q, r, x, y, z, vx, vy, vz)")
+        case, tv = self.case, self.true_vehicle
+        x0 = TABLE3.copy() if x0 is None else _vector("initial state (phi, theta, psi, p, q, r, x, y, z, "
+                                                      "vx, vy, vz)", x0, 12)
         n_samples = int(round(duration * self.rate_hz))
-        keep = []
-        cfg = _Config()
-        cfg.rotor = case.rotor
-        cfg.n_samples = n_samples
-        cfg.steps_per_sample = self.steps_per_sample
-        cfg.dt = self.dt
-        cfg.params[:] = list(v.params)
-        cfg.f_min, cfg.f_max, cfg.rate_limit = v.f_min, v.f_max, v.rate_limit
-        cfg.tilt_limit = self.tilt_limit
-        cfg.check_ground = int(check_ground)
-        cfg.W2 = _lti(ctl.W2, keep)
-        cfg.Ks = _lti(ctl.Ks, keep)
-        cfg.W1h = _lti(ctl.W1h, keep)
-        N = np.ascontiguousarray(ctl.N, dtype=float)
-        S = np.ascontiguousarray(ctl.S, dtype=float)
-        Spinv = np.ascontiguousarray(np.linalg.pinv(S), dtype=float)
-        keep.extend([N, S, Spinv])
-        cfg.N, cfg.S, cfg.Spinv = N.ctypes.data, S.ctypes.data, Spinv.ctypes.data
-        cfg.ny, cfg.nw = N.shape[0], S.shape[1]
-        r_d = case.r_bar if refs[2] is None else refs[2]
-        cfg.ref_const[:] = [refs[0], refs[1], r_d - case.r_bar]
-        if outer:
-            cfg.outer = 1
-            cfg.target[:] = list(outer["target"])
-            for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "outer_period",
-                      "spin_band"):
-                setattr(cfg, k, float(outer[k]))
-        else:
-            cfg.target[:] = [np.nan, np.nan, np.nan]
+        if n_samples * self.steps_per_sample > MAX_RK4_STEPS:
+            raise ConfigError(f"the flight needs {n_samples * self.steps_per_sample:.3g} RK4 steps "
+                              f"(limit {MAX_RK4_STEPS:.3g}): shorten --duration or lengthen --step")
+        ncol = len(LOG_COLUMNS)
+        log_bytes = (n_samples + 1) * ncol * 8 * (1 + (12 / ncol if measurements else 0))
+        if log and log_bytes > MAX_LOG_BYTES:
+            raise ConfigError(f"the flight's log would take {log_bytes / 2**30:.3g} GiB (limit "
+                              f"{MAX_LOG_BYTES / 2**30:g} GiB): shorten --duration or lower --rate")
+        if failure and not outer:
+            raise ConfigError("a mid-flight failure needs the outer loop (a position target)")
+        W = self._flight.structs["rl_world_config"]()
+        W.params[:] = list(tv.params)
+        W.f_min, W.f_max, W.rate_limit = tv.f_min, tv.f_max, tv.rate_limit
+        W.dt, W.steps_per_sample, W.n_samples = self.dt, self.steps_per_sample, n_samples
+        W.tilt_limit, W.check_ground = self.tilt_limit, int(bool(check_ground))
+        W.fail_rotor = case.rotor
+        W.fail_fraction = float(self.world.get("fail_fraction", 0.0))
+        W.report = 1
+        W.hold[:] = list(x0[6:9])
+        W.yaw = x0[2]
+        W.window = 10.0
         if failure:
-            cfg.failure = 1
-            for k in ("t_fail", "detect_delay", "kp_att", "kd_att", "kp_pos", "kd_pos", "kp_alt", "kd_alt",
-                      "kp_yaw", "kd_yaw"):
-                setattr(cfg, k, float(failure[k]))
-        states = [np.zeros(max(M[0].shape[0], 1)) for M in (ctl.W2, ctl.Ks, ctl.W1h)]
+            t_fail = _finite("failure time", failure["t_fail"], 0.0)
+            delay = failure.get("detect_delay")
+            W.t_fail = t_fail
+            if delay is None:
+                W.report = 0                       # the controller must find out itself
+            else:
+                W.t_report = t_fail + _finite("detection delay", delay, 0.0)
+            if failure.get("fail_fraction") is not None:
+                W.fail_fraction = _finite("fail_fraction", failure["fail_fraction"], 0.0, 1.0)
+        else:
+            W.t_fail, W.t_report = 0.0, 0.0       # failed from the start
+        if outer:
+            W.has_target = 1
+            W.target[:] = list(_vector("target", outer["target"], 3))
+        else:
+            r_d = case.r_bar if refs[2] is None else refs[2]
+            W.attitude_only = 1
+            W.att_ref[:] = list(_vector("inner references", (refs[0], refs[1], r_d), 3))
+        wd = self.world
+        W.tau_motor = wd.get("tau_motor", 0.0)
+        W.noise_attitude = wd.get("noise_attitude", 0.0)
+        W.noise_rate = wd.get("noise_rate", 0.0)
+        W.noise_position = wd.get("noise_position", 0.0)
+        W.noise_velocity = wd.get("noise_velocity", 0.0)
+        W.latency_samples = wd.get("latency_samples", 0)
+        W.seed = wd.get("seed", 0)
+        gb = wd.get("gyro_bias", 0.0)
+        if np.isscalar(gb):
+            # a per-flight constant bias, uniform within +-gyro_bias per axis
+            gb = np.random.default_rng(W.seed).uniform(-gb, gb, 3) if gb else np.zeros(3)
+        W.gyro_bias[:] = list(gb)
         if f0 is None:
-            f0 = (np.full(4, v.m * v.g / 4) if failure else case.allocation(case.u_eq))
-        f0 = np.clip(np.asarray(f0, dtype=float), v.f_min, v.f_max)
-        log = np.empty((n_samples + 1, len(LOG_COLUMNS)))
-        status = ctypes.c_int(0)
-        rows = self._sim(ctypes.byref(cfg), x0.ctypes.data, f0.ctypes.data,
-                         *(s.ctypes.data for s in states), log.ctypes.data, ctypes.byref(status))
-        if status.value == 3:
-            raise ConfigError("simulator rejected the configuration")
-        return SimulationResult(log=log[:rows].copy(), status=STATUS[status.value], rotor=case.rotor,
-                                r_bar=case.r_bar, vehicle=v,
-                                settings={"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
-                                          "inner_loop": self.design.name,
-                                          "crossover": self.design.crossover, "outer": bool(outer),
-                                          "failure": dict(failure) if failure else None})
+            f0 = (np.full(4, tv.m * tv.g / 4) if failure else case.allocation(case.u_eq))
+        f0 = np.clip(_vector("initial thrusts", f0, 4), tv.f_min, tv.f_max)
+        W.seed_thrusts = 1
+        log_arr = np.empty((n_samples + 1, ncol)) if log else None
+        meas = np.empty((n_samples + 1, 12)) if measurements else None
+        summ = self._flight.structs["rl_world_summary"]()
+        rows = self._call(W, x0, f0, log_arr, meas, summ)
+        if summ.status == 3:
+            raise ConfigError("the world rejected the configuration")
+        if summ.status == 4:
+            raise KeyboardInterrupt
+        from .cstruct import to_dict
+        sm = to_dict(summ)
+        status = STATUS[summ.status]
+        if log_arr is None:
+            log_arr = np.empty((0, ncol))
+        return SimulationResult(
+            log=log_arr[:rows].copy() if log else log_arr, status=status, rotor=case.rotor,
+            r_bar=case.r_bar, vehicle=tv, design_vehicle=self.vehicle, summary=sm,
+            measurements=None if meas is None else meas[:rows].copy(),
+            settings={"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
+                      "inner_loop": self.design.name, "crossover": self.onboard.crossover,
+                      "outer": bool(outer), "precision": self.precision,
+                      "design_vehicle": self.vehicle.name, "true_vehicle": tv.name,
+                      "world": dict(self.world),
+                      "failure": dict(failure) if failure else None})
+
+    def _call(self, W, x0, f0, log_arr, meas, summ):
+        """rl_world_run in a worker thread, so that Ctrl-C (and SIGTERM turned
+        into an exception) stops the C loop within a sample: it polls a flag."""
+        stop = ctypes.c_int(0)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        f0 = np.ascontiguousarray(f0, dtype=float)
+        out = {}
+
+        def target():
+            out["rows"] = self._flight.lib.rl_world_run(
+                ctypes.addressof(W), ctypes.addressof(self.onboard.struct), x0.ctypes.data,
+                f0.ctypes.data, None if log_arr is None else log_arr.ctypes.data,
+                None if meas is None else meas.ctypes.data, ctypes.addressof(stop),
+                ctypes.addressof(summ))
+
+        th = threading.Thread(target=target, daemon=True)
+        th.start()
+        try:
+            while th.is_alive():
+                th.join(0.05)
+        except BaseException:
+            stop.value = 1
+            th.join()
+            raise
+        return out["rows"]

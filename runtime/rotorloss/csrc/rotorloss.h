@@ -92,6 +92,11 @@ typedef struct {
   rl_real f_max;
   rl_real rate_limit;
   rl_real tilt_max_law;   /* |phi|, |theta| beyond which the law is refused (rad) */
+  /* parameter-only quantities of the loops below, precomputed (no division per step) */
+  rl_real inv_g;          /* 1 / g */
+  rl_real kt_over_m;      /* k_t / m: drag compensation of the position loops (Eqs. 30f, 32) */
+  rl_real md_over_kr;     /* m d / k_r: u~3 -> spin set point (Eq. 29b) */
+  rl_real lift_max;       /* 2 f_max / m: what the two rotors of a failed pair can lift */
   /* healthy law: PD on the linearized (phi, theta, psi, z), PD + I position loop */
   rl_real kp_att;
   rl_real kd_att;

@@ -1,0 +1,361 @@
+/* rotorloss.c: the onboard flight controller (see rotorloss.h).
+ *
+ * Knows its design and the measurements it is handed; nothing of the plant.
+ * Same source in the simulator (csrc/world.c drives it) and in the exported
+ * firmware bundle. */
+#include <math.h>
+#include <string.h>
+
+#include "rotorloss.h"
+
+#ifdef RL_FLOAT
+#define RL_C(x) x##f
+#define RL_SIN sinf
+#define RL_COS cosf
+#define RL_FABS fabsf
+#else
+#define RL_C(x) x
+#define RL_SIN sin
+#define RL_COS cos
+#define RL_FABS fabs
+#endif
+
+typedef int (*rl_law_fn)(const rl_real*, const rl_real*, rl_real*, rl_real*);
+typedef int (*rl_alloc_fn)(const rl_real*, const rl_real*, rl_real*);
+
+/* the generated laws of each failed rotor (generated/onboard/<precision>/rl_laws_api.h) */
+static const rl_law_fn LAW[4] = {rl_rotor1_law_eval, rl_rotor2_law_eval, rl_rotor3_law_eval,
+                                 rl_rotor4_law_eval};
+static const rl_alloc_fn ALLOCATION[4] = {rl_rotor1_allocation_eval, rl_rotor2_allocation_eval,
+                                          rl_rotor3_allocation_eval, rl_rotor4_allocation_eval};
+
+static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (v > hi ? hi : v); }
+static rl_real min2(rl_real a, rl_real b) { return a < b ? a : b; }
+
+/* out = C x + D in (row-major, p x n and p x m) */
+static void lti_output(int n, int m, int p, const rl_real* C, const rl_real* D, const rl_real* x,
+                       const rl_real* in, rl_real* out) {
+  int i, k;
+  for (i = 0; i < p; ++i) {
+    rl_real acc = RL_C(0.0);
+    for (k = 0; k < n; ++k) acc += C[i * n + k] * x[k];
+    for (k = 0; k < m; ++k) acc += D[i * m + k] * in[k];
+    out[i] = acc;
+  }
+}
+
+/* x <- A x + B in */
+static void lti_update(int n, int m, const rl_real* A, const rl_real* B, rl_real* x,
+                       const rl_real* in) {
+  rl_real xn[RL_NK_MAX > RL_NW1_MAX ? RL_NK_MAX : RL_NW1_MAX];
+  int i, k;
+  for (i = 0; i < n; ++i) {
+    rl_real acc = RL_C(0.0);
+    for (k = 0; k < n; ++k) acc += A[i * n + k] * x[k];
+    for (k = 0; k < m; ++k) acc += B[i * m + k] * in[k];
+    xn[i] = acc;
+  }
+  for (i = 0; i < n; ++i) x[i] = xn[i];
+}
+
+/* Solve M z = r for 3x3 M (column-major, as the generated beta), partial pivoting. */
+static int solve3(const rl_real* Mcm, const rl_real* r, rl_real* z) {
+  rl_real a[3][4];
+  int i, j, k;
+  for (i = 0; i < 3; ++i) {
+    for (j = 0; j < 3; ++j) a[i][j] = Mcm[i + 3 * j];
+    a[i][3] = r[i];
+  }
+  for (k = 0; k < 3; ++k) {
+    int piv = k;
+    for (i = k + 1; i < 3; ++i)
+      if (RL_FABS(a[i][k]) > RL_FABS(a[piv][k])) piv = i;
+    if (a[piv][k] == RL_C(0.0)) return 1;
+    if (piv != k)
+      for (j = 0; j < 4; ++j) {
+        rl_real t = a[k][j];
+        a[k][j] = a[piv][j];
+        a[piv][j] = t;
+      }
+    for (i = k + 1; i < 3; ++i) {
+      rl_real f = a[i][k] / a[k][k];
+      for (j = k; j < 4; ++j) a[i][j] -= f * a[k][j];
+    }
+  }
+  for (i = 2; i >= 0; --i) {
+    rl_real acc = a[i][3];
+    for (j = i + 1; j < 3; ++j) acc -= a[i][j] * z[j];
+    z[i] = acc / a[i][i];
+  }
+  return 0;
+}
+
+/* The controller's model of its actuators over h seconds: saturation, rate
+ * limit, the handed-over rotor at 0 (failed: 1..4, or 0). */
+static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd, rl_real* f,
+                           rl_real h) {
+  int i;
+  const rl_real step_max = d->rate_limit * h;
+  for (i = 0; i < 4; ++i) {
+    rl_real target = clamp(f_cmd[i], d->f_min, d->f_max);
+    rl_real step = clamp(target - f[i], -step_max, step_max);
+    f[i] = (i == failed - 1) ? RL_C(0.0) : clamp(f[i] + step, d->f_min, d->f_max);
+  }
+}
+
+/* The reduced inputs u of failure case `rotor` from four thrusts (Eq. 4). */
+static void inputs_from_thrusts(int rotor, const rl_real* p, const rl_real* f, rl_real* u) {
+  const rl_real l = p[4], dd = p[5];
+  u[0] = f[0] + f[1] + f[2] + f[3];
+  u[1] = (rotor == 2 || rotor == 4) ? l * (f[2] - f[0]) : l * (f[3] - f[1]);
+  u[2] = dd * (f[0] - f[1] + f[2] - f[3]);
+}
+
+int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real position[3], rl_real yaw) {
+  int i;
+  if (ctl == 0 || d == 0 || position == 0) return RL_ERR_ARG;
+  if (!(d->Ts > RL_C(0.0)) || d->outer_every < 1) return RL_ERR_ARG;
+  for (i = 0; i < 4; ++i) {
+    const rl_inner_design* in = &d->inner[i];
+    if ((in->ny != 3 && in->ny != 5) || in->nw < 1 || in->nw > RL_NW_MAX || in->nks < 0 ||
+        in->nks > RL_NK_MAX || in->nw1 < 0 || in->nw1 > RL_NW1_MAX || in->nw2 < 0 ||
+        in->nw2 > RL_NW2_MAX)
+      return RL_ERR_ARG;
+  }
+  memset(ctl, 0, sizeof *ctl);
+  ctl->design = d;
+  ctl->mode = RL_MODE_HEALTHY;
+  for (i = 0; i < 3; ++i) ctl->hold[i] = position[i];
+  ctl->yaw_hold = yaw;
+  for (i = 0; i < 4; ++i) {
+    /* hover on four rotors until told otherwise (rl_set_thrust_estimate) */
+    ctl->f_est[i] = clamp(RL_C(0.25) * d->params[0] * d->params[1], d->f_min, d->f_max);
+    ctl->f_cmd[i] = ctl->f_est[i];
+  }
+  return 0;
+}
+
+int rl_set_target(rl_controller* ctl, const rl_real target[3]) {
+  int i;
+  if (ctl == 0 || target == 0) return RL_ERR_ARG;
+  for (i = 0; i < 3; ++i)
+    if (!isfinite(target[i])) return RL_ERR_NONFINITE;
+  for (i = 0; i < 3; ++i) ctl->hold[i] = target[i];
+  return 0;
+}
+
+int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]) {
+  int i;
+  if (ctl == 0 || ref == 0) return RL_ERR_ARG;
+  for (i = 0; i < 3; ++i)
+    if (!isfinite(ref[i])) return RL_ERR_NONFINITE;
+  for (i = 0; i < 3; ++i) ctl->att_ref[i] = ref[i];
+  ctl->attitude_only = 1;
+  return 0;
+}
+
+int rl_set_thrust_estimate(rl_controller* ctl, const rl_real f[4]) {
+  int i;
+  if (ctl == 0 || f == 0) return RL_ERR_ARG;
+  for (i = 0; i < 4; ++i)
+    if (!isfinite(f[i])) return RL_ERR_NONFINITE;
+  for (i = 0; i < 4; ++i) {
+    ctl->f_est[i] = (i == ctl->failed - 1) ? RL_C(0.0) : clamp(f[i], ctl->design->f_min,
+                                                               ctl->design->f_max);
+    ctl->f_cmd[i] = ctl->f_est[i];
+  }
+  return 0;
+}
+
+int rl_report_failure(rl_controller* ctl, int rotor) {
+  if (ctl == 0 || rotor < 1 || rotor > 4) return RL_ERR_ARG;
+  if (ctl->mode == RL_MODE_FAULT_TOLERANT) return ctl->failed == rotor ? 0 : RL_ERR_ARG;
+  ctl->mode = RL_MODE_FAULT_TOLERANT;
+  ctl->failed = rotor;
+  ctl->samples_ft = 0;
+  /* the fault-tolerant loops start from rest */
+  memset(ctl->oi, 0, sizeof ctl->oi);
+  memset(ctl->xw2, 0, sizeof ctl->xw2);
+  memset(ctl->xks, 0, sizeof ctl->xks);
+  memset(ctl->xw1, 0, sizeof ctl->xw1);
+  ctl->f_est[rotor - 1] = RL_C(0.0);
+  return 0;
+}
+
+/* Healthy quadrotor: position PD(+I) -> small-angle attitude set points, and
+ * the derived feedback linearization of (phi, theta, psi, z). */
+static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
+  const rl_design* d = ctl->design;
+  rl_real y[4], dy[4], w[4], e[3], ax, ay;
+  const rl_real sp = RL_SIN(x[2]), cp = RL_COS(x[2]);
+  const rl_real lim = d->tilt_ref_max_healthy;
+  int i;
+  rl_nominal_outputs_eval(x, d->k, y, dy);
+  for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
+  ax = d->kp_pos * e[0] - d->kd_pos * x[9] + d->ki_pos * ctl->hi[0];
+  ay = d->kp_pos * e[1] - d->kd_pos * x[10] + d->ki_pos * ctl->hi[1];
+  ctl->ref[0] = clamp((sp * ax - cp * ay) * d->inv_g, -lim, lim);
+  ctl->ref[1] = clamp((cp * ax + sp * ay) * d->inv_g, -lim, lim);
+  ctl->ref[2] = RL_C(0.0);
+  w[0] = -d->kp_att * (y[0] - ctl->ref[0]) - d->kd_att * dy[0];
+  w[1] = -d->kp_att * (y[1] - ctl->ref[1]) - d->kd_att * dy[1];
+  /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
+  w[2] = -d->kp_yaw * (y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
+  w[3] = d->kp_alt * e[2] - d->kd_alt * dy[3] + d->ki_alt * ctl->hi[2];
+  rl_nominal_law_eval(x, w, d->k, f_cmd);
+  /* integrate only while the tilt set points are not saturated */
+  if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {
+    ctl->hi[0] += d->Ts * e[0];
+    ctl->hi[1] += d->Ts * e[1];
+  }
+  ctl->hi[2] += d->Ts * e[2];
+}
+
+/* Outer loop (Sec. III.C.2): PID on the Earth-frame accelerations of Eqs.
+ * (32a-b) and (30f), rotated by the measured yaw (Eq. 31), inverted through
+ * Eq. (29b).  Sets ctl->ref = (phi_d, theta_d, r_d); h: its period (s). */
+static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar, rl_real h) {
+  const rl_design* d = ctl->design;
+  const rl_real g = d->params[1];
+  rl_real e[3], a[3], ut3, sp, cp, u1, u2;
+  const rl_real lim = d->tilt_ref_max;
+  int i, sat_xy, sat_z;
+  for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
+  a[0] = d->kp_xy * e[0] - d->kd_xy * x[9] + d->ki_xy * ctl->oi[0] + d->kt_over_m * x[9];
+  a[1] = d->kp_xy * e[1] - d->kd_xy * x[10] + d->ki_xy * ctl->oi[1] + d->kt_over_m * x[10];
+  a[2] = d->kp_z * e[2] - d->kd_z * x[11] + d->ki_z * ctl->oi[2] + d->kt_over_m * x[11];
+  /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr r_d / (d m) */
+  ut3 = clamp(a[2] + g, (RL_C(1.0) - d->spin_band) * g,
+              min2((RL_C(1.0) + d->spin_band) * g, d->lift_max));
+  sat_z = (a[2] + g) != ut3;
+  /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2) */
+  sp = RL_SIN(x[2]);
+  cp = RL_COS(x[2]);
+  u1 = (sp * a[0] - cp * a[1]) / ut3;
+  u2 = (cp * a[0] + sp * a[1]) / ut3;
+  /* Eq. 29b: phi_d = u~1 / u~3, theta_d = u~2 / u~3 (bounded) */
+  ctl->ref[0] = clamp(u1, -lim, lim);
+  ctl->ref[1] = clamp(u2, -lim, lim);
+  ctl->ref[2] = (r_bar > RL_C(0.0) ? ut3 : -ut3) * d->md_over_kr;
+  /* conditional integration: no windup while a set point saturates */
+  sat_xy = RL_FABS(u1) >= lim || RL_FABS(u2) >= lim;
+  if (!sat_xy) {
+    ctl->oi[0] += h * e[0];
+    ctl->oi[1] += h * e[1];
+  }
+  if (!sat_z) ctl->oi[2] += h * e[2];
+}
+
+/* One fault-tolerant sample: outer loop, inner loop, robust law, allocation,
+ * and the Hanus update from the predicted realized input. */
+static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
+  const rl_design* d = ctl->design;
+  const int j = ctl->failed;
+  const rl_inner_design* in = &d->inner[j - 1];
+  const rl_real r_bar = in->r_bar;
+  rl_real xh[5], y[RL_NY_MAX], yref[RL_NY_MAX], z[RL_NY_MAX], zw[RL_NY_MAX], us[RL_NW_MAX];
+  rl_real w[RL_NW_MAX], w_real[RL_NW_MAX], alpha[3], beta[9], u[3], f_real[4], u_real[3];
+  rl_real dv[3], v_real[3];
+  int i, s;
+  if (ctl->attitude_only) {
+    for (i = 0; i < 3; ++i) ctl->ref[i] = ctl->att_ref[i];
+  } else if (ctl->samples_ft % d->outer_every == 0) {
+    outer_references(ctl, x, r_bar, d->Ts * (rl_real)d->outer_every);
+  }
+  xh[0] = x[0];
+  xh[1] = x[1];
+  xh[2] = x[3];
+  xh[3] = x[4];
+  xh[4] = x[5] - r_bar;
+  if (in->ny == 5) {
+    /* state feedback: an Earth-fixed tilt spins with p = q = 0 */
+    for (i = 0; i < 5; ++i) y[i] = xh[i];
+    yref[0] = ctl->ref[0];
+    yref[1] = ctl->ref[1];
+    yref[2] = RL_C(0.0);
+    yref[3] = RL_C(0.0);
+    yref[4] = ctl->ref[2] - r_bar;
+  } else {
+    y[0] = xh[0];
+    y[1] = xh[1];
+    y[2] = xh[4];
+    yref[0] = ctl->ref[0];
+    yref[1] = ctl->ref[1];
+    yref[2] = ctl->ref[2] - r_bar;
+  }
+  /* z = W2 y - N ref;  u_s = Ks z;  w = W1 u_s (Hanus form) */
+  lti_output(in->nw2, in->ny, in->ny, in->W2_C, in->W2_D, ctl->xw2, y, zw);
+  lti_update(in->nw2, in->ny, in->W2_A, in->W2_B, ctl->xw2, y);
+  for (i = 0; i < in->ny; ++i) {
+    z[i] = zw[i];
+    for (s = 0; s < in->ny; ++s) z[i] -= in->N[in->ny * i + s] * yref[s];
+  }
+  lti_output(in->nks, in->ny, in->nw, in->Ks_C, in->Ks_D, ctl->xks, z, us);
+  lti_update(in->nks, in->ny, in->Ks_A, in->Ks_B, ctl->xks, z);
+  lti_output(in->nw1, in->nw, in->nw, in->W1_C, in->W1_D, ctl->xw1, us, w);
+  for (i = 0; i < 3; ++i) {
+    ctl->v[i] = RL_C(0.0);
+    for (s = 0; s < in->nw; ++s) ctl->v[i] += in->S[in->nw * i + s] * w[s];
+  }
+  /* Eq. 21: u = u_eq + alpha(x_hat) + beta(x_hat) v */
+  LAW[j - 1](xh, d->k, alpha, beta);
+  for (i = 0; i < 3; ++i)
+    u[i] = in->u_eq[i] + alpha[i] + beta[i] * ctl->v[0] + beta[i + 3] * ctl->v[1] +
+           beta[i + 6] * ctl->v[2];
+  ALLOCATION[j - 1](u, d->k, f_cmd);
+  /* Hanus: the input the actuators will realize over this sample, by the
+   * controller's own actuator model, mapped back to w */
+  for (i = 0; i < 4; ++i) f_real[i] = ctl->f_est[i];
+  actuator_model(d, j, f_cmd, f_real, d->Ts);
+  inputs_from_thrusts(j, d->params, f_real, u_real);
+  for (i = 0; i < 3; ++i) dv[i] = u_real[i] - in->u_eq[i] - alpha[i];
+  if (solve3(beta, dv, v_real))
+    for (i = 0; i < 3; ++i) v_real[i] = ctl->v[i];
+  for (s = 0; s < in->nw; ++s)
+    w_real[s] = in->Spinv[3 * s] * v_real[0] + in->Spinv[3 * s + 1] * v_real[1] +
+                in->Spinv[3 * s + 2] * v_real[2];
+  lti_update(in->nw1, in->nw, in->W1_A, in->W1_B, ctl->xw1, w_real);
+  ++ctl->samples_ft;
+}
+
+int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
+  const rl_design* d;
+  rl_real f[4];
+  int i;
+  if (ctl == 0 || ctl->design == 0 || meas == 0 || thrust_cmd == 0) return RL_ERR_ARG;
+  d = ctl->design;
+  for (i = 0; i < 12; ++i)
+    if (!isfinite(meas[i])) {
+      for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+      return RL_ERR_NONFINITE;
+    }
+  if (RL_FABS(meas[0]) > d->tilt_max_law || RL_FABS(meas[1]) > d->tilt_max_law) {
+    for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+    return RL_ERR_SINGULAR;
+  }
+  if (ctl->mode == RL_MODE_FAULT_TOLERANT)
+    fault_tolerant_step(ctl, meas, f);
+  else
+    healthy_step(ctl, meas, f);
+  for (i = 0; i < 4; ++i) {
+    if (!isfinite(f[i])) { /* cannot happen for finite measurements within tilt_max_law */
+      for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+      return RL_ERR_NONFINITE;
+    }
+  }
+  for (i = 0; i < 4; ++i) {
+    f[i] = (i == ctl->failed - 1) ? RL_C(0.0) : clamp(f[i], d->f_min, d->f_max);
+    ctl->f_cmd[i] = thrust_cmd[i] = f[i];
+  }
+  /* the actuator model follows the command actually sent */
+  actuator_model(d, ctl->failed, f, ctl->f_est, d->Ts);
+  ++ctl->samples;
+  return ctl->mode;
+}
+
+#ifdef RL_BAKED_DESIGN
+extern const rl_design rl_baked_design;
+int rl_init(rl_controller* ctl, const rl_real position[3], rl_real yaw) {
+  return rl_init_design(ctl, &rl_baked_design, position, yaw);
+}
+#endif

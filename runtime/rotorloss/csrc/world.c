@@ -1,0 +1,266 @@
+/* world.c: the verification world around the onboard controller (see world.h). */
+#include <math.h>
+#include <string.h>
+
+#include "world.h"
+#include "plant_api.h"
+
+static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+static void rk4(const double* p, double* x, const double* f, double h) {
+  double k1[12], k2[12], k3[12], k4[12], xt[12];
+  int i;
+  plant_eval(x, f, p, k1);
+  for (i = 0; i < 12; ++i) xt[i] = x[i] + 0.5 * h * k1[i];
+  plant_eval(xt, f, p, k2);
+  for (i = 0; i < 12; ++i) xt[i] = x[i] + 0.5 * h * k2[i];
+  plant_eval(xt, f, p, k3);
+  for (i = 0; i < 12; ++i) xt[i] = x[i] + h * k3[i];
+  plant_eval(xt, f, p, k4);
+  for (i = 0; i < 12; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+int rl_world_rk4(const double params[10], double x[12], const double f[4], double h, long steps) {
+  long s;
+  if (!(h > 0.0) || steps < 0) return 1;
+  for (s = 0; s < steps; ++s) rk4(params, x, f, h);
+  return 0;
+}
+
+/* -- sensor noise: splitmix64 + Box-Muller (deterministic per seed) -------- */
+typedef struct {
+  unsigned long long s;
+  int has_spare;
+  double spare;
+} rl_rng;
+
+static unsigned long long splitmix64(rl_rng* r) {
+  unsigned long long z = (r->s += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+static double uniform01(rl_rng* r) { /* (0, 1] */
+  return ((double)(splitmix64(r) >> 11) + 1.0) * (1.0 / 9007199254740992.0);
+}
+
+static double gauss(rl_rng* r) {
+  double u1, u2, rad;
+  if (r->has_spare) {
+    r->has_spare = 0;
+    return r->spare;
+  }
+  u1 = uniform01(r);
+  u2 = uniform01(r);
+  rad = sqrt(-2.0 * log(u1));
+  r->spare = rad * sin(6.283185307179586 * u2);
+  r->has_spare = 1;
+  return rad * cos(6.283185307179586 * u2);
+}
+
+/* motors over one RK4 step: lag towards the saturated command, rate limit, saturation */
+static void motors_step(const rl_world_config* w, double lag, const double* cmd, double* f, double h) {
+  int i;
+  const double step_max = w->rate_limit * h;
+  for (i = 0; i < 4; ++i) {
+    double target = clampd(cmd[i], w->f_min, w->f_max);
+    double step = clampd(lag * (target - f[i]), -step_max, step_max);
+    f[i] = clampd(f[i] + step, w->f_min, w->f_max);
+  }
+}
+
+/* thrusts the rotors deliver: the failed one keeps fail_fraction of its own */
+static void delivered(const rl_world_config* w, int failed, const double* f, double* out) {
+  int i;
+  for (i = 0; i < 4; ++i) out[i] = (failed && i == w->fail_rotor - 1) ? w->fail_fraction * f[i] : f[i];
+}
+
+static int flying(const rl_world_config* w, const double* x, int* status) {
+  int i;
+  for (i = 0; i < 12; ++i)
+    if (!isfinite(x[i])) {
+      *status = RL_WORLD_LOST_CONTROL;
+      return 0;
+    }
+  if (fabs(x[0]) > w->tilt_limit || fabs(x[1]) > w->tilt_limit) {
+    *status = RL_WORLD_LOST_CONTROL;
+    return 0;
+  }
+  if (w->check_ground && x[8] < 0.0) {
+    *status = RL_WORLD_CRASHED;
+    return 0;
+  }
+  return 1;
+}
+
+static int config_ok(const rl_world_config* w) {
+  int i;
+  if (!(w->dt > 0.0) || w->steps_per_sample < 1 || w->n_samples < 0 || w->latency_samples < 0 ||
+      w->latency_samples > 64 || w->fail_rotor < 0 || w->fail_rotor > 4 || !(w->tilt_limit > 0.0) ||
+      !(w->f_max > w->f_min) || !(w->rate_limit > 0.0) || !(w->tau_motor >= 0.0) ||
+      !(w->fail_fraction >= 0.0 && w->fail_fraction <= 1.0) || !(w->window >= 0.0))
+    return 0;
+  for (i = 0; i < 10; ++i)
+    if (!isfinite(w->params[i])) return 0;
+  if (!(w->noise_attitude >= 0.0 && w->noise_rate >= 0.0 && w->noise_position >= 0.0 &&
+        w->noise_velocity >= 0.0))
+    return 0;
+  return 1;
+}
+
+#define RL_LAT_MAX 65
+
+long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0,
+                  const double* f0, double* log, double* meas_log, volatile const int* stop,
+                  rl_world_summary* sm) {
+  rl_controller ctl;
+  rl_rng rng;
+  double x[12], f[4], fd[4], cmd[4] = {0.0, 0.0, 0.0, 0.0}, hist[RL_LAT_MAX][12];
+  double t = 0.0, Ts, lag, t_window;
+  rl_real pos[3], meas[12], cmd_r[4], tmp[4];
+  long k, rows = 0;
+  int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, reported = 0;
+
+  memset(sm, 0, sizeof *sm);
+  sm->declared_at = -1.0;
+  sm->status = RL_WORLD_BAD_CONFIG;
+  if (!config_ok(w)) return 0;
+  Ts = w->dt * w->steps_per_sample;
+  lag = w->tau_motor > 0.0 ? 1.0 - exp(-w->dt / w->tau_motor) : 1.0;
+  t_window = (double)w->n_samples * Ts - w->window;
+  rng.s = (unsigned long long)w->seed;
+  rng.has_spare = 0;
+  memcpy(x, x0, sizeof x);
+  memcpy(f, f0, sizeof f);
+  for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->hold[i];
+  if (rl_init_design(&ctl, d, pos, (rl_real)w->yaw) != 0) return 0;
+  if (w->has_target) {
+    for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->target[i];
+    if (rl_set_target(&ctl, pos) != 0) return 0;
+  }
+  if (w->attitude_only) {
+    for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->att_ref[i];
+    if (rl_set_attitude_reference(&ctl, pos) != 0) return 0;
+  }
+  if (w->fail_rotor && !(w->t_fail > 0.0)) failed = 1; /* failed from the start */
+  if (w->seed_thrusts) {
+    delivered(w, failed, f, fd);
+    for (i = 0; i < 4; ++i) tmp[i] = (rl_real)fd[i];
+    rl_set_thrust_estimate(&ctl, tmp);
+  }
+  sm->status = RL_WORLD_OK;
+  sm->max_error = 0.0;
+  sm->min_z = x[8];
+  sm->z_at_fail = x[8];
+  if (!flying(w, x, &status)) {
+    sm->status = status;
+    memcpy(sm->x_end, x, sizeof x);
+    return 0;
+  }
+
+  for (k = 0; k <= w->n_samples; ++k) {
+    double tilt, err, speed, e2 = 0.0;
+    if (stop && *stop) {
+      status = RL_WORLD_INTERRUPTED;
+      break;
+    }
+    if (w->fail_rotor && !failed && t + 1e-12 >= w->t_fail) {
+      failed = 1;
+      sm->z_at_fail = x[8];
+    }
+    if (w->fail_rotor && w->report && !reported && t + 1e-12 >= w->t_report) {
+      rl_report_failure(&ctl, w->fail_rotor);
+      reported = 1;
+    }
+    /* -- sensors: noise, bias, latency -- */
+    {
+      double* m = hist[k % (w->latency_samples + 1)];
+      const double* seen;
+      for (i = 0; i < 3; ++i) m[i] = x[i] + w->noise_attitude * (w->noise_attitude > 0 ? gauss(&rng) : 0.0);
+      for (i = 0; i < 3; ++i)
+        m[3 + i] = x[3 + i] + w->gyro_bias[i] + (w->noise_rate > 0 ? w->noise_rate * gauss(&rng) : 0.0);
+      for (i = 0; i < 3; ++i)
+        m[6 + i] = x[6 + i] + (w->noise_position > 0 ? w->noise_position * gauss(&rng) : 0.0);
+      for (i = 0; i < 3; ++i)
+        m[9 + i] = x[9 + i] + (w->noise_velocity > 0 ? w->noise_velocity * gauss(&rng) : 0.0);
+      seen = hist[(k >= w->latency_samples ? k - w->latency_samples : 0) % (w->latency_samples + 1)];
+      for (i = 0; i < 12; ++i) meas[i] = (rl_real)seen[i];
+      if (meas_log)
+        for (i = 0; i < 12; ++i) meas_log[rows * 12 + i] = (double)meas[i];
+    }
+    /* -- the controller -- */
+    mode = rl_step(&ctl, meas, cmd_r);
+    if (mode < 0) ++sm->ctl_errors;
+    for (i = 0; i < 4; ++i) cmd[i] = (double)cmd_r[i];
+    if (ctl.mode == RL_MODE_FAULT_TOLERANT && sm->declared_rotor == 0) {
+      sm->declared_rotor = ctl.failed;
+      sm->declared_at = t;
+    }
+    /* -- log and summary (state at t, thrusts delivered from t) -- */
+    delivered(w, failed, f, fd);
+    if (log) {
+      double* row = log + rows * RL_LOG_COLUMNS;
+      row[0] = t;
+      memcpy(row + 1, x, sizeof x);
+      memcpy(row + 13, fd, sizeof fd);
+      row[17] = (double)ctl.ref[0];
+      row[18] = (double)ctl.ref[1];
+      row[19] = ctl.mode == RL_MODE_FAULT_TOLERANT ? (double)ctl.ref[2] : 0.0;
+      memcpy(row + 20, cmd, sizeof cmd);
+      for (i = 0; i < 3; ++i) row[24 + i] = (double)ctl.v[i];
+      row[27] = (double)ctl.mode;
+      for (i = 0; i < 3; ++i) row[28 + i] = (double)ctl.hold[i];
+    }
+    ++rows;
+    tilt = fabs(x[0]) > fabs(x[1]) ? fabs(x[0]) : fabs(x[1]);
+    for (i = 0; i < 3; ++i) e2 += (x[6 + i] - (double)ctl.hold[i]) * (x[6 + i] - (double)ctl.hold[i]);
+    err = sqrt(e2);
+    speed = sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11]);
+    if (tilt > sm->max_tilt) sm->max_tilt = tilt;
+    if (failed && tilt > sm->max_tilt_after_fail) sm->max_tilt_after_fail = tilt;
+    if (x[8] < sm->min_z) sm->min_z = x[8];
+    if (err > sm->max_error) sm->max_error = err;
+    if (t + 1e-12 >= t_window) {
+      if (err > sm->max_error_last) sm->max_error_last = err;
+      if (speed > sm->max_speed_last) sm->max_speed_last = speed;
+    }
+    sm->final_error = err;
+    sm->t_end = t;
+    if (k == w->n_samples) break;
+    /* -- the plant over one sample -- */
+    for (s = 0; s < w->steps_per_sample; ++s) {
+      motors_step(w, lag, cmd, f, w->dt);
+      delivered(w, failed, f, fd);
+      rk4(w->params, x, fd, w->dt);
+      if (!flying(w, x, &status)) break;
+    }
+    if (status != RL_WORLD_OK) break;
+    t = (double)(k + 1) * Ts;
+  }
+  sm->rows = rows;
+  sm->status = status;
+  memcpy(sm->x_end, x, sizeof x);
+  return rows;
+}
+
+long rl_layout_sizeof(int which) {
+  switch (which) {
+    case 0: return (long)sizeof(rl_design);
+    case 1: return (long)sizeof(rl_inner_design);
+    case 2: return (long)sizeof(rl_controller);
+    case 3: return (long)sizeof(rl_world_config);
+    case 4: return (long)sizeof(rl_world_summary);
+    default: return -1;
+  }
+}
+
+const char* rl_log_column_names(void) { return RL_LOG_COLUMN_NAMES; }
+
+const char* rl_precision(void) {
+#ifdef RL_FLOAT
+  return "float";
+#else
+  return "double";
+#endif
+}

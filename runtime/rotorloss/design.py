@@ -1,0 +1,178 @@
+"""The onboard controller's design: one plain value, built once per vehicle.
+
+A :class:`Design` holds everything the controller (csrc/rotorloss.c) knows:
+the design vehicle model and the generated laws' constant vector, its model
+of the actuators, the healthy law's and the outer loop's gains, and for each
+of the four rotors that may fail the discretized inner loop.  Its C image is
+an ``rl_design`` struct whose layout is read from csrc/rotorloss.h; the
+simulator hands it to the world, ``rotorloss export`` bakes it into firmware.
+It serializes to JSON (save, load, diff).
+
+Which inner loop flies (docs/outer_loop.md): every flight - healthy hover,
+failure, recovery, the paper's Sec. IV.B - uses the **parked-rotor** loop,
+the only one that flies all of them; the crossover-study loop of the paper's
+Sec. IV.A (``inner="full"``, Glover-McFarlane on all three inputs at a chosen
+crossover) stays available for the inner scenario and the crossover study.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE
+from .vehicle import Vehicle
+
+INNER_LOOPS = ("parked", "full")
+# |phi|, |theta| beyond which the controller refuses to evaluate the law
+# (M(x_hat) is singular at pi/2; the simulator calls loss of control at 1.2 rad)
+TILT_MAX_LAW = 1.45
+
+
+@lru_cache(maxsize=64)
+def discretized_inner_loop(vehicle: Vehicle, rotor: int, inner: str, crossover, rate_hz):
+    """(design, DiscreteInnerController) of one failure case (cached: the
+    Glover-McFarlane synthesis takes a fraction of a second)."""
+    from .failure_case import FailureCase
+    from .inner_design import design_inner_loop, design_parked_rotor_loop
+    case = FailureCase(rotor, vehicle)
+    if inner == "parked":
+        d = design_parked_rotor_loop(case)
+    else:
+        d = design_inner_loop(case, DEFAULT_CROSSOVER if crossover is None else crossover)
+    return case, d, d.discretize(rate_hz)
+
+
+@dataclass
+class Design:
+    """The controller's design (see module docstring).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The design vehicle (what the controller believes).
+    rate_hz : float
+    precision : {'double', 'float'}
+    inner : {'parked', 'full'}
+    crossover : float or None
+        Only for ``inner='full'``.
+    struct : ctypes rl_design
+        The C image, in ``precision``.
+    """
+
+    vehicle: Vehicle
+    rate_hz: float
+    precision: str
+    inner: str
+    crossover: float | None
+    outer: object
+    nominal: object
+    struct: object = field(repr=False)
+    r_bar: tuple = ()
+
+    @property
+    def capacities(self):
+        """The smallest RL_*_MAX capacities that hold this design (for tight bundles)."""
+        ins = self.struct.inner
+        return {"RL_NK_MAX": max(1, max(i.nks for i in ins)),
+                "RL_NW1_MAX": max(1, max(i.nw1 for i in ins)),
+                "RL_NW2_MAX": max(1, max(i.nw2 for i in ins))}
+
+    def to_dict(self):
+        from .cstruct import to_dict
+        return {"vehicle": {k: getattr(self.vehicle, k) for k in self.vehicle.__dataclass_fields__},
+                "rate_hz": self.rate_hz, "precision": self.precision, "inner": self.inner,
+                "crossover": self.crossover, "outer": asdict(self.outer),
+                "nominal": asdict(self.nominal), "rl_design": to_dict(self.struct)}
+
+    def save(self, path):
+        from .outputs import write_json
+        write_json(self.to_dict(), path)
+
+
+def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision="double",
+                 inner="parked", crossover=None, outer=None, nominal=None) -> Design:
+    """The controller's design for ``vehicle`` (default the paper's).
+
+    Parameters
+    ----------
+    rate_hz : controller rate (Hz); the outer loop runs at 1/outer.period.
+    precision : 'double' or 'float' (the rl_real of the build it is for).
+    inner : 'parked' (flies every scenario) or 'full' (the crossover-study loop).
+    crossover : rad/s, ``inner='full'`` only (default 30).
+    outer, nominal : OuterLoopDesign, NominalDesign (defaults).
+    """
+    from .native import default_library, flight_library
+    from .outer_design import NominalDesign, OuterLoopDesign
+    vehicle = vehicle or Vehicle.paper()
+    if inner not in INNER_LOOPS:
+        raise ValueError(f"inner loop must be one of {', '.join(INNER_LOOPS)}, got {inner!r}")
+    if crossover is not None and inner != "full":
+        raise ValueError("a crossover applies to the full inner loop only (the parked-rotor loop "
+                         "has its own weights)")
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
+    outer = outer or OuterLoopDesign()
+    nominal = nominal or NominalDesign()
+    fl = flight_library(precision)
+    D = fl.structs["rl_design"]()
+    p = vehicle.params
+    Ts = 1.0 / rate_hz
+    D.Ts = Ts
+    D.params[:] = list(p)
+    D.k[:] = list(np.asarray(default_library().function("law_constants")(p)).ravel())
+    D.f_min, D.f_max, D.rate_limit = vehicle.f_min, vehicle.f_max, vehicle.rate_limit
+    D.tilt_max_law = TILT_MAX_LAW
+    D.inv_g = 1.0 / vehicle.g
+    D.kt_over_m = vehicle.kt / vehicle.m
+    D.md_over_kr = vehicle.m * vehicle.d / vehicle.kr
+    D.lift_max = 2.0 * vehicle.f_max / vehicle.m
+    for k, v in nominal.gains().items():
+        setattr(D, k, v)
+    og = outer.gains()
+    for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band"):
+        setattr(D, k, og[k])
+    D.tilt_ref_max_healthy = og["tilt_ref_max"]
+    r_bars = []
+    for j in (1, 2, 3, 4):
+        case, _d, ctl = discretized_inner_loop(vehicle, j, inner, crossover, float(rate_hz))
+        _fill_inner(D.inner[j - 1], case, ctl)
+        r_bars.append(case.r_bar)
+    # the outer loop runs every whole number of controller periods nearest its period
+    D.outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
+    return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
+                  crossover=(crossover if crossover is not None else DEFAULT_CROSSOVER)
+                  if inner == "full" else None,
+                  outer=outer, nominal=nominal, struct=D, r_bar=tuple(r_bars))
+
+
+def _put(arr, M, capacity_name, cap):
+    M = np.ascontiguousarray(np.atleast_2d(np.asarray(M, dtype=float)))
+    if M.size > len(arr):
+        raise ValueError(f"a {M.shape[0]}x{M.shape[1]} block exceeds the controller's capacity "
+                         f"({capacity_name} = {cap})")
+    arr[:M.size] = M.ravel().tolist()
+
+
+def _fill_inner(I, case, ctl):
+    """One rotor's discretized inner loop into rl_inner_design ``I`` (row-major, packed)."""
+    W2A, W2B, W2C, W2D = ctl.W2
+    KA, KB, KC, KD = ctl.Ks
+    WA, WB, WC, WD = ctl.W1h
+    I.ny = ctl.N.shape[0]
+    I.nw = ctl.S.shape[1]
+    I.nw2 = W2A.shape[0] if W2A.size else 0
+    I.nks = KA.shape[0] if KA.size else 0
+    I.nw1 = WA.shape[0] if WA.size else 0
+    I.r_bar = case.r_bar
+    I.u_eq[:] = list(case.u_eq)
+    for name, M in (("W2_A", W2A), ("W2_B", W2B), ("W2_C", W2C), ("W2_D", W2D), ("N", ctl.N),
+                    ("Ks_A", KA), ("Ks_B", KB), ("Ks_C", KC), ("Ks_D", KD),
+                    ("W1_A", WA), ("W1_B", WB), ("W1_C", WC), ("W1_D", WD),
+                    ("S", ctl.S), ("Spinv", np.linalg.pinv(ctl.S))):
+        if np.size(M):
+            _put(getattr(I, name), M, name, len(getattr(I, name)))
