@@ -174,10 +174,9 @@ def test_total_angular_momentum_with_spinning_propellers_is_conserved(plant):
 # -- RK4 of the compiled world (csrc/world.c) --------------------------------------
 
 def _world_rk4():
-    lib = default_library().lib
-    if lib is None or not hasattr(lib, "rl_world_rk4"):
-        return None
-    fn = lib.rl_world_rk4
+    """rl_world_rk4 of the flight library (csrc/world.c linked with the generated plant)."""
+    from rotorloss.native import flight_library
+    fn = flight_library("double").lib.rl_world_rk4
     fn.restype = ctypes.c_int
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_long]
 
@@ -196,8 +195,6 @@ def test_world_rk4_is_fourth_order():
     tight DOP853 reference falls ~16x per halving of h (a wrong RK4 stage or
     weight drops the order to 1-3: ratios 2-8)."""
     step = _world_rk4()
-    if step is None:
-        pytest.xfail("csrc/world.c does not export rl_world_rk4 yet")
     p = params_vector()
     x0 = np.array([0.3, -0.2, 0.5, 4.0, -3.0, 2.0, 1.0, 2.0, 3.0, 0.5, -0.5, 1.0])
     f = np.array([0.5, 3.0, 1.5, 4.5])
@@ -208,3 +205,15 @@ def test_world_rk4_is_fourth_order():
     assert errs[-1] > 1e-10, errs          # well above the reference's own error
     for e1, e2 in zip(errs, errs[1:]):
         assert 13.0 < e1 / e2 < 19.0, errs
+
+
+def test_world_rk4_zero_steps_leave_the_state_and_bad_steps_are_refused():
+    step = _world_rk4()
+    x0 = np.arange(12) * 0.1
+    np.testing.assert_array_equal(step(params_vector(), x0, np.ones(4), 0.01, 0), x0)
+    from rotorloss.native import flight_library
+    fn = flight_library("double").lib.rl_world_rk4
+    p, x, f = params_vector(), x0.copy(), np.ones(4)
+    for h, n in ((0.0, 1), (-0.01, 1), (float("nan"), 1), (0.01, -1)):
+        assert fn(p.ctypes.data, x.ctypes.data, f.ctypes.data, h, n) != 0
+    np.testing.assert_array_equal(x, x0)
