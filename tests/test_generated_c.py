@@ -45,11 +45,6 @@ def test_manifest_lists_every_function():
         assert f["ops"]["total"] > 0 and f["c_file"] in {u["c_file"] for u in MANIFEST["units"].values()}
 
 
-def test_simulator_source_compiles_strictly(cc, tmp_path):
-    subprocess.run([cc, *GCC_STRICT, f"-I{GEN}", "-c", str(REPO / "runtime/rotorloss/csrc/sim.c"),
-                    "-o", str(tmp_path / "sim.o")], check=True, capture_output=True, text=True)
-
-
 def test_embed_example_agrees_with_runtime(cc, tmp_path, clib):
     from rotorloss import FailureCase
     exe = tmp_path / "embed"

@@ -193,7 +193,7 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str) -> Path:
     """The onboard controller (csrc/rotorloss.c) in one precision, with the
     world around it (csrc/world.c, the double plant), as one shared library."""
     onboard = gen_dir / "onboard" / precision
-    sources = [CSRC_DIR / "rotorloss.c", CSRC_DIR / "world.c", gen_dir / "plant.c",
+    sources = [CSRC_DIR / "rotorloss.c", CSRC_DIR / "world.c", CSRC_DIR / "world_plant.c", gen_dir / "plant.c",
                onboard / "rl_laws.c"]
     flags = ["-DRL_FLOAT"] if precision == "float" else []
     return _compile_cached(f"librotorloss-flight-{precision}", sources,

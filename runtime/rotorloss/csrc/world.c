@@ -3,20 +3,20 @@
 #include <string.h>
 
 #include "world.h"
-#include "plant_api.h"
+#include "world_plant.h"
 
 static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 static void rk4(const double* p, double* x, const double* f, double h) {
   double k1[12], k2[12], k3[12], k4[12], xt[12];
   int i;
-  plant_eval(x, f, p, k1);
+  rl_world_plant(x, f, p, k1);
   for (i = 0; i < 12; ++i) xt[i] = x[i] + 0.5 * h * k1[i];
-  plant_eval(xt, f, p, k2);
+  rl_world_plant(xt, f, p, k2);
   for (i = 0; i < 12; ++i) xt[i] = x[i] + 0.5 * h * k2[i];
-  plant_eval(xt, f, p, k3);
+  rl_world_plant(xt, f, p, k3);
   for (i = 0; i < 12; ++i) xt[i] = x[i] + h * k3[i];
-  plant_eval(xt, f, p, k4);
+  rl_world_plant(xt, f, p, k4);
   for (i = 0; i < 12; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 

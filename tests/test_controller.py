@@ -1,0 +1,211 @@
+"""The onboard controller (csrc/rotorloss.c) apart from the world (csrc/world.c).
+
+What the split must guarantee: the controller compiles strictly in both
+precisions and knows nothing of the plant; its commands depend only on its
+design and the measurements it is handed (replayed call by call, they are
+reproduced exactly); its public API refuses what it must; a true vehicle
+that differs from the design changes the flight but not the controller.
+"""
+import ctypes
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from rotorloss import FailureCase
+from rotorloss import scenarios as sc
+from rotorloss.controller import OnboardController
+from rotorloss.design import build_design
+from rotorloss.native import CSRC_DIR, generated_dir
+from rotorloss.simulator import Simulator
+from rotorloss.vehicle import Vehicle
+
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wno-unused-parameter"]
+GEN = generated_dir()
+
+
+def _cc():
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    return cc
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("source", ["rotorloss.c", "world.c", "world_plant.c"])
+def test_controller_and_world_compile_strictly(tmp_path, precision, source):
+    flags = STRICT + (["-DRL_FLOAT", "-Wdouble-promotion"] if precision == "float" else [])
+    if source != "rotorloss.c" and precision == "float":
+        flags.remove("-Wdouble-promotion")  # the world integrates in double by design
+    subprocess.run([_cc(), *flags, f"-I{GEN / 'onboard' / precision}", f"-I{GEN}", f"-I{CSRC_DIR}",
+                    "-c", str(CSRC_DIR / source), "-o", str(tmp_path / "o.o")],
+                   check=True, capture_output=True, text=True)
+
+
+def test_the_controller_source_knows_no_plant():
+    """The onboard module includes only its own header and the generated laws."""
+    text = (CSRC_DIR / "rotorloss.c").read_text() + (CSRC_DIR / "rotorloss.h").read_text()
+    includes = {line.split()[1] for line in text.splitlines() if line.startswith("#include")}
+    assert includes == {"<math.h>", "<string.h>", '"rotorloss.h"', '"rl_laws_api.h"'}
+    assert "plant" not in text.replace("plant's", "").replace("the plant", "")
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_commands_depend_only_on_design_and_measurements(precision):
+    """Replay a failure flight's measurements (noisy, with motor lag and a
+    different true vehicle) into a fresh controller, one rl_step at a time:
+    every thrust command the world logged is reproduced bit for bit."""
+    case = FailureCase(3)
+    true = Vehicle.paper(m=0.52, kr=6.2e-3, name="heavier")
+    sim = sc.outer_simulator(case, precision=precision, true_vehicle=true,
+                             world={"tau_motor": 0.02, "noise_attitude": 1e-3, "noise_rate": 5e-3,
+                                    "noise_position": 5e-3, "noise_velocity": 5e-3,
+                                    "gyro_bias": 0.005, "latency_samples": 1, "seed": 11})
+    r, _ = sc.run_failure(case, duration=4.0, fail_at=1.0, detect_delay=0.1, sim=sim,
+                          measurements=True)
+    assert r.status == "ok" and r.measurements.shape == (r.log.shape[0], 12)
+    x0 = sc.failure_initial_state()
+    ctl = OnboardController(sim.onboard, position=x0[6:9], yaw=x0[2])
+    ctl.set_target(sc.FAILURE_TARGET)
+    ctl.set_thrust_estimate(np.full(4, true.m * true.g / 4))
+    t, cmds = r.t, np.c_[r["f1_cmd"], r["f2_cmd"], r["f3_cmd"], r["f4_cmd"]]
+    for k in range(len(t)):
+        if ctl.state.mode == 0 and t[k] + 1e-12 >= 1.1:
+            ctl.report_failure(3)
+        mode, f = ctl.step(r.measurements[k])
+        assert mode == r["mode"][k]
+        np.testing.assert_array_equal(f, cmds[k])
+    # and the measurements are not the states: noise, bias and latency were applied
+    states = r.log[:, 1:13]
+    assert np.abs(r.measurements[1:, 3] - states[:-1, 3]).max() > 1e-3
+
+
+def test_true_vehicle_changes_the_flight_not_the_controller():
+    case = FailureCase(2)
+    heavy = Vehicle.paper(m=0.55, name="heavy")
+    a = sc.outer_simulator(case)
+    b = sc.outer_simulator(case, true_vehicle=heavy)
+    assert bytes(a.onboard.struct) == bytes(b.onboard.struct)
+    ra, _ = sc.run_failure(case, duration=5.0, sim=a)
+    rb, _ = sc.run_failure(case, duration=5.0, sim=b)
+    assert rb.settings["true_vehicle"] == "heavy" and rb.settings["design_vehicle"] == "paper"
+    assert np.abs(ra["z"] - rb["z"]).max() > 1e-3
+    # the controller believes 0.5 kg: the heavier plant sags below the design's hover
+    hover = rb.t < 1.9
+    assert rb["z"][hover].min() < ra["z"][hover].min() - 1e-3
+
+
+def _fresh(design, rotor=None):
+    ctl = OnboardController(design, position=(0, 0, 2), yaw=0.0)
+    if rotor:
+        ctl.report_failure(rotor)
+    return ctl
+
+
+def test_api_refuses_what_it_must():
+    d = build_design()
+    ctl = _fresh(d)
+    hover = np.zeros(12)
+    hover[8] = 2.0
+    code, f = ctl.step(hover)
+    assert code == 0 and np.all(f >= d.vehicle.f_min) and np.all(f <= d.vehicle.f_max)
+    # a non-finite measurement: error code and the last (finite) command again
+    bad = hover.copy()
+    bad[4] = np.nan
+    code2, f2 = ctl.step(bad)
+    assert code2 == -1 and np.array_equal(f2, f)
+    bad[4] = np.inf
+    assert ctl.step(bad)[0] == -1
+    # near the singular attitude of the law: flagged, not 1e16
+    tilted = hover.copy()
+    tilted[0] = 1.5
+    code3, f3 = ctl.step(tilted)
+    assert code3 == -2 and np.array_equal(f3, f)
+    # rotor indices
+    lib = ctl._lib
+    for rotor in (0, 5, -1):
+        assert lib.rl_report_failure(ctypes.byref(ctl.state), ctypes.c_int(rotor)) == -3
+    assert ctl.report_failure(4) == 0
+    assert lib.rl_report_failure(ctypes.byref(ctl.state), ctypes.c_int(2)) == -3  # no second rotor
+    assert ctl.report_failure(4) == 0                                              # idempotent
+    code4, f4 = ctl.step(hover)
+    assert code4 == 1 and f4[3] == 0.0 and np.all(f4 >= 0.0) and np.all(f4 <= d.vehicle.f_max)
+    # a NaN target is refused and leaves the set point alone
+    assert lib.rl_set_target(ctypes.byref(ctl.state), (ctl._real * 3)(np.nan, 0, 0)) == -1
+    assert list(ctl.state.hold) == [0.0, 0.0, 2.0]
+
+
+def test_anti_windup_uses_the_controllers_actuator_model():
+    """The Hanus update reads only the controller's f_est, which follows its
+    own commands through its own rate limit: after one fault-tolerant step
+    from a seeded estimate, f_est moved toward the command by at most
+    rate_limit * Ts, whatever the vehicle did."""
+    d = build_design()
+    ctl = _fresh(d)
+    ctl.set_thrust_estimate([1.0, 1.0, 1.0, 1.0])
+    ctl.report_failure(2)
+    x = np.zeros(12)
+    x[5], x[8] = FailureCase(2).r_bar, 2.0
+    _code, f = ctl.step(x)
+    est = np.array(ctl.state.f_est[:])
+    step = d.vehicle.rate_limit / d.rate_hz
+    expect = np.clip(1.0 + np.clip(f - 1.0, -step, step), d.vehicle.f_min, d.vehicle.f_max)
+    expect[1] = 0.0
+    np.testing.assert_allclose(est, expect, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+def test_float_controller_flies_outer_and_failure(rotor):
+    """The same flights with the float build meet the same criteria."""
+    case = FailureCase(rotor)
+    sim = sc.outer_simulator(case, precision="float")
+    r, _ = sc.run_outer(case, sim=sim)
+    s = sc.summarize_flight(r)
+    assert r.status == "ok" and s["max_position_error_last_10s_m"] < 0.05
+    assert s["max_speed_last_10s_mps"] < 0.05
+    r2, _ = sc.run_failure(case, sim=sim)
+    s2 = sc.summarize_flight(r2)
+    assert r2.status == "ok" and s2["final_position_error_m"] < 0.1
+
+
+def test_float_and_double_controllers_agree_closely():
+    case = FailureCase(2)
+    rd, _ = sc.run_failure(case, duration=10.0, sim=sc.outer_simulator(case))
+    rf, _ = sc.run_failure(case, duration=10.0, sim=sc.outer_simulator(case, precision="float"))
+    pos = lambda r: np.c_[r["x"], r["y"], r["z"]]
+    assert np.abs(pos(rd) - pos(rf)).max() < 1e-2   # measured ~1e-4 m
+
+
+def test_sanitized_flight(tmp_path):
+    """The world and the controller built with -fsanitize=address,undefined and
+    flown once (healthy, failure, hand-over) from raw structs written by Python."""
+    cc = _cc()
+    case = FailureCase(1)
+    sim = sc.outer_simulator(case)
+    W = sim._flight.structs["rl_world_config"]()
+    W.params[:] = list(sim.true_vehicle.params)
+    v = sim.true_vehicle
+    W.f_min, W.f_max, W.rate_limit, W.dt, W.steps_per_sample = v.f_min, v.f_max, v.rate_limit, 5e-4, 2
+    W.n_samples, W.tilt_limit, W.check_ground, W.fail_rotor, W.t_fail = 3000, 1.2, 1, 1, 1.0
+    W.report, W.t_report, W.hold[:], W.has_target, W.target[:] = 1, 1.05, [0, 0, 2], 1, [0, 0, 2]
+    W.noise_attitude, W.noise_rate, W.latency_samples, W.seed, W.seed_thrusts = 1e-3, 1e-3, 2, 3, 1
+    W.window = 1.0
+    (tmp_path / "design.bin").write_bytes(bytes(sim.onboard.struct))
+    (tmp_path / "world.bin").write_bytes(bytes(W))
+    exe = tmp_path / "fly"
+    harness = CSRC_DIR.parent.parent.parent / "tests" / "c" / "fly_raw.c"
+    proc = subprocess.run([cc, "-std=c99", "-g", "-O1", "-fsanitize=address,undefined",
+                           "-fno-sanitize-recover=all", f"-I{GEN / 'onboard' / 'double'}", f"-I{GEN}",
+                           f"-I{CSRC_DIR}", str(harness), str(CSRC_DIR / "rotorloss.c"),
+                           str(CSRC_DIR / "world.c"), str(CSRC_DIR / "world_plant.c"), str(GEN / "plant.c"),
+                           str(GEN / "onboard" / "double" / "rl_laws.c"), "-o", str(exe), "-lm"],
+                          capture_output=True, text=True)
+    if proc.returncode != 0 and "asan" in proc.stderr.lower():
+        pytest.skip("no sanitizer runtime: " + proc.stderr.splitlines()[0])
+    assert proc.returncode == 0, proc.stderr
+    run = subprocess.run([str(exe), str(tmp_path / "design.bin"), str(tmp_path / "world.bin")],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    rows, status, declared = (int(v) for v in run.stdout.split()[:3])
+    assert (rows, status, declared) == (3001, 0, 1)
