@@ -1,0 +1,164 @@
+"""``rotorloss campaign``: ``register(subparsers)`` adds the command, ``run(args)`` runs it.
+
+Bad input raises :class:`CampaignError` / :class:`DispersionError` (both
+ValueError: one line, exit 2 in ``rotorloss.cli.main``).  Also runnable on
+its own: ``python -m rotorloss.campaign ...``.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .dispersions import DispersionError, load, parse_grid
+from .plan import ROTORS, SCENARIOS, CampaignError, Plan, vehicle_mapping
+
+DEFAULTS = {"scenario": "failure", "failed_rotor": "all", "n": 1000, "dispersions": "tolerance10",
+            "seed": 7, "duration": 60.0}
+
+
+def _int(name, minimum):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {minimum}, got {v}")
+        return v
+    return parse
+
+
+def _positive(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (v > 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return v
+    return parse
+
+
+def register(subparsers):
+    """Add ``campaign`` to a ``rotorloss`` subparsers object."""
+    p = subparsers.add_parser(
+        "campaign", help="Monte Carlo campaign: many flights on dispersed vehicles and worlds",
+        description="Fly N flights per failed rotor and scenario, each with its own draw of the true "
+                    "vehicle, world and scenario; store them as they finish (DIR/campaign.sqlite) and "
+                    "write DIR/flights.csv, DIR/summary.json and DIR/figures/.")
+    p.add_argument("--scenario", metavar="S",
+                   help=f"{'|'.join(SCENARIOS)}, or several comma-separated (default {DEFAULTS['scenario']})")
+    p.add_argument("--failed-rotor", dest="failed_rotor", metavar="all|J",
+                   help="all, one rotor 1..4, or several comma-separated (default all)")
+    p.add_argument("--n", type=_int("--n", 1), metavar="N",
+                   help="flights per failed rotor and scenario (with --grid: per grid point; "
+                        f"default {DEFAULTS['n']}, with --grid 1)")
+    p.add_argument("--dispersions", metavar="FILE|PRESET",
+                   help="dispersion TOML file or preset: tolerance10, tolerance20, ideal "
+                        f"(default {DEFAULTS['dispersions']})")
+    p.add_argument("--grid", action="append", metavar="KEY=LO:HI:N",
+                   help="fly a map over KEY instead of drawing it (repeatable)")
+    p.add_argument("--seed", type=_int("--seed", 0), metavar="S", help=f"default {DEFAULTS['seed']}")
+    p.add_argument("--duration", type=_positive("--duration"), metavar="S",
+                   help=f"seconds per flight (default {DEFAULTS['duration']:g})")
+    p.add_argument("--vehicle", metavar="FILE", help="design vehicle TOML (default: the paper's)")
+    p.add_argument("--workers", type=_int("--workers", 1), metavar="N",
+                   help="local worker processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="fly on a dask.distributed cluster")
+    p.add_argument("--time-limit", dest="time_limit", type=_positive("--time-limit"), default=300.0,
+                   metavar="S", help="wall time after which a flight is recorded as an error (default 300)")
+    p.add_argument("--resume", action="store_true", help="finish the campaign stored in --out")
+    p.add_argument("--no-figures", dest="no_figures", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", metavar="DIR", required=True)
+    p.set_defaults(func=run)
+    return p
+
+
+def _list(text, known, what):
+    if text == "all":
+        return list(known)
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        value = int(part) if part.isdigit() else part
+        if value not in known:
+            raise CampaignError(f"{what} must be {', '.join(map(str, known))} or all, got {part!r}")
+        if value not in out:
+            out.append(value)
+    return out
+
+
+def plan_from_args(args):
+    """The Plan the options describe (None on --resume when no plan option is given)."""
+    given = {k: getattr(args, k) for k in ("scenario", "failed_rotor", "n", "dispersions", "seed",
+                                          "duration") if getattr(args, k) is not None}
+    if args.resume and not given and not args.grid and not args.vehicle:
+        return None
+    o = {**DEFAULTS, **given}
+    if args.grid and "n" not in given:
+        o["n"] = 1
+    from ..vehicle import Vehicle
+    design = Vehicle.from_toml(args.vehicle) if args.vehicle else Vehicle.paper()
+    if args.scheduler and not args.scheduler.strip():
+        raise CampaignError("--scheduler needs an address, e.g. tcp://127.0.0.1:8786")
+    return Plan(scenarios=_list(o["scenario"], SCENARIOS, "--scenario"),
+                rotors=_list(str(o["failed_rotor"]), ROTORS, "--failed-rotor"),
+                n=o["n"], seed=o["seed"], duration=float(o["duration"]),
+                dispersions=load(o["dispersions"]), grid=[parse_grid(g) for g in args.grid or []],
+                design=vehicle_mapping(design))
+
+
+def run(args):
+    """Run ``rotorloss campaign`` (exit code 0; bad input raises ValueError subclasses)."""
+    plan = plan_from_args(args)
+    if args.scheduler and args.workers:
+        raise CampaignError("--workers is for the local pool; with --scheduler the cluster decides")
+    from .runner import run_campaign
+    summary = run_campaign(plan, args.out, workers=args.workers, scheduler=args.scheduler,
+                           resume=args.resume, time_limit=args.time_limit, progress=not args.quiet,
+                           figures=not args.no_figures)
+    _print(summary, args.out)
+    return 0
+
+
+def _print(summary, out):
+    c = summary["campaign"]
+    print(f"{c['stored']} of {c['flights']} flights stored, {c['errors']} errors; results in {out}")
+    for s, rotors in summary["success"].items():
+        cells = []
+        for j, e in rotors.items():
+            rate = "-" if e["rate"] is None else f"{100 * e['rate']:.1f}%"
+            lo, hi = e["wilson95"]
+            cells.append(f"rotor {j}: {rate} of {e['n']} [{100 * lo:.1f}, {100 * hi:.1f}]")
+        print(f"  {s:<8} " + "; ".join(cells))
+        top = summary["ranking"].get(s, [])[:3]
+        if top:
+            print("           matters most: " + ", ".join(
+                f"{e['quantity']} ({e['mutual_information_bits']:.3f} bit)" for e in top))
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise CampaignError(message)
+
+
+def main(argv=None):
+    """``python -m rotorloss.campaign``: the campaign command on its own."""
+    from ..vehicle import VehicleError
+    parser = _Parser(prog="rotorloss")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    register(sub)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] != "campaign":
+        argv = ["campaign", *argv]
+    try:
+        args = parser.parse_args(argv)
+        return args.func(args)
+    except (CampaignError, DispersionError, VehicleError, ValueError, OSError) as e:
+        print(f"rotorloss: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rotorloss: interrupted; finished flights are stored (--resume to finish)", file=sys.stderr)
+        return 130

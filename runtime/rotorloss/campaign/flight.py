@@ -1,0 +1,231 @@
+"""One campaign flight: ``fly(spec) -> dict`` (metrics and outcome), ``simulate(spec)`` (full log).
+
+``spec`` is the JSON-ready mapping of :meth:`Plan.spec`: design vehicle (the
+controller's), true vehicle and world (the plant's), scenario values.  The
+controller is designed on the design vehicle only; designs are cached per
+process, so a worker designs each failed rotor once.
+
+Success criteria (Sec. IV of the paper and the project's flight tests):
+
+* ``outer``: no loss of control, within 0.05 m of the target over the last 10 s;
+* ``failure``: no loss of control, within 0.1 m of the target at the end;
+* ``inner``: no loss of control, |phi|, |theta| < 1e-3 rad and
+  |r - r_bar| < 1e-2 rad/s over the last 5 s.
+
+``fly`` is the one place that decides how a flight is flown.  Failure and
+outer flights take the metrics-only path when the simulator has one
+(``Simulator.run(log=False)``: the world computes its summary on the fly and
+no per-sample log reaches Python); their metrics are then the world's
+summary, with or without a log, so a replay with the full log reproduces the
+campaign row.  Inner flights (and a simulator without that path) are reduced
+from the full log by ``scenarios.summarize``/``summarize_flight``.
+"""
+from __future__ import annotations
+
+import inspect
+import math
+import time
+
+import numpy as np
+
+from . import dispersions as dsp
+
+SUCCESS_CRITERIA = {
+    "outer": "status ok and max position error over the last 10 s < 0.05 m",
+    "failure": "status ok and final position error < 0.1 m",
+    "inner": "status ok and, over the last 5 s, |phi|, |theta| < 1e-3 rad and |r - r_bar| < 1e-2 rad/s",
+}
+# summary entries that are settings or inputs, not outcomes
+_NOT_METRICS = {"status", "failed_rotor", "r_bar", "settings", "target", "saturation_s", "fail_at_s",
+                "detect_delay_s", "declared_rotor", "detection_time_s"}
+REPORTED = ("declared_rotor", "detection_time_s")   # columns when the flight reports them
+
+_CACHE = {}
+
+
+class FlightError(RuntimeError):
+    """A flight that cannot be flown as specified."""
+
+
+def _has(f, *names):
+    return set(names) <= set(inspect.signature(f).parameters)
+
+
+def world_support():
+    """Whether the simulator takes a true vehicle and a world (``true_vehicle=``, ``world=``)."""
+    from ..simulator import Simulator
+    return _has(Simulator.__init__, "true_vehicle", "world")
+
+
+def metrics_only_support():
+    """Whether ``Simulator.run`` can skip the per-sample log (``log=False``)."""
+    from ..simulator import Simulator
+    return _has(Simulator.run, "log")
+
+
+def is_ideal(spec):
+    """True vehicle = design vehicle and an ideal world (no lag, noise, bias, latency)."""
+    ideal_world = all(spec["world"][k] == d[0] for k, d in dsp.WORLD_KEYS.items())
+    return ideal_world and spec["true_vehicle"] == spec["design_vehicle"]
+
+
+def _vehicle(mapping):
+    from ..vehicle import Vehicle
+    return Vehicle(**mapping)
+
+
+class _CoastingNominal:
+    """The healthy law with the horizontal position loop open: the vehicle
+    coasts level at its velocity until the failure (altitude and attitude held)."""
+
+    def __init__(self):
+        from ..outer_design import NominalDesign
+        self.base = NominalDesign()
+
+    def gains(self):
+        return {**self.base.gains(), "kp_pos": 0.0, "kd_pos": 0.0}
+
+
+def _case_and_sim(spec):
+    """The failure case (design vehicle, cached per process) and this flight's simulator."""
+    from .. import scenarios as sc
+    from ..defaults import DEFAULT_CROSSOVER
+    from ..failure_case import FailureCase
+    from ..simulator import Simulator
+    scenario, rotor = spec["scenario"], spec["rotor"]
+    key = (rotor, tuple(sorted(spec["design_vehicle"].items())))
+    if key not in _CACHE:
+        _CACHE[key] = FailureCase(rotor, _vehicle(spec["design_vehicle"]))
+    case = _CACHE[key]
+    coast = bool(spec["scenario_values"].get("coast"))
+    kw = {}
+    if world_support():
+        kw = {"true_vehicle": _vehicle(spec["true_vehicle"]), "world": dict(spec["world"])}
+        if coast:
+            kw["nominal_design"] = _CoastingNominal()
+    elif not is_ideal(spec):
+        raise FlightError("this simulator has no true_vehicle=/world= yet: only [scenario] "
+                          "dispersions can be flown")
+    if scenario == "inner":
+        sim = Simulator(case, crossover=DEFAULT_CROSSOVER, **kw)
+    else:
+        sim = sc.outer_simulator(case, **kw)
+    return case, sim
+
+
+def initial_state(spec, case):
+    """x0 of the flight: the scenario's default state plus the drawn offsets; for a
+    coasting failure flight, the start that reaches the failure point (the default
+    start plus dx, dy) at t_fail with the drawn horizontal velocity."""
+    from .. import scenarios as sc
+    scen = spec["scenario_values"]
+    if spec["scenario"] == "failure":
+        x0 = sc.failure_initial_state()
+    else:
+        x0 = sc.inner_initial_state(case)
+    for k, i in dsp.STATE_OFFSET_INDEX.items():
+        x0[i] += scen.get(k, 0.0)
+    if spec["scenario"] == "failure" and scen.get("coast"):
+        # level coast: x'' = -(k_t/m) x' (Eq. 5 drag, true vehicle), so v(t) = v0 e^{-c t}
+        tv = spec["true_vehicle"]
+        c, T = tv["kt"] / tv["m"], scen["t_fail"]
+        v_fail = scen["speed"] * np.array([math.cos(scen["heading"]), math.sin(scen["heading"])])
+        v0 = v_fail * math.exp(c * T)
+        travel = v0 * (-math.expm1(-c * T) / c if c > 0 else T)
+        x0[6:8] -= travel
+        x0[9:11] = v0
+    return x0
+
+
+def simulate(spec, log=True):
+    """Fly ``spec`` -> SimulationResult (``log=False``: the world's summary only,
+    when the simulator offers it and the scenario's metrics need no log)."""
+    from .. import scenarios as sc
+    case, sim = _case_and_sim(spec)
+    x0 = initial_state(spec, case)
+    scen, duration = spec["scenario_values"], spec["duration"]
+    if spec["scenario"] == "inner":
+        return sc.run_inner(case, duration=duration, x0=x0, sim=sim)[0]
+    run_kw = {} if log or not metrics_only_support() else {"log": False}
+    if spec["scenario"] == "outer":
+        return sc.run_outer(case, duration=duration, x0=x0, sim=sim, **run_kw)[0]
+    if not world_support() and scen.get("coast"):
+        run_kw["nominal_design"] = _CoastingNominal()
+    return sc.run_failure(case, duration=duration, fail_at=scen["t_fail"],
+                          detect_delay=scen["detect_delay"], x0=x0, sim=sim, **run_kw)[0]
+
+
+def _world_metrics(spec, s):
+    """Metrics of the world's on-the-fly summary (the same with or without a log)."""
+    none_if = lambda v, bad: None if v == bad or not math.isfinite(v) else float(v)
+    m = {"duration_flown_s": float(s["t_end"]), "final_position_error_m": float(s["final_error"]),
+         "max_position_error_last_10s_m": float(s["max_error_last"]),
+         "max_speed_last_10s_mps": float(s["max_speed_last"]),
+         "largest_distance_from_target_m": float(s["max_error"]),
+         "max_tilt": float(s["max_tilt"]), "min_altitude_m": float(s["min_z"]),
+         "controller_errors": float(s["ctl_errors"])}
+    reported = {}
+    if spec["scenario"] == "failure":
+        t_fail = spec["scenario_values"]["t_fail"]
+        m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"])
+        m["drop_below_failure_altitude_m"] = max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
+        reported["declared_rotor"] = int(s["declared_rotor"]) or None
+        reported["detection_time_s"] = (None if s["declared_at"] < 0
+                                        else float(s["declared_at"]) - t_fail)
+    return m, reported
+
+
+def outcome(spec, result):
+    """The campaign row of a flown flight: status, success, metrics, reported values."""
+    from .. import scenarios as sc
+    world = getattr(result, "summary", None)
+    if world and spec["scenario"] != "inner":
+        metrics, reported = _world_metrics(spec, world)
+    else:
+        summary = sc.summarize(result) if spec["scenario"] == "inner" else sc.summarize_flight(result)
+        metrics = flatten_metrics(summary)
+        reported = {k: summary[k] for k in REPORTED if k in summary}
+    status = result.status
+    return {"status": status, "success": bool(success(spec["scenario"], status, metrics)),
+            "metrics": metrics, **reported}
+
+
+def fly(spec):
+    """Fly one campaign flight -> {status, success, metrics, elapsed_s[, declared_rotor, ...]}."""
+    t0 = time.perf_counter()
+    row = outcome(spec, simulate(spec, log=False))
+    row["elapsed_s"] = time.perf_counter() - t0
+    return row
+
+
+def flatten_metrics(summary):
+    """Numeric outcomes of a summary as {name: float or None} (nested names joined by '.')."""
+    out = {}
+
+    def walk(prefix, d):
+        for k, v in d.items():
+            name = f"{prefix}{k}"
+            if not prefix and k in _NOT_METRICS:
+                continue
+            if isinstance(v, dict):
+                walk(name + ".", v)
+            elif v is None:
+                out[name] = None
+            elif isinstance(v, (bool, np.bool_)):
+                out[name] = float(v)
+            elif isinstance(v, (int, float, np.number)):
+                out[name] = float(v) if math.isfinite(v) else None
+    walk("", summary)
+    return out
+
+
+def success(scenario, status, m):
+    """The scenario's success criterion (module docstring) on the flight's metrics."""
+    if status != "ok":
+        return False
+    if scenario == "outer":
+        return m["max_position_error_last_10s_m"] < 0.05
+    if scenario == "failure":
+        return m["final_position_error_m"] < 0.1
+    return (m["max_abs_last_5s.phi"] < 1e-3 and m["max_abs_last_5s.theta"] < 1e-3
+            and m["max_abs_last_5s.r_minus_r_bar"] < 1e-2)

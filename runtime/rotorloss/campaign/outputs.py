@@ -1,0 +1,140 @@
+"""Campaign outputs, written atomically: ``flights.csv``, ``summary.json``, ``figures/``.
+
+Everything is written into a temporary directory inside DIR first and moved
+into place with ``os.replace``: a reader never sees a half-written file.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from . import analysis as an
+from . import figures as fg
+from .flight import REPORTED, SUCCESS_CRITERIA
+
+HEAD = ("flight", "seed", "scenario", "rotor", "status", "success")
+
+
+def analysis_rows(flights):
+    """Stored flights -> flat rows (flight, scenario, rotor, status, success, drawn, metrics, ...)."""
+    rows = []
+    for f in flights:
+        spec = f["spec"]
+        rows.append({"flight": f["flight"], "seed": spec["seed"], "scenario": spec["scenario"],
+                     "rotor": spec["rotor"], "status": f["status"], "success": f["success"],
+                     "drawn": spec["drawn"], "metrics": f["result"].get("metrics", {}),
+                     "reported": {k: f["result"][k] for k in REPORTED if k in f["result"]},
+                     "error": f["error"]})
+    return rows
+
+
+def metric_names(rows):
+    names = {}
+    for r in rows:
+        for m in r["metrics"]:
+            names.setdefault(m, None)
+    return list(names)
+
+
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def write_csv(rows, drawn_columns, path):
+    metrics = metric_names(rows)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([*HEAD, *drawn_columns, *metrics, *REPORTED, "error"])
+        for r in rows:
+            w.writerow([_cell(r[k]) for k in HEAD]
+                       + [_cell(r["drawn"].get(k)) for k in drawn_columns]
+                       + [_cell(r["metrics"].get(m)) for m in metrics]
+                       + [_cell(r["reported"].get(k)) for k in REPORTED] + [_cell(r["error"])])
+
+
+def build_summary(plan, rows):
+    flown = [r for r in rows if r["status"] != "error"]
+    summary = {
+        "campaign": {"flights": plan.n_flights, "stored": len(rows),
+                     "errors": len(rows) - len(flown), **plan.to_json()},
+        "criteria": {s: SUCCESS_CRITERIA[s] for s in plan.scenarios},
+        "success": an.success_table(rows, plan.scenarios, plan.rotors),
+        "metrics": {}, "ranking": {"method": ("mutual information I(quantity; success) in bits, "
+                                              "quantity in 10 equal-count bins, Miller-Madow corrected; "
+                                              "rotors pooled per scenario (see campaign/analysis.py)")},
+        "worst_flights": {},
+    }
+    for s in plan.scenarios:
+        mine = [r for r in flown if r["scenario"] == s]
+        summary["metrics"][s] = an.percentiles(mine, metric_names(mine))
+        summary["ranking"][s] = an.rank_quantities(mine, plan.columns())
+        summary["worst_flights"][s] = an.worst_flights([r for r in rows if r["scenario"] == s], s)
+    if plan.grid:
+        summary["grid"] = {s: an.grid_feasibility([r for r in rows if r["scenario"] == s], plan.grid)
+                           for s in plan.scenarios}
+    return summary
+
+
+FIGURE_METRICS = {
+    "failure": ("final_position_error_m", "max_tilt_after_failure_rad", "altitude_lost_m",
+                "largest_distance_from_target_m", "time_to_recover_s", "time_to_spin_up_s",
+                "min_altitude_m", "duration_flown_s"),
+    "outer": ("max_position_error_last_10s_m", "final_position_error_m", "max_tilt",
+              "largest_distance_from_target_m", "settling_time_0.05m_s", "min_altitude_m",
+              "duration_flown_s"),
+    "inner": ("max_abs_last_5s.phi", "max_abs_last_5s.theta", "max_abs_last_5s.r_minus_r_bar",
+              "settling_time_s.phi_1e-3", "settling_time_s.r_1e-2", "max_tilt", "duration_flown_s"),
+}
+
+
+def write_figures(plan, rows, summary, directory: Path):
+    written = []
+    for s in plan.scenarios:
+        mine = [r for r in rows if r["scenario"] == s and r["status"] != "error"]
+        if not mine:
+            continue
+        if fg.success_vs_quantities(mine, plan.columns(), s, directory / f"success_vs_quantities_{s}"):
+            written.append(f"success_vs_quantities_{s}")
+        if fg.top_two(mine, summary["ranking"][s], s, directory / f"top_two_{s}"):
+            written.append(f"top_two_{s}")
+        if fg.histograms(mine, FIGURE_METRICS[s], s, directory / f"metrics_{s}"):
+            written.append(f"metrics_{s}")
+        if plan.grid and summary["grid"][s]:
+            fg.feasibility_map(summary["grid"][s], plan.grid, s, directory / f"feasibility_{s}")
+            written.append(f"feasibility_{s}")
+    return written
+
+
+def write_outputs(out, plan, flights, figures=True):
+    """Write the campaign's outputs into ``out`` (atomically); returns the summary."""
+    out = Path(out)
+    rows = analysis_rows(flights)
+    summary = build_summary(plan, rows)
+    tmp = Path(tempfile.mkdtemp(prefix=".outputs-", dir=out))
+    try:
+        write_csv(rows, plan.columns(), tmp / "flights.csv")
+        if figures:
+            (tmp / "figures").mkdir()
+            summary["figures"] = write_figures(plan, rows, summary, tmp / "figures")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        os.replace(tmp / "flights.csv", out / "flights.csv")
+        os.replace(tmp / "summary.json", out / "summary.json")
+        if figures:
+            old = None
+            if (out / "figures").exists():
+                old = tmp / "figures-old"
+                os.replace(out / "figures", old)
+            os.replace(tmp / "figures", out / "figures")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return summary

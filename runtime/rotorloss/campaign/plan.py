@@ -1,0 +1,212 @@
+"""A campaign's plan: which flights, and the exact specification of each.
+
+Flights are numbered ``K = (s * n_rotors + j) * n_draws + i`` over the
+scenarios ``s``, the failed rotors ``j`` and the draws ``i``.  Flight K's
+draws depend only on (seed, i): every failed rotor and scenario of draw i
+meets the same true vehicle, world and scenario (common random numbers, so
+rotors and scenarios are compared on equal terms), and the result of a
+flight does not depend on how many processes or machines fly the campaign.
+With a grid, draw ``i`` sits at grid point ``i // n`` (its repeat ``i % n``).
+"""
+from __future__ import annotations
+
+import itertools
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..vehicle import PARAMETER_TABLE, Vehicle
+from . import dispersions as dsp
+
+SCENARIOS = ("failure", "outer", "inner")
+ROTORS = (1, 2, 3, 4)
+# initial altitude of each scenario's default initial state (m): scenarios.py
+# FAILURE_START and Table 3
+_START_Z = {"failure": 2.0, "outer": 5.0}
+
+
+class CampaignError(ValueError):
+    """A campaign that cannot be set up or resumed (one-line message)."""
+
+
+@dataclass
+class Plan:
+    """Everything that fixes a campaign's results (stored with it, compared on --resume)."""
+
+    scenarios: list
+    rotors: list
+    n: int
+    seed: int
+    duration: float
+    dispersions: dict            # key -> Dispersion
+    grid: list = field(default_factory=list)   # [(key, [values])]
+    design: dict = field(default_factory=lambda: vehicle_mapping(Vehicle.paper()))
+
+    def __post_init__(self):
+        for s in self.scenarios:
+            if s not in SCENARIOS:
+                raise CampaignError(f"unknown scenario {s!r} (known: {', '.join(SCENARIOS)})")
+        for j in self.rotors:
+            if j not in ROTORS:
+                raise CampaignError(f"failed rotor must be 1, 2, 3 or 4, got {j!r}")
+        if not self.scenarios or not self.rotors:
+            raise CampaignError("a campaign needs at least one scenario and one failed rotor")
+        if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
+            raise CampaignError(f"--n must be a positive whole number, got {self.n!r}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise CampaignError(f"--duration must be positive, got {self.duration!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise CampaignError(f"--seed must be a non-negative whole number, got {self.seed!r}")
+        keys = [k for k, _ in self.grid]
+        if len(set(keys)) != len(keys):
+            raise CampaignError(f"--grid names a quantity twice: {', '.join(keys)}")
+        Vehicle(**self.design)  # a design vehicle that can be flown
+        self._check_feasible()
+
+    def _check_feasible(self):
+        """Refuse what no flight of this plan could fly (before any flight)."""
+        lo = {k: self._bounds(k)[0] for k in self.quantities}
+        hi = {k: self._bounds(k)[1] for k in self.quantities}
+        if "failure" in self.scenarios:
+            t_fail = hi.get("t_fail", dsp.SCENARIO_KEYS["t_fail"][0])
+            delay = hi.get("detect_delay", dsp.SCENARIO_KEYS["detect_delay"][0])
+            if t_fail + delay >= self.duration:
+                raise CampaignError(f"failure scenario: t_fail up to {t_fail:g} s + detect_delay up to "
+                                    f"{delay:g} s is not before the end of the flight ({self.duration:g} s)")
+        for s, z in _START_Z.items():
+            if s in self.scenarios and "dz" in lo and z + lo["dz"] < 0:
+                raise CampaignError(f"{s} scenario: dz down to {lo['dz']:g} m starts below ground "
+                                    f"(start altitude {z:g} m)")
+
+    def _bounds(self, key):
+        if key in self.grid_keys:
+            vals = dict(self.grid)[key]
+            return min(vals), max(vals)
+        d = self.dispersions[key]
+        if d.form == "with":
+            lo, hi = self._bounds(d.args[0])
+            other = self.design[d.args[0]]
+            return self.design[key] * lo / other, self.design[key] * hi / other
+        if d.form == "constant":
+            return d.args[0], d.args[0]
+        if d.form == "uniform":
+            return d.args
+        design = self.design[key]
+        a = d.args[0] if d.form == "rel_uniform" else 5 * d.args[0]
+        return design * (1 - a), design * (1 + a)
+
+    # -- sizes and numbering -------------------------------------------------------
+    @property
+    def grid_keys(self):
+        return [k for k, _ in self.grid]
+
+    @property
+    def grid_points(self):
+        return list(itertools.product(*(v for _, v in self.grid))) if self.grid else [()]
+
+    @property
+    def n_draws(self):
+        return self.n * len(self.grid_points)
+
+    @property
+    def n_flights(self):
+        return len(self.scenarios) * len(self.rotors) * self.n_draws
+
+    @property
+    def quantities(self):
+        """Every quantity with a value per flight: dispersions, then grid keys (file order)."""
+        keys = list(self.dispersions) + [k for k in self.grid_keys if k not in self.dispersions]
+        table_order = {t: i for i, t in enumerate(dsp.TABLES)}
+        return sorted(keys, key=lambda k: (table_order[dsp.ALL_KEYS[k]], list(dsp.TABLES[dsp.ALL_KEYS[k]]).index(k)))
+
+    def columns(self):
+        """Drawn-value columns of flights.csv (``heading`` follows ``speed``)."""
+        out = []
+        for k in self.quantities:
+            out.append(k)
+            if k == "speed":
+                out.append("heading")
+        return out
+
+    def locate(self, flight):
+        """flight K -> (scenario, rotor, draw index)."""
+        if not 0 <= flight < self.n_flights:
+            raise CampaignError(f"flight {flight} is not in this campaign (0..{self.n_flights - 1})")
+        block, draw = divmod(flight, self.n_draws)
+        s, j = divmod(block, len(self.rotors))
+        return self.scenarios[s], self.rotors[j], draw
+
+    # -- one flight ----------------------------------------------------------------
+    def draws(self, draw):
+        """The drawn values of draw index ``draw`` (all scenarios' keys)."""
+        point = dict(zip(self.grid_keys, self.grid_points[draw // self.n]))
+        values = {}
+        later = []
+        for k in self.quantities:
+            if k in point:
+                values[k] = point[k]
+            elif self.dispersions[k].form == "with":
+                later.append(k)
+                continue
+            else:
+                values[k] = self.dispersions[k].draw(self.seed, draw, self.design.get(k))
+            if k == "speed":
+                rng = np.random.default_rng(np.random.SeedSequence(
+                    self.seed, spawn_key=(draw, zlib.crc32(b"scenario.heading"))))
+                values["heading"] = float(rng.uniform(0.0, 2 * np.pi))
+        for k in later:
+            other = self.dispersions[k].args[0]
+            values[k] = self.dispersions[k].draw(self.seed, draw, self.design[k],
+                                                 values[other] / self.design[other])
+        return {k: values[k] for k in self.columns() if k in values}
+
+    def world_seed(self, draw):
+        """The world's random seed (sensor noise) of draw ``draw``."""
+        ss = np.random.SeedSequence(self.seed, spawn_key=(draw, zlib.crc32(b"world.seed")))
+        return int(ss.generate_state(1, np.uint32)[0])
+
+    def spec(self, flight):
+        """The complete, JSON-ready specification of flight K (what ``fly`` needs)."""
+        scenario, rotor, draw = self.locate(flight)
+        values = self.draws(draw)
+        used = {k: v for k, v in values.items() if applies(k, scenario)}
+        true_vehicle = {**self.design, **{k: v for k, v in used.items() if k in dsp.VEHICLE_KEYS}}
+        world = {k: d[0] for k, d in dsp.WORLD_KEYS.items()}
+        world.update({k: v for k, v in used.items() if k in dsp.WORLD_KEYS})
+        seed = self.world_seed(draw)
+        world["seed"] = seed
+        scen = {k: used.get(k, d[0]) for k, d in dsp.SCENARIO_KEYS.items() if scenario in d[2]}
+        if scenario == "failure":
+            scen["coast"] = "speed" in used  # healthy phase coasts at the drawn velocity
+            scen["heading"] = used.get("heading", 0.0)
+        return {"flight": flight, "draw": draw, "seed": seed, "scenario": scenario, "rotor": rotor,
+                "duration": self.duration, "drawn": used, "design_vehicle": dict(self.design),
+                "true_vehicle": true_vehicle, "world": world, "scenario_values": scen}
+
+    # -- storage -------------------------------------------------------------------
+    def to_json(self):
+        return {"scenarios": list(self.scenarios), "rotors": list(self.rotors), "n": self.n,
+                "seed": self.seed, "duration": self.duration,
+                "dispersions": dsp.to_json(self.dispersions),
+                "grid": [[k, list(v)] for k, v in self.grid], "design": dict(self.design)}
+
+    @classmethod
+    def from_json(cls, data):
+        return cls(scenarios=list(data["scenarios"]), rotors=list(data["rotors"]), n=int(data["n"]),
+                   seed=int(data["seed"]), duration=float(data["duration"]),
+                   dispersions=dsp.from_json(data["dispersions"]),
+                   grid=[(k, list(v)) for k, v in data["grid"]], design=dict(data["design"]))
+
+
+def applies(key, scenario):
+    """Whether quantity ``key`` takes part in ``scenario`` (t_fail only in failure, ...)."""
+    base = "speed" if key == "heading" else key
+    if base in dsp.SCENARIO_KEYS:
+        return scenario in dsp.SCENARIO_KEYS[base][2]
+    return True
+
+
+def vehicle_mapping(vehicle: Vehicle):
+    """A vehicle as a JSON-ready mapping of its parameters (and name)."""
+    return {**{k: float(getattr(vehicle, k)) for k in PARAMETER_TABLE}, "name": vehicle.name}

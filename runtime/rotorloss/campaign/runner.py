@@ -1,0 +1,118 @@
+"""Run a campaign into a directory, resume it, replay one of its flights."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import flight as fl
+from .outputs import write_outputs
+from .plan import CampaignError, Plan
+from .pool import run_dask, run_local
+from .store import DB_NAME, Store
+
+
+def _differences(a, b, prefix=""):
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _differences(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def open_campaign(plan, out, resume=False):
+    """The store and the plan of DIR: a new campaign, or the stored one on ``resume``."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise CampaignError(f"--out {out} exists and is not a directory")
+    has_db = (out / DB_NAME).exists()
+    if resume and not has_db:
+        raise CampaignError(f"--resume: {out} holds no campaign ({DB_NAME} not found)")
+    if has_db and not resume:
+        raise CampaignError(f"{out} already holds a campaign: pass --resume to finish it, or choose "
+                            "another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    store = Store(out)
+    stored = store.plan_json()
+    if resume:
+        if stored is None:
+            store.close()
+            raise CampaignError(f"--resume: {out / DB_NAME} holds no campaign plan")
+        if plan is not None:
+            diff = _differences(plan.to_json(), stored)
+            if diff:
+                store.close()
+                raise CampaignError(f"--resume: the options differ from the stored campaign in "
+                                    f"{', '.join(diff)}")
+        plan = Plan.from_json(stored)
+    else:
+        store.save_plan(plan.to_json())
+    return store, plan
+
+
+def _check_flyable(specs):
+    """Refuse up front what this simulator cannot fly (rather than N error rows)."""
+    if fl.world_support():
+        return
+    for spec in specs:
+        if not fl.is_ideal(spec):
+            raise CampaignError("this build's simulator takes no true vehicle or world yet "
+                                "(true_vehicle=/world=): only [scenario] dispersions can be flown")
+
+
+def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_limit=300.0,
+                 progress=True, figures=True):
+    """Fly ``plan`` (or, with ``resume``, the campaign stored in ``out``) and write
+    ``out/flights.csv``, ``out/summary.json`` and ``out/figures/``.
+
+    Returns the summary dict.  Flights already stored are not flown again.
+    """
+    store, plan = open_campaign(plan, out, resume)
+    try:
+        done = store.done()
+        specs = [plan.spec(k) for k in range(plan.n_flights) if k not in done]
+        _check_flyable(specs)
+        flown = (run_dask(specs, scheduler, time_limit) if scheduler
+                 else run_local(specs, workers, time_limit))
+        _progress_loop(store, flown, plan.n_flights, len(done), progress)
+        summary = write_outputs(out, plan, store.flights(), figures=figures)
+    finally:
+        store.close()
+    return summary
+
+
+def _progress_loop(store, flown, total, already, progress):
+    from tqdm import tqdm
+    ok = sum(1 for r in store.flights() if r["success"]) if already else 0
+    flights = already
+    errors = 0
+    with tqdm(total=total, initial=already, disable=not progress, unit="flight",
+              dynamic_ncols=True, desc="campaign") as bar:
+        for spec, row, error, elapsed in flown:
+            store.record(spec, row=row, error=error, elapsed=elapsed)
+            flights += 1
+            if row is not None:
+                ok += bool(row["success"])
+            else:
+                errors += 1
+            bar.update(1)
+            bar.set_postfix_str(f"success {100 * ok / max(flights, 1):.1f}%" +
+                                (f", {errors} errors" if errors else ""), refresh=False)
+
+
+def replay(directory, k):
+    """Fly flight ``k`` of the campaign in ``directory`` again with the full log.
+
+    Returns (spec, SimulationResult); ``flight.outcome(spec, result)`` equals
+    the campaign's row (status, success, metrics).
+    """
+    path = Path(directory) / DB_NAME
+    if not path.exists():
+        raise CampaignError(f"--replay: {directory} holds no campaign ({DB_NAME} not found)")
+    with Store(directory) as store:
+        plan = Plan.from_json(store.plan_json())
+        if not (isinstance(k, int) and 0 <= k < plan.n_flights):
+            raise CampaignError(f"--flight {k} is not in this campaign (flights 0..{plan.n_flights - 1})")
+        row = store.flight(k)
+    spec = row["spec"] if row else plan.spec(k)
+    return spec, fl.simulate(spec, log=True)
+

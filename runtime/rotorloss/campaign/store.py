@@ -1,0 +1,97 @@
+"""The campaign database: one SQLite row per flight, committed as it finishes.
+
+WAL journal with ``synchronous = NORMAL``: a committed flight survives the
+process being killed (kill -9); only an operating-system crash can lose the
+last commits.  The plan is stored with the flights, so ``--resume`` flies
+exactly the flights that are missing, and ``replay`` needs nothing else.
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from pathlib import Path
+
+DB_NAME = "campaign.sqlite"
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS flights (
+    flight   INTEGER PRIMARY KEY,
+    spec     TEXT NOT NULL,
+    status   TEXT NOT NULL,          -- ok | lost_control | crashed | error
+    success  INTEGER,                -- 1/0; NULL for error
+    result   TEXT,                   -- JSON: metrics and reported values; NULL for error
+    error    TEXT,                   -- the error message of an error flight
+    elapsed  REAL,                   -- wall time of the flight (s), not part of the results
+    finished REAL NOT NULL           -- unix time
+);
+"""
+
+
+class Store:
+    """Open (create) ``DIR/campaign.sqlite``."""
+
+    def __init__(self, directory):
+        self.path = Path(directory) / DB_NAME
+        self.db = sqlite3.connect(self.path, timeout=30)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=NORMAL")
+        self.db.executescript(_SCHEMA)
+        self.db.commit()
+
+    def close(self):
+        self.db.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- the plan --------------------------------------------------------------------
+    def plan_json(self):
+        row = self.db.execute("SELECT value FROM meta WHERE key = 'plan'").fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def save_plan(self, plan_json):
+        with self.db:
+            self.db.execute("INSERT INTO meta VALUES ('plan', ?)", (json.dumps(plan_json),))
+            self.db.execute("INSERT OR REPLACE INTO meta VALUES ('schema', ?)", (str(SCHEMA_VERSION),))
+
+    # -- flights -------------------------------------------------------------------
+    def done(self):
+        """Flight numbers already stored."""
+        return {r[0] for r in self.db.execute("SELECT flight FROM flights")}
+
+    def record(self, spec, row=None, error=None, elapsed=None):
+        """Store one finished flight (``row`` from ``fly``, or ``error``) and commit."""
+        if row is not None:
+            result = {k: v for k, v in row.items() if k not in ("status", "success", "elapsed_s")}
+            values = (spec["flight"], json.dumps(spec), row["status"], int(bool(row["success"])),
+                      json.dumps(result, allow_nan=False), None, row.get("elapsed_s", elapsed))
+        else:
+            values = (spec["flight"], json.dumps(spec), "error", None, None, str(error), elapsed)
+        with self.db:
+            self.db.execute("INSERT INTO flights VALUES (?, ?, ?, ?, ?, ?, ?, ?)", (*values, time.time()))
+
+    def flights(self):
+        """All stored flights in flight order, as dicts."""
+        out = []
+        for flight, spec, status, ok, result, error, elapsed, _ in self.db.execute(
+                "SELECT * FROM flights ORDER BY flight"):
+            out.append({"flight": flight, "spec": json.loads(spec), "status": status,
+                        "success": None if ok is None else bool(ok),
+                        "result": json.loads(result) if result else {}, "error": error, "elapsed": elapsed})
+        return out
+
+    def flight(self, k):
+        row = self.db.execute("SELECT spec, status, success, result, error FROM flights WHERE flight = ?",
+                              (k,)).fetchone()
+        if row is None:
+            return None
+        spec, status, ok, result, error = row
+        return {"flight": k, "spec": json.loads(spec), "status": status,
+                "success": None if ok is None else bool(ok),
+                "result": json.loads(result) if result else {}, "error": error}

@@ -1,0 +1,245 @@
+"""Monte Carlo campaigns: determinism across worker counts and a Dask cluster,
+resume after kill -9, error flights, refused dispersion files, replay."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rotorloss.campaign import dispersions as dsp
+from rotorloss.campaign.analysis import wilson
+from rotorloss.campaign.plan import Plan
+from rotorloss.campaign.pool import run_local
+from rotorloss.campaign.runner import replay, run_campaign
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+# a small campaign with every table dispersed (2 s outer flights: fast, and
+# the world's lag, noise and bias all take part)
+SMALL = {
+    "vehicle": {"m": {"rel_uniform": 0.1}, "Ixx": {"rel_uniform": 0.1}, "Izz": {"with": "Ixx"},
+                "kr": {"rel_normal": 0.05}, "rate_limit": {"uniform": [40.0, 60.0]}},
+    "world": {"tau_motor": {"uniform": [0.0, 0.03]}, "noise_rate": 2e-3, "noise_attitude": 2e-3,
+              "gyro_bias": 5e-3, "latency_samples": {"uniform": [0, 2]}},
+    "scenario": {"dphi": {"uniform": [-0.05, 0.05]}},
+}
+
+
+def small_plan(**kw):
+    args = dict(scenarios=["outer"], rotors=[1, 2], n=6, seed=11, duration=2.0,
+                dispersions=dsp.parse(SMALL))
+    args.update(kw)
+    return Plan(**args)
+
+
+def csv_text(d):
+    return (Path(d) / "flights.csv").read_text()
+
+
+# -- dispersion files -------------------------------------------------------------
+
+BAD = [
+    ({"vehicle": {"mass": 0.5}}, "unknown key 'mass'"),
+    ({"sensors": {}}, "unknown table [sensors]"),
+    ({"vehicle": {"m": {"gauss": 0.1}}}, "unknown form"),
+    ({"vehicle": {"m": {"rel_uniform": 0.1, "uniform": [0.4, 0.6]}}}, "unknown form"),
+    ({"vehicle": {"m": "heavy"}}, "must be a number"),
+    ({"vehicle": {"m": True}}, "must be a number"),
+    ({"vehicle": {"m": {"uniform": [0.6, 0.4]}}}, "lo <= hi"),
+    ({"vehicle": {"m": {"uniform": [0.4]}}}, "two finite numbers"),
+    ({"vehicle": {"m": {"uniform": [-0.1, 0.4]}}}, "must be positive"),
+    ({"vehicle": {"m": {"rel_uniform": 1.5}}}, "need < 1"),
+    ({"vehicle": {"m": {"rel_normal": -0.1}}}, "non-negative number"),
+    ({"vehicle": {"Izz": {"with": "Ixx"}}}, "needs Ixx dispersed"),
+    ({"vehicle": {"Izz": {"with": "mass"}}}, "another [vehicle] quantity"),
+    ({"world": {"tau_motor": {"rel_uniform": 0.1}}}, "only [vehicle]"),
+    ({"world": {"tau_motor": -0.01}}, "must be non-negative"),
+    ({"world": {"latency_samples": 1.5}}, "whole number"),
+    ({"scenario": {"t_fail": {"uniform": [-1, 2]}}}, "must be non-negative"),
+    ({"vehicle": {"g": 9.7}}, "unknown key 'g'"),
+]
+
+
+@pytest.mark.parametrize("data, message", BAD)
+def test_bad_dispersions_refused(data, message):
+    with pytest.raises(dsp.DispersionError) as e:
+        dsp.parse(data, "bad.toml")
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_bad_file_via_cli_one_line_exit_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[world]\nnoise_rate = { normal = 0.1 }\n")
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--dispersions", str(bad), "--out",
+                        str(tmp_path / "c")], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2
+    assert p.stderr.count("\n") == 1 and "unknown form" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "c").exists()
+
+
+def test_presets_load_and_grid_parses():
+    for name in ("tolerance10", "tolerance20", "ideal"):
+        dsp.load(name)
+    t20 = dsp.load("tolerance20")
+    assert t20["m"].args == (0.2,) and t20["tau_motor"].args == (0.0, 0.03)
+    assert dsp.parse_grid("f_max=3:6:13") == ("f_max", list(np.linspace(3, 6, 13)))
+    for bad in ("f_max=3:6", "f_max=6:3:4", "nothing=1:2:3", "latency_samples=0:1:3", "f_max"):
+        with pytest.raises(dsp.DispersionError):
+            dsp.parse_grid(bad)
+
+
+def test_draws_depend_on_seed_and_index_only():
+    a, b = small_plan(), small_plan(rotors=[2], n=12)
+    # flight 6 of `a` is rotor 2, draw 0; flight 0 of `b` is rotor 2, draw 0
+    assert a.spec(6)["drawn"] == b.spec(0)["drawn"]
+    assert a.spec(1)["drawn"] != a.spec(2)["drawn"]
+    # Izz keeps the design Izz/Ixx ratio; rel_uniform stays within its bounds
+    for k in range(a.n_flights):
+        d = a.spec(k)["drawn"]
+        assert math.isclose(d["Izz"] / d["Ixx"], 1.16e-2 / 5.9e-3, rel_tol=1e-12)
+        assert 0.45 <= d["m"] <= 0.55 and d["latency_samples"] in (0, 1, 2)
+    # adding a dispersion leaves the others' draws alone
+    more = dsp.parse({**SMALL, "world": {**SMALL["world"], "noise_position": {"uniform": [0, 0.01]}}})
+    c = small_plan(dispersions=more)
+    assert {k: v for k, v in c.spec(3)["drawn"].items() if k != "noise_position"} == a.spec(3)["drawn"]
+
+
+def test_wilson_interval_against_published_values():
+    # Newcombe (1998), Stat. Med. 17:857, Table I: 81/263 -> 0.2553-0.3662; 0/10 -> 0-0.2775
+    lo, hi = wilson(81, 263)
+    assert abs(lo - 0.2553) < 1e-4 and abs(hi - 0.3662) < 1e-4
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and abs(hi - 0.2775) < 1e-4
+
+
+# -- determinism, scale-out ---------------------------------------------------------
+
+def test_same_results_on_1_and_2_workers(tmp_path):
+    s1 = run_campaign(small_plan(), tmp_path / "w1", workers=1, progress=False, figures=False)
+    run_campaign(small_plan(), tmp_path / "w2", workers=2, progress=False, figures=True)
+    assert csv_text(tmp_path / "w1") == csv_text(tmp_path / "w2")
+    assert s1["campaign"]["stored"] == 12 and s1["campaign"]["errors"] == 0
+    rows = csv_text(tmp_path / "w1").splitlines()
+    assert len(rows) == 13 and rows[0].startswith("flight,seed,scenario,rotor,status,success,m,Ixx,Izz")
+    assert (tmp_path / "w2" / "figures" / "success_vs_quantities_outer.svg").exists()
+    # the world draws: flights of different draws differ in their outcome
+    assert len({r.split(",")[-5] for r in rows[1:]}) > 1
+
+
+def test_dask_local_cluster_gives_the_same_results(tmp_path):
+    from dask.distributed import LocalCluster
+    run_campaign(small_plan(), tmp_path / "local", workers=2, progress=False, figures=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        run_campaign(small_plan(), tmp_path / "dask", scheduler=cl.scheduler_address, progress=False,
+                     figures=False)
+    assert csv_text(tmp_path / "local") == csv_text(tmp_path / "dask")
+
+
+# -- storage: resume after kill -9 ----------------------------------------------------
+
+def _stored(db):
+    if not db.exists():
+        return {}
+    with sqlite3.connect(db, timeout=10) as c:
+        return dict(c.execute("SELECT flight, finished FROM flights"))
+
+
+def test_resume_after_kill_9(tmp_path):
+    out = tmp_path / "killed"
+    args = [PY, "-m", "rotorloss.campaign", "--scenario", "failure", "--failed-rotor", "1,2", "--n", "60",
+            "--dispersions", "tolerance10", "--duration", "6", "--seed", "3", "--workers", "1",
+            "--quiet", "--no-figures", "--out", str(out)]
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    db = out / "campaign.sqlite"
+    deadline = time.monotonic() + 120
+    while len(_stored(db)) < 10 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = _stored(db)
+    assert 10 <= len(before) < 120, "the campaign was not killed while running"
+    assert not (out / "flights.csv").exists()
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    after = _stored(db)
+    assert len(after) == 120
+    assert all(after[k] == t for k, t in before.items())   # nothing flown twice
+    # equal to an uninterrupted run
+    plan = Plan(scenarios=["failure"], rotors=[1, 2], n=60, seed=3, duration=6.0,
+                dispersions=dsp.load("tolerance10"))
+    run_campaign(plan, tmp_path / "whole", workers=2, progress=False, figures=False)
+    assert csv_text(out) == csv_text(tmp_path / "whole")
+    # a second --resume with other options is refused; without --resume the directory is refused
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--n", "5", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and "differ" in p.stderr and p.stderr.count("\n") == 1
+
+
+# -- flights that raise, hang or crash their worker --------------------------------------
+
+def faulty(spec):
+    """A stand-in flight for the pool test (imported by the worker processes)."""
+    mode = spec["mode"]
+    if mode == "raise":
+        raise ZeroDivisionError("bad draw")
+    if mode == "hang":
+        time.sleep(600)
+    if mode == "crash":
+        os.kill(os.getpid(), signal.SIGKILL)
+    return {"status": "ok", "success": True, "metrics": {"x": float(spec["flight"])}}
+
+
+def test_pool_records_raise_hang_and_crash_and_goes_on():
+    modes = ["ok", "raise", "ok", "hang", "ok", "crash", "ok"]
+    specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
+    got = {spec["flight"]: (row, err) for spec, row, err, _ in
+           run_local(specs, workers=2, time_limit=3.0, fn="tests.test_campaign:faulty")}
+    assert sorted(got) == list(range(len(modes)))
+    for i, m in enumerate(modes):
+        row, err = got[i]
+        if m == "ok":
+            assert row["metrics"]["x"] == i and err is None
+        else:
+            assert row is None
+    assert "ZeroDivisionError: bad draw" in got[1][1]
+    assert "timed out" in got[3][1]
+    assert "worker process died (signal 9)" in got[5][1]
+
+
+# -- replay -------------------------------------------------------------------------
+
+def test_replay_equals_campaign_row_and_the_log_agrees(tmp_path):
+    from rotorloss.campaign.flight import outcome
+    from rotorloss.campaign.store import Store
+    disp = dsp.parse({"scenario": {"t_fail": {"uniform": [1.0, 2.0]}, "detect_delay": {"uniform": [0.05, 0.15]},
+                                   "speed": {"uniform": [0.5, 1.5]}}})
+    plan = Plan(scenarios=["failure"], rotors=[2, 3], n=2, seed=5, duration=60.0, dispersions=disp)
+    run_campaign(plan, tmp_path / "r", workers=2, progress=False, figures=False)
+    with Store(tmp_path / "r") as st:
+        rows = {f["flight"]: f for f in st.flights()}
+    for k in (0, 3):
+        spec, result = replay(tmp_path / "r", k)
+        row = rows[k]
+        got = outcome(spec, result)
+        assert got["status"] == row["status"] and got["success"] == row["success"]
+        assert got["metrics"] == row["result"]["metrics"]
+        # independently, from the full log: final error and success criterion (failure: < 0.1 m)
+        last = result.log[-1]
+        err = np.linalg.norm([last[result.columns.index(c)] - t for c, t in zip("xyz", (0.0, 0.0, 2.0))])
+        assert math.isclose(err, row["result"]["metrics"]["final_position_error_m"], rel_tol=1e-9, abs_tol=1e-12)
+        assert row["success"] == (result.status == "ok" and err < 0.1)
+        # the vehicle moves at the drawn speed at the failure (coasting healthy phase)
+        t = result["t"]
+        i = int(np.argmin(np.abs(t - spec["scenario_values"]["t_fail"])))
+        speed = math.hypot(result["vx"][i], result["vy"][i])
+        assert abs(speed - spec["drawn"]["speed"]) < 0.02 * spec["drawn"]["speed"]
