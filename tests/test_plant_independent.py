@@ -207,6 +207,30 @@ def test_world_rk4_is_fourth_order():
         assert 13.0 < e1 / e2 < 19.0, errs
 
 
+# classical RK4 as a Butcher tableau (Kutta 1901): A, b (the nodes c do not enter:
+# constant thrusts make the plant autonomous)
+RK4_A = ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0))
+RK4_B = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
+
+
+def test_world_rk4_step_is_the_classical_tableau(plant, rng):
+    """One step of rl_world_rk4 = the tableau evaluated here on the same plant,
+    every state component, at random states and thrusts (catches a stale or
+    skipped component in one stage, which the max-error order test can miss
+    when that component's error is small)."""
+    step = _world_rk4()
+    p = params_vector()
+    for _ in range(30):
+        x, f = random_state(rng), rng.uniform(0.0, 5.0, 4)
+        h = 0.01
+        k = []
+        for a_row in RK4_A:
+            k.append(plant(x + h * sum(a * kj for a, kj in zip(a_row, k)), f, p) if a_row else plant(x, f, p))
+        ref = x + h * sum(b * kj for b, kj in zip(RK4_B, k))
+        got = step(p, x, f, h, 1)
+        np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(x).max())
+
+
 def test_world_rk4_zero_steps_leave_the_state_and_bad_steps_are_refused():
     step = _world_rk4()
     x0 = np.arange(12) * 0.1
