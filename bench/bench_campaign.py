@@ -1,0 +1,105 @@
+"""Campaign throughput: flights per second of sixty-second failure flights.
+
+Prints, side by side in one run: one flight through the full-log path (the
+per-sample log shipped to Python and reduced there), one through the
+metrics-only path (the world's on-the-fly summary), both in this process
+(medians of 7), and a whole campaign of N flights on W local workers (wall
+time from start to the stored last flight, worker start-up included; then
+the outputs: CSV, summary, figures).
+
+Usage: python bench/bench_campaign.py [--n 1000] [--workers 2] [--preset tolerance10]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+
+def noop(spec):
+    """A flight that does nothing: what the pool and the store cost per flight."""
+    return {"status": "ok", "success": True, "metrics": {}}
+
+
+def _machinery(specs, workers, out):
+    """Wall time of the pool and the per-flight commits alone (no-op flights)."""
+    from rotorloss.campaign.pool import run_local
+    from rotorloss.campaign.store import Store
+    t0 = time.perf_counter()
+    with Store(out) as st:
+        for spec, row, err, _ in run_local(specs, workers, fn=f"{Path(__file__).stem}:noop"):
+            st.record(spec, row=row, error=err)
+    return time.perf_counter() - t0
+
+
+def _median_time(fn, repeats=7):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000, help="flights in the campaign (over the 4 rotors)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--preset", default="tolerance10")
+    ap.add_argument("--duration", type=float, default=60.0)
+    args = ap.parse_args(argv)
+
+    from rotorloss.campaign import dispersions as dsp
+    from rotorloss.campaign.flight import fly, outcome, simulate
+    from rotorloss.campaign.outputs import write_outputs
+    from rotorloss.campaign.plan import Plan
+    from rotorloss.campaign.runner import _progress_loop, open_campaign
+    from rotorloss.campaign.pool import run_local
+
+    load0 = os.getloadavg()[0]
+    per_rotor = max(1, args.n // 4)
+    plan = Plan(scenarios=["failure"], rotors=[1, 2, 3, 4], n=per_rotor, seed=7, duration=args.duration,
+                dispersions=dsp.load(args.preset))
+    # a flight that flies the whole minute (lost-control flights end early and are cheaper)
+    spec = next(plan.spec(k) for k in range(plan.n_flights)
+                if fly(plan.spec(k))["metrics"]["duration_flown_s"] >= args.duration - 1e-9)
+    full = _median_time(lambda: outcome(spec, simulate(spec, log=True)))
+    fast = _median_time(lambda: fly(spec))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "bench"
+        t0 = time.perf_counter()
+        store, plan = open_campaign(plan, out)
+        specs = [plan.spec(k) for k in range(plan.n_flights)]
+        t_plan = time.perf_counter() - t0
+        _progress_loop(store, run_local(specs, args.workers), plan.n_flights, 0, progress=False)
+        t_fly = time.perf_counter() - t0
+        flights = store.flights()
+        store.close()
+        t1 = time.perf_counter()
+        summary = write_outputs(out, plan, flights, figures=True)
+        t_out = time.perf_counter() - t1
+        (Path(tmp) / "noop").mkdir()
+        t_noop = _machinery(specs, args.workers, Path(tmp) / "noop")
+    flown = sum(f["spec"] and f["result"].get("metrics", {}).get("duration_flown_s", 0) for f in flights)
+    rate = {j: e["rate"] for j, e in summary["success"]["failure"].items()}
+
+    print(f"{args.duration:g} s failure flights, preset {args.preset}; load average before: "
+          f"{load0:.2f}, after: {os.getloadavg()[0]:.2f} (2-core machine shared with other jobs)")
+    print(f"{'path':<44}{'time':>12}{'flights/s':>12}")
+    print(f"{'one flight, full log (this process)':<44}{1e3 * full:>10.2f}ms{1 / full:>12.1f}")
+    print(f"{'one flight, metrics only (this process)':<44}{1e3 * fast:>10.2f}ms{1 / fast:>12.1f}")
+    print(f"{f'campaign {plan.n_flights} flights, {args.workers} workers':<44}{t_fly:>11.2f}s"
+          f"{plan.n_flights / t_fly:>12.1f}")
+    print(f"{f'machinery only (no-op flights), {args.workers} workers':<44}{t_noop:>11.2f}s"
+          f"{plan.n_flights / t_noop:>12.1f}")
+    print(f"  of which planning {t_plan:.2f} s; then outputs (CSV, summary, figures) {t_out:.2f} s")
+    print(f"  flown: {flown / plan.n_flights:.1f} s of flight per flight on average "
+          f"(lost-control flights end early); success by rotor {rate}")
+
+
+if __name__ == "__main__":
+    main()
