@@ -1,20 +1,39 @@
 """rotorloss command line: `rotorloss info|design|simulate ...`.
 
-Bad input: one line on stderr, exit code 2, no traceback.
+Exit codes (docs/guarantees.md): 0 done; 3 the flight ended in lost_control
+or crashed (what was flown is written); 2 bad input (one line on stderr, no
+traceback, nothing written); 130 SIGINT, 143 SIGTERM (one line, nothing
+left behind); 141 stdout closed early (a pipe into ``head``: quiet); 1 an
+internal error (one line; ROTORLOSS_DEBUG=1 shows the traceback).
+
+Every input is checked (type, finiteness, documented range, the work and
+memory of the flight) before anything heavy runs; outputs go through
+``outputs.staged_directory`` (all or nothing).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
+import os
+import signal
 import sys
-from pathlib import Path
+import threading
+import time
+import warnings
 
-import numpy as np
-
+from .cliargs import (STATE_KEYS, UsageError, join_negative_values, nonneg_arg, number_arg,
+                      parse_initial, parse_target, positive_arg, rotor_arg, text_arg)
+from .limits import LimitError, flight_budget
 from .vehicle import Vehicle, VehicleError
 
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_FLIGHT_FAILED = 0, 1, 2, 3
+EXIT_SIGPIPE, EXIT_SIGINT, EXIT_SIGTERM = 128 + 13, 128 + 2, 128 + 15
 
-class UsageError(Exception):
-    """Bad command-line input (exit 2)."""
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like SIGINT's KeyboardInterrupt (so whatever stops on
+    KeyboardInterrupt, such as the simulator's worker, stops on it too)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -22,73 +41,61 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _rotor(text):
-    try:
-        j = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"failed rotor must be 1, 2, 3 or 4, got {text!r}") from None
-    if j not in (1, 2, 3, 4):
-        raise argparse.ArgumentTypeError(f"failed rotor must be 1, 2, 3 or 4, got {j}")
-    return j
-
+# -- inputs ----------------------------------------------------------------------
 
 def load_vehicle(path):
     return Vehicle.from_toml(path) if path else Vehicle.paper()
 
 
+def _overrides(args):
+    return {k: getattr(args, k) for k in ("f_min", "f_max", "rate_limit") if getattr(args, k, None) is not None}
+
+
+def vehicle_from_args(args, path=None):
+    """The vehicle of ``path`` (default --vehicle) with the actuator overrides."""
+    vehicle = load_vehicle(path if path is not None else args.vehicle)
+    ov = _overrides(args)
+    return vehicle.replace(**ov) if ov else vehicle
+
+
+def _apply(base, overrides):
+    import numpy as np
+    x = np.array(base, dtype=float)
+    for k, v in overrides.items():
+        x[STATE_KEYS.index(k)] = v
+    return x
+
+
+def _out_dir(args, default):
+    from . import outputs
+    return outputs.check_out(args.out if args.out is not None else default, args.force)
+
+
+# -- commands --------------------------------------------------------------------
+
 def cmd_info(args):
     import control
+    import numpy as np
     from .failure_case import FailureCase
     vehicle = load_vehicle(args.vehicle)
     case = FailureCase(args.failed_rotor, vehicle)
     A, B, C = case.linearization()
-    np.set_printoptions(precision=5, suppress=True, linewidth=110)
-    print(vehicle.describe())
-    print(f"\nfailed rotor {case.rotor}: inputs u = ({', '.join(case.input_names)}), "
-          f"backend {case.library.backend}")
-    print(f"spinning hover: r_bar = {case.r_bar:+.6f} rad/s, u_eq = {case.u_eq}")
-    print(f"hover thrusts f = {case.allocation(case.u_eq)} N")
-    print(f"\nA_r (Eq. 26a) =\n{A}\nB_r (Eq. 26b) =\n{B}\nC_r =\n{C}")
-    print(f"\neig(A_r) = {np.linalg.eigvals(A)}")
     rank = np.linalg.matrix_rank(control.ctrb(A, B))
-    print(f"controllable: {rank == A.shape[0]} (rank {rank} of {A.shape[0]})")
-    return 0
-
-
-def _float_arg(name, ok=lambda v: True, requirement="finite"):
-    """argparse type: a finite float satisfying ``ok`` (one-line errors)."""
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (np.isfinite(v) and ok(v)):
-            raise argparse.ArgumentTypeError(f"{name} must be {requirement}, got {text}")
-        return v
-    return parse
-
-
-def _positive(name):
-    return _float_arg(name, lambda v: v > 0, "positive")
-
-
-def _nonneg(name):
-    return _float_arg(name, lambda v: v >= 0, "non-negative")
-
-
-def _number(name):
-    return _float_arg(name)
-
-
-def vehicle_from_args(args):
-    vehicle = load_vehicle(args.vehicle)
-    overrides = {k: getattr(args, k) for k in ("f_min", "f_max", "rate_limit")
-                 if getattr(args, k, None) is not None}
-    return vehicle.replace(**overrides) if overrides else vehicle
+    eig = np.linalg.eigvals(A)
+    with np.printoptions(precision=5, suppress=True, linewidth=110):
+        print(vehicle.describe())
+        print(f"\nfailed rotor {case.rotor}: inputs u = ({', '.join(case.input_names)}), "
+              f"backend {case.library.backend}")
+        print(f"spinning hover: r_bar = {case.r_bar:+.6f} rad/s, u_eq = {case.u_eq}")
+        print(f"hover thrusts f = {case.allocation(case.u_eq)} N")
+        print(f"\nA_r (Eq. 26a) =\n{A}\nB_r (Eq. 26b) =\n{B}\nC_r =\n{C}")
+        print(f"\neig(A_r) = {eig}")
+        print(f"controllable: {rank == A.shape[0]} (rank {rank} of {A.shape[0]})")
+    return EXIT_OK
 
 
 def _print_report(rep):
-    fmt = lambda xs: ", ".join("-" if x is None or not np.isfinite(x) else f"{x:.3g}" for x in xs)
+    fmt = lambda xs: ", ".join("-" if x is None or not math.isfinite(x) else f"{x:.3g}" for x in xs)
     print(f"failed rotor {rep['failed_rotor']}: Glover-McFarlane inner loop, "
           f"crossover target {rep['crossover_target']:g} rad/s")
     print(f"  gamma_min = {rep['gamma_min']:.4f}   gamma = {rep['gamma']:.4f}   "
@@ -102,13 +109,6 @@ def _print_report(rep):
           f"controller order {rep['controller_order']}   closed loop stable: {rep['closed_loop_stable']}")
 
 
-def _prepare_out(path, default):
-    out = Path(path or default)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
-    return out
-
-
 def _print_parked_report(rep):
     print(f"failed rotor {rep['failed_rotor']}: parked-rotor inner loop (outer and failure scenarios)")
     print(f"  input directions S (columns; the opposite rotor stays at 0 N): {rep['input_directions_S']}")
@@ -119,98 +119,58 @@ def _print_parked_report(rep):
 
 
 def cmd_design(args):
+    from .defaults import DEFAULT_CROSSOVER
+    parked = args.loop == "parked"
+    if parked and args.crossover is not None:
+        raise UsageError("--crossover belongs to --loop full (the parked-rotor loop has its own design)")
+    crossover = DEFAULT_CROSSOVER if args.crossover is None else args.crossover
+    out = _out_dir(args, f"out/design-rotor{args.failed_rotor}" + ("-parked" if parked else ""))
+    vehicle = vehicle_from_args(args)
+
     from . import outputs
     from .failure_case import FailureCase
     from .inner_design import design_inner_loop, design_parked_rotor_loop
-    vehicle = vehicle_from_args(args)
     case = FailureCase(args.failed_rotor, vehicle)
-    parked = args.loop == "parked"
-    design = design_parked_rotor_loop(case) if parked else design_inner_loop(case, args.crossover)
+    design = design_parked_rotor_loop(case) if parked else design_inner_loop(case, crossover)
     design.discretize(args.rate)  # rate check before writing anything
     rep = design.report()
-    out = _prepare_out(args.out, f"out/design-rotor{case.rotor}" + ("-parked" if parked else ""))
-    out.mkdir(parents=True, exist_ok=True)
+    with outputs.staged_directory(out, force=args.force) as tmp:
+        outputs.write_json(rep, tmp / "design.json")
+        outputs.plot_singular_values(design, tmp / "singular_values")
     (_print_parked_report if parked else _print_report)(rep)
-    outputs.write_json(rep, out / "design.json")
-    outputs.plot_singular_values(design, out / "singular_values")
     print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")
-    return 0
+    return EXIT_OK
 
 
-STATE_KEYS = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
-
-
-def parse_target(text):
-    parts = text.split(",")
-    try:
-        vals = [float(v) for v in parts]
-    except ValueError:
-        raise UsageError(f"--target must be X,Y,Z in metres, got {text!r}") from None
-    if len(vals) != 3 or not all(np.isfinite(vals)):
-        raise UsageError(f"--target must be three finite numbers X,Y,Z, got {text!r}")
-    if vals[2] < 0:
-        raise UsageError(f"--target is below ground (z = {vals[2]:g} m)")
-    return tuple(vals)
-
-
-def parse_initial(text):
-    """Initial-state overrides {state: value}: a JSON list of all 12 states, a JSON
-    object, or key=value pairs; applied over the scenario's default state."""
-    import json
-    overrides = {}
-    text = text.strip()
-    try:
-        if text.startswith(("[", "{")):
-            data = json.loads(text)
-            if isinstance(data, list):
-                if len(data) != 12:
-                    raise UsageError(f"--initial list must have 12 states ({', '.join(STATE_KEYS)})")
-                items = zip(STATE_KEYS, data)
-            else:
-                items = data.items()
-        else:
-            items = [kv.split("=", 1) for kv in text.split(",") if kv.strip()]
-            if any(len(kv) != 2 for kv in items):
-                raise UsageError(f"--initial must be key=value pairs or JSON, got {text!r}")
-        for k, v in items:
-            k = str(k).strip()
-            if k not in STATE_KEYS:
-                raise UsageError(f"--initial: unknown state {k!r} (known: {', '.join(STATE_KEYS)})")
-            val = float(v)
-            if not np.isfinite(val):
-                raise UsageError(f"--initial: {k} must be finite")
-            overrides[k] = val
-    except json.JSONDecodeError as e:
-        raise UsageError(f"--initial is not valid JSON: {e}") from None
-    except (TypeError, ValueError):
-        raise UsageError(f"--initial values must be numbers, got {text!r}") from None
-    if overrides.get("z", 0.0) < 0:
-        raise UsageError(f"--initial starts below ground (z = {overrides['z']:g} m)")
-    return overrides
-
-
-def _apply(base, overrides):
-    x = np.array(base, dtype=float)
-    for k, v in overrides.items():
-        x[STATE_KEYS.index(k)] = v
-    return x
-
-
-def cmd_simulate(args):
-    # all input checks first: bad input fails fast, before the heavy imports
+def _check_simulate(args):
+    """Every cheap check of `simulate`, before any import of the simulator."""
     scen = args.scenario
     if scen != "failure" and (args.fail_at is not None or args.detect_delay is not None):
         raise UsageError("--fail-at and --detect-delay belong to --scenario failure")
     if scen == "inner" and args.target is not None:
         raise UsageError("--target needs --scenario outer or failure (the inner loop holds no position)")
-    target = parse_target(args.target) if args.target else None
-    overrides = parse_initial(args.initial) if args.initial else {}
+    if scen != "inner" and args.crossover is not None:
+        raise UsageError(f"--crossover belongs to --scenario inner (--scenario {scen} flies the "
+                         "parked-rotor inner loop, which has its own design)")
+    target = parse_target(args.target) if args.target is not None else None
+    overrides = parse_initial(args.initial) if args.initial is not None else {}
     fail_at = 2.0 if args.fail_at is None else args.fail_at
     delay = 0.1 if args.detect_delay is None else args.detect_delay
     if scen == "failure" and fail_at + delay >= args.duration:
         raise UsageError(f"--fail-at {fail_at:g} s + --detect-delay {delay:g} s is not before the "
                          f"end of the flight (--duration {args.duration:g} s)")
+    flight_budget(args.duration, args.rate, args.step).check(allow_large=args.allow_large)
+    return target, overrides, fail_at, delay
+
+
+def cmd_simulate(args):
+    # all input checks first: bad input fails fast, before the heavy imports
+    from .defaults import DEFAULT_CROSSOVER
+    scen = args.scenario
+    target, overrides, fail_at, delay = _check_simulate(args)
+    out = _out_dir(args, f"out/{scen}-rotor{args.failed_rotor}")
     vehicle = vehicle_from_args(args)
+    true_vehicle = vehicle_from_args(args, args.true_vehicle) if args.true_vehicle else vehicle
 
     from . import outputs
     from . import scenarios as sc
@@ -220,11 +180,12 @@ def cmd_simulate(args):
     target = target or (sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
     base = sc.failure_initial_state() if scen == "failure" else sc.inner_initial_state(case)
     x0 = _apply(base, overrides)
+    world = {"true_vehicle": true_vehicle, "precision": args.precision}
     if scen == "inner":
-        sim = Simulator(case, crossover=args.crossover, rate_hz=args.rate, dt=args.step)
+        crossover = DEFAULT_CROSSOVER if args.crossover is None else args.crossover
+        sim = Simulator(case, crossover=crossover, rate_hz=args.rate, dt=args.step, **world)
     else:
-        sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step)
-    out = _prepare_out(args.out, f"out/{scen}-rotor{case.rotor}")
+        sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step, **world)
     if scen == "inner":
         result, _ = sc.run_inner(case, duration=args.duration, sim=sim, x0=x0)
         summary = sc.summarize(result)
@@ -236,16 +197,27 @@ def cmd_simulate(args):
                                    target=target, x0=x0, sim=sim)
         summary = sc.summarize_flight(result)
     summary["scenario"] = scen
-    out.mkdir(parents=True, exist_ok=True)
-    outputs.write_csv(result, out / "trajectory.csv")
-    outputs.write_json(summary, out / "summary.json")
-    if not args.no_plots:
-        outputs.plot_angular(result, out / "angular_dynamics")
-        outputs.plot_thrusts(result, out / "rotor_thrusts")
-        if scen != "inner":
-            outputs.plot_path_3d(result, out / "path_3d")
-            outputs.plot_cyclic_references(result, out / "cyclic_references")
-            outputs.plot_overview(result, summary, out / "overview")
+    summary["design_vehicle"] = {"name": vehicle.name, "file": args.vehicle}
+    summary["true_vehicle"] = {"name": true_vehicle.name, "file": args.true_vehicle or args.vehicle}
+    summary["precision"] = args.precision
+    with outputs.staged_directory(out, force=args.force) as tmp:
+        outputs.write_csv(result, tmp / "trajectory.csv")
+        outputs.write_json(summary, tmp / "summary.json")
+        if not args.no_plots:
+            outputs.plot_angular(result, tmp / "angular_dynamics")
+            outputs.plot_thrusts(result, tmp / "rotor_thrusts")
+            if scen != "inner":
+                outputs.plot_path_3d(result, tmp / "path_3d")
+                outputs.plot_cyclic_references(result, tmp / "cyclic_references")
+                outputs.plot_overview(result, summary, tmp / "overview")
+    _print_flight(summary, case, scen, fail_at, delay)
+    print(f"  controller designed on vehicle {vehicle.name!r}, plant flies {true_vehicle.name!r}, "
+          f"onboard controller in {args.precision}")
+    print(f"wrote {out}/trajectory.csv, summary.json" + ("" if args.no_plots else ", figures"))
+    return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
+
+
+def _print_flight(summary, case, scen, fail_at, delay):
     print(f"rotor {case.rotor} failed, {scen} scenario: {summary['status']} after "
           f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s)")
     if scen == "inner":
@@ -270,70 +242,262 @@ def cmd_simulate(args):
         sj = summary["saturation_s"][f"f{j}"]
         tag = " (failed)" if sj.get("failed_rotor") else ""
         print(f"  f{j}{tag}: {sj['at_f_min_s']:.2f} s at f_min, {sj['at_f_max_s']:.2f} s at f_max")
-    print(f"wrote {out}/trajectory.csv, summary.json" + ("" if args.no_plots else ", figures"))
-    return 0 if result.status == "ok" else 3
 
 
-def _vehicle_args(p):
-    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
-    p.add_argument("--f-min", dest="f_min", type=_number("--f-min"), metavar="N")
-    p.add_argument("--f-max", dest="f_max", type=_positive("--f-max"), metavar="N")
-    p.add_argument("--rate-limit", dest="rate_limit", type=_positive("--rate-limit"), metavar="N/S")
+# -- the parser ------------------------------------------------------------------
+
+def _vehicle_args(p, actuators=True):
+    p.add_argument("--vehicle", metavar="FILE", type=text_arg("--vehicle"),
+                   help="vehicle TOML file (default: the paper's)")
+    if actuators:
+        p.add_argument("--f-min", dest="f_min", type=number_arg("--f-min"), metavar="N")
+        p.add_argument("--f-max", dest="f_max", type=positive_arg("--f-max"), metavar="N")
+        p.add_argument("--rate-limit", dest="rate_limit", type=positive_arg("--rate-limit"), metavar="N/S")
+
+
+def _out_args(p):
+    p.add_argument("--out", metavar="DIR", type=text_arg("--out"),
+                   help="output directory, written all or nothing")
+    p.add_argument("--force", action="store_true", help="replace an existing non-empty --out whole")
 
 
 def build_parser():
-    p = _Parser(prog="rotorloss", description="Quadrotor flight control after the loss of one rotor "
-                                              "(Lanzon, Freddi & Longhi, JGCD 2014).")
+    from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE
+    p = _Parser(prog="rotorloss", allow_abbrev=False,
+                description="Quadrotor flight control after the loss of one rotor "
+                            "(Lanzon, Freddi & Longhi, JGCD 2014).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    info = sub.add_parser("info", help="the failure case: equilibrium, A_r, B_r, C_r")
-    info.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
-    info.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
+    info = sub.add_parser("info", help="the failure case: equilibrium, A_r, B_r, C_r", allow_abbrev=False)
+    info.add_argument("--failed-rotor", type=rotor_arg, required=True, metavar="J")
+    _vehicle_args(info, actuators=False)
     info.set_defaults(func=cmd_info)
 
-    from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE
-    design = sub.add_parser("design", help="inner-loop H-infinity loop-shaping design (Fig. 4)")
-    design.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
-    design.add_argument("--crossover", type=_positive("--crossover"), default=DEFAULT_CROSSOVER,
-                        metavar="W", help=f"rad/s (default {DEFAULT_CROSSOVER:g})")
-    design.add_argument("--rate", type=_positive("--rate"), default=DEFAULT_RATE, metavar="HZ",
-                        help=f"controller rate (default {DEFAULT_RATE:g} Hz)")
+    design = sub.add_parser("design", help="inner-loop H-infinity loop-shaping design (Fig. 4)",
+                            allow_abbrev=False)
+    design.add_argument("--failed-rotor", type=rotor_arg, required=True, metavar="J")
+    design.add_argument("--crossover", type=positive_arg("--crossover", "crossover", "rad/s"),
+                        metavar="W", help=f"rad/s, --loop full only (default {DEFAULT_CROSSOVER:g})")
+    design.add_argument("--rate", type=positive_arg("--rate", "rate", "Hz"), default=DEFAULT_RATE,
+                        metavar="HZ", help=f"controller rate (default {DEFAULT_RATE:g} Hz)")
     design.add_argument("--loop", choices=("full", "parked"), default="full",
                         help="full: the inner scenario's 3-input design (default); parked: the "
                              "outer/failure scenarios' design that keeps the opposite rotor at 0 N")
-    design.add_argument("--out", metavar="DIR")
+    _out_args(design)
     _vehicle_args(design)
     design.set_defaults(func=cmd_design)
 
-    sim = sub.add_parser("simulate", help="fly a scenario on the verification model")
-    sim.add_argument("--failed-rotor", type=_rotor, required=True, metavar="J")
+    sim = sub.add_parser("simulate", help="fly a scenario on the verification model", allow_abbrev=False)
+    sim.add_argument("--failed-rotor", type=rotor_arg, required=True, metavar="J")
     sim.add_argument("--scenario", choices=("inner", "outer", "failure"), default="inner")
     sim.add_argument("--target", metavar="X,Y,Z", help="hover target (m); outer and failure scenarios")
     sim.add_argument("--initial", metavar="STATE",
                      help="initial state: JSON list/object or key=value pairs, e.g. 'x=1,z=3,r=2'")
-    sim.add_argument("--fail-at", dest="fail_at", type=_nonneg("--fail-at"), metavar="T",
+    sim.add_argument("--fail-at", dest="fail_at", type=nonneg_arg("--fail-at", "fail_at", "s"), metavar="T",
                      help="failure scenario: rotor failure time (default 2 s)")
-    sim.add_argument("--detect-delay", dest="detect_delay", type=_nonneg("--detect-delay"), metavar="S",
+    sim.add_argument("--detect-delay", dest="detect_delay",
+                     type=nonneg_arg("--detect-delay", "detect_delay", "s"), metavar="S",
                      help="failure scenario: detection delay (default 0.1 s)")
-    sim.add_argument("--duration", type=_positive("--duration"), default=60.0, metavar="S")
-    sim.add_argument("--crossover", type=_positive("--crossover"), default=DEFAULT_CROSSOVER, metavar="W")
-    sim.add_argument("--rate", type=_positive("--rate"), default=DEFAULT_RATE, metavar="HZ")
-    sim.add_argument("--step", type=_positive("--step"), default=5e-4, metavar="S",
+    sim.add_argument("--duration", type=positive_arg("--duration", "duration", "s"), default=60.0,
+                     metavar="S")
+    sim.add_argument("--crossover", type=positive_arg("--crossover", "crossover", "rad/s"), metavar="W",
+                     help=f"inner scenario only (default {DEFAULT_CROSSOVER:g} rad/s)")
+    sim.add_argument("--rate", type=positive_arg("--rate", "rate", "Hz"), default=DEFAULT_RATE, metavar="HZ")
+    sim.add_argument("--step", type=positive_arg("--step", "step", "s"), default=5e-4, metavar="S",
                      help="RK4 integration step (default 0.5 ms)")
-    sim.add_argument("--out", metavar="DIR")
+    sim.add_argument("--true-vehicle", dest="true_vehicle", metavar="FILE", type=text_arg("--true-vehicle"),
+                     help="vehicle TOML the plant flies (default: --vehicle); the controller is "
+                          "designed on --vehicle")
+    sim.add_argument("--precision", choices=("float", "double"), default="double",
+                     help="build of the onboard controller that flies (default double)")
+    sim.add_argument("--allow-large", dest="allow_large", action="store_true",
+                     help="lift the caps on the flight's log size and RK4 steps")
+    _out_args(sim)
     sim.add_argument("--no-plots", action="store_true")
     _vehicle_args(sim)
     sim.set_defaults(func=cmd_simulate)
     return p
 
 
-def main(argv=None):
-    parser = build_parser()
+def _value_options(parser):
+    """Option strings that take a value, over all subcommands."""
+    names = set()
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+            elif action.option_strings and action.nargs is None:
+                names.update(action.option_strings)
+    return names
+
+
+# -- main: errors, signals, pipes --------------------------------------------------
+
+def _one_line(message, limit=400):
+    text = "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _say(message):
+    with contextlib.suppress(OSError, ValueError):
+        print(f"rotorloss: {_one_line(message)}", file=sys.stderr, flush=True)
+
+
+class _SignalState:
+    """What the signal handler knows: the first signal's exit code, whether
+    its line was printed, and whether an emergency exit may be armed."""
+
+    code = None
+    reported = False
+    program = False   # main() runs as the program (may os._exit)
+
+
+GRACE_S = 0.35  # after a signal, the main thread has this long to clean up and exit
+POLL_S = 0.05   # how often the watchdog looks for a signal
+
+
+def _on_signal(signum, frame):
+    """SIGINT -> KeyboardInterrupt, SIGTERM -> Terminated.  As the program, also
+    arm an emergency exit: an exception raised inside a finalizer is swallowed
+    by Python, and a long C call cannot see it, so if the main thread has not
+    exited within GRACE_S the watchdog thread removes the staged output, prints
+    the line and exits."""
+    if _SignalState.code is None:   # no locks here: the watchdog thread polls this
+        _SignalState.code = EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _report_signal(code):
+    if not _SignalState.reported:
+        _SignalState.reported = True
+        _say("terminated (SIGTERM)" if code == EXIT_SIGTERM else "interrupted (SIGINT)")
+
+
+def _watchdog():
+    while _SignalState.code is None:
+        time.sleep(POLL_S)
+    time.sleep(GRACE_S)
+    _emergency_exit(_SignalState.code)
+
+
+def _emergency_exit(code):
+    from . import outputs
+    with contextlib.suppress(Exception):
+        outputs.abandon_staged()
+    _report_signal(code)
+    _hard_exit(code)
+
+
+def _hard_exit(code):
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
+def _unraisable(hook):
+    def handle(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            return  # a signal landed in a finalizer: not a traceback for the user
+        hook(unraisable)
+    return handle
+
+
+@contextlib.contextmanager
+def _signals():
+    """SIGINT and SIGTERM raise (KeyboardInterrupt, Terminated) while a command runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old_term = signal.signal(signal.SIGTERM, _on_signal)
+    old_int = signal.getsignal(signal.SIGINT)
+    if old_int is not signal.SIG_IGN:  # a job started with SIGINT ignored keeps it so
+        signal.signal(signal.SIGINT, _on_signal)
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable(old_hook)
     try:
-        args = parser.parse_args(argv)
-        return args.func(args)
-    except (UsageError, VehicleError, ValueError, OSError) as e:
-        print(f"rotorloss: error: {e}", file=sys.stderr)
-        return 2
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
+        sys.unraisablehook = old_hook
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    _say(f"warning: {message}")
+
+
+def _silence_stdout():
+    """stdout's reader went away: send what is left to /dev/null so the
+    interpreter's final flush does not complain."""
+    with contextlib.suppress(Exception):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+
+
+def _generated_code_error():
+    try:
+        from .native import GeneratedCodeError
+        return GeneratedCodeError
+    except Exception:  # pragma: no cover - native not importable: nothing to catch
+        return ()
+
+
+def main(argv=None):
+    """Run one command; returns its exit code (see the module docstring).
+
+    As the program (``argv`` None), an interrupted command exits at once after
+    its cleanup: the interpreter's teardown of the loaded libraries (~0.5 s
+    here) is skipped so that SIGINT/SIGTERM stop it within 0.5 s.
+    """
+    _SignalState.code, _SignalState.reported = None, False
+    if argv is None:
+        _SignalState.program = True
+        threading.Thread(target=_watchdog, name="rotorloss-signal-watchdog", daemon=True).start()
+        code = _main(sys.argv[1:])
+        if _SignalState.code is not None:   # a signal came, even if the command then finished
+            _report_signal(_SignalState.code)
+            _hard_exit(_SignalState.code)
+        return code
+    _SignalState.program = False
+    return _main(list(argv))
+
+
+def _main(argv):
+    bad_input = (UsageError, VehicleError, LimitError, ValueError, OSError, MemoryError,
+                 RecursionError, _generated_code_error())
+    old_showwarning = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        with _signals():
+            try:
+                parser = build_parser()
+                args = parser.parse_args(join_negative_values(argv, _value_options(parser)))
+                return args.func(args)
+            except Terminated:
+                _report_signal(EXIT_SIGTERM)
+                return EXIT_SIGTERM
+            except KeyboardInterrupt:
+                _report_signal(EXIT_SIGINT)
+                return EXIT_SIGINT
+            except BrokenPipeError:
+                _silence_stdout()
+                return EXIT_SIGPIPE
+            except MemoryError:
+                _say("error: out of memory (shorten --duration or lower --rate)")
+                return EXIT_USAGE
+            except bad_input as e:
+                _say(f"error: {e}")
+                return EXIT_USAGE
+            except Exception as e:  # a bug, not bad input: one line, the traceback on request
+                if os.environ.get("ROTORLOSS_DEBUG"):
+                    raise
+                _say(f"internal error: {type(e).__name__}: {e} (ROTORLOSS_DEBUG=1 shows the traceback)")
+                return EXIT_INTERNAL
+    finally:
+        warnings.showwarning = old_showwarning
 
 
 if __name__ == "__main__":

@@ -1,21 +1,245 @@
-"""Flight outputs: trajectory.csv, summary.json, paper-style figures."""
+"""Flight outputs: trajectory.csv, summary.json, paper-style figures.
+
+Everything a command writes goes through :func:`staged_directory`: the files
+are written into a temporary directory beside ``--out`` and the directory is
+moved into place only when all of them are written, so after any error,
+interrupt or crash ``--out`` is either the complete new result or untouched.
+Each file is itself written to a temporary name and renamed (``os.replace``).
+"""
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import errno
 import json
+import os
+import shutil
+import signal
+import tempfile
+import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .simulator import SimulationResult
+if TYPE_CHECKING:
+    from .simulator import SimulationResult
+
+# Curves longer than this are drawn as their per-bin min/max envelope (every
+# extreme kept), so a long flight does not make a gigabyte SVG.
+MAX_PLOT_POINTS = 200_000
+
+
+# Staged directories not yet committed or removed, {tmp: parents it created};
+# _LOCK is held while one is committed or removed, so that an emergency exit
+# (cli: a signal the main thread could not act on in time) never cuts a commit.
+_ACTIVE = {}
+_LOCK = threading.RLock()
+
+
+class OutputError(ValueError):
+    """--out cannot be used (exists as a file, or non-empty without --force)."""
+
+
+# -- the output directory, staged ------------------------------------------------
+
+def check_out(out, force=False):
+    """Refuse an unusable ``--out`` before any work is done; returns the path
+    the results will land at (a symbolic link is followed)."""
+    out = Path(out)
+    if out.is_symlink():
+        out = Path(os.path.realpath(out))
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out} exists and is not a directory")
+    if out.is_dir() and not force and any(out.iterdir()):
+        raise OutputError(f"--out {out} exists and is not empty (pass --force to replace it)")
+    if out.name in ("", ".", ".."):
+        raise OutputError(f"--out {out} cannot be replaced (name a directory of its own)")
+    return out
+
+
+@contextlib.contextmanager
+def staged_directory(out, force=False):
+    """Yield a temporary directory beside ``out``; on success move it into
+    place (replacing ``out`` whole if ``force``), on any exception (including
+    KeyboardInterrupt) remove it and any parent directories it created."""
+    out = check_out(out, force)
+    with _LOCK:
+        created = _make_parents(out.parent)
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+        except BaseException:
+            with _signals_ignored():
+                _remove_dirs(created)
+            raise
+        _ACTIVE[tmp] = created
+    try:
+        yield tmp
+        with _signals_deferred(), _LOCK:
+            _commit(tmp, out, force)
+            _ACTIVE.pop(tmp, None)
+    except BaseException:
+        with _signals_ignored(), _LOCK:
+            _discard(tmp)
+        raise
+
+
+def _discard(tmp):
+    created = _ACTIVE.pop(tmp, [])
+    shutil.rmtree(tmp, ignore_errors=True)
+    _remove_dirs(created)
+
+
+def abandon_staged():
+    """Remove every staged directory not yet committed (an emergency exit's
+    cleanup; waits for a commit in progress to finish)."""
+    with _LOCK:
+        for tmp in list(_ACTIVE):
+            _discard(tmp)
+
+
+def _make_parents(parent: Path):
+    missing = []
+    p = parent
+    while not p.exists():
+        missing.append(p)
+        if p.parent == p:
+            break
+        p = p.parent
+    created = []
+    try:
+        for d in reversed(missing):
+            d.mkdir()
+            created.append(d)
+    except BaseException:
+        _remove_dirs(created)
+        raise
+    return created
+
+
+def _remove_dirs(created):
+    for d in reversed(created):
+        with contextlib.suppress(OSError):
+            d.rmdir()  # only if still empty
+
+
+def _commit(tmp: Path, out: Path, force: bool):
+    _fsync_dir(tmp)
+    if os.path.lexists(out):
+        if not out.is_dir():
+            raise OutputError(f"--out {out} exists and is not a directory")
+        if not force and any(out.iterdir()):
+            raise OutputError(f"--out {out} was filled by someone else meanwhile; nothing replaced")
+        if _exchange(tmp, out):        # atomic swap: tmp now holds the old contents
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:                          # no renameat2: two renames, the old kept until the new is in
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            os.rename(out, old / "d")
+            try:
+                os.rename(tmp, out)
+            except BaseException:
+                os.rename(old / "d", out)
+                raise
+            finally:
+                shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.rename(tmp, out)
+    _fsync_dir(out.parent)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _fsync_dir(path: Path):
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _in_main_thread():
+    return threading.current_thread() is threading.main_thread()
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """Cleanup must finish: SIGINT/SIGTERM are ignored while it runs."""
+    if not _in_main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in _SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """The commit must not be cut in half: a SIGINT/SIGTERM arriving during it
+    is delivered right after it."""
+    if not _in_main_thread():
+        yield
+        return
+    got = []
+    old = {s: signal.signal(s, lambda n, f: got.append(n)) for s in _SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        for n in got[:1]:
+            signal.raise_signal(n)
+
+
+# -- files, each written atomically -----------------------------------------------
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary name beside ``path``; rename it to ``path`` on success."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def write_csv(result: SimulationResult, path: Path):
     header = ",".join(result.columns)
-    np.savetxt(path, result.table, delimiter=",", header=header, comments="", fmt="%.10g")
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+        np.savetxt(fh, result.table, delimiter=",", header=header, comments="", fmt="%.10g")
 
 
 def write_json(data, path: Path):
-    path.write_text(json.dumps(data, indent=2, allow_nan=False, default=_jsonable) + "\n")
+    text = json.dumps(data, indent=2, allow_nan=False, default=_jsonable) + "\n"
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def _jsonable(v):
@@ -36,15 +260,15 @@ def plot_angular(result: SimulationResult, path: Path):
     plt = _plt()
     t = result.t
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    ax[0].plot(t, result["phi"], label=r"$\phi$")
-    ax[0].plot(t, result["theta"], label=r"$\theta$")
-    ax[0].plot(t, result["phi_ref"], "k:", lw=0.8, label="references")
-    ax[0].plot(t, result["theta_ref"], "k:", lw=0.8)
+    _line(ax[0], t, result["phi"], label=r"$\phi$")
+    _line(ax[0], t, result["theta"], label=r"$\theta$")
+    _line(ax[0], t, result["phi_ref"], "k:", lw=0.8, label="references")
+    _line(ax[0], t, result["theta_ref"], "k:", lw=0.8)
     ax[0].set_ylabel("angle (rad)")
     ax[0].legend(loc="upper right")
-    ax[1].plot(t, result["p"], label="p")
-    ax[1].plot(t, result["q"], label="q")
-    ax[1].plot(t, result["r"], label="r")
+    _line(ax[1], t, result["p"], label="p")
+    _line(ax[1], t, result["q"], label="q")
+    _line(ax[1], t, result["r"], label="r")
     ax[1].axhline(result.r_bar, color="k", ls=":", lw=0.8, label=r"$\bar r$")
     ax[1].set_ylabel("body rate (rad/s)")
     ax[1].set_xlabel("time (s)")
@@ -60,8 +284,8 @@ def plot_thrusts(result: SimulationResult, path: Path):
     t, v = result.t, result.vehicle
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     for j, ax in enumerate(axes, start=1):
-        ax.plot(t, result[f"f{j}_cmd"], color="0.7", lw=0.8, label="commanded")
-        ax.plot(t, result[f"f{j}"], label="actual")
+        _line(ax, t, result[f"f{j}_cmd"], color="0.7", lw=0.8, label="commanded")
+        _line(ax, t, result[f"f{j}"], label="actual")
         for lim in (v.f_min, v.f_max):
             ax.axhline(lim, color="r", ls="--", lw=0.8)
         ax.set_ylim(v.f_min - 0.1 * (v.f_max - v.f_min), v.f_max + 0.1 * (v.f_max - v.f_min))
@@ -76,10 +300,43 @@ def plot_thrusts(result: SimulationResult, path: Path):
 
 def _save(fig, path: Path):
     path = Path(path)
-    fig.savefig(path.with_suffix(".png"), dpi=110)
-    fig.savefig(path.with_suffix(".svg"))
     import matplotlib.pyplot as plt
-    plt.close(fig)
+    try:
+        for fmt, kw in (("png", {"dpi": 110}), ("svg", {})):
+            with atomic_path(path.with_suffix(f".{fmt}")) as tmp:
+                fig.savefig(tmp, format=fmt, **kw)
+    finally:
+        plt.close(fig)
+
+
+def _envelope(t, y, n_max=MAX_PLOT_POINTS):
+    """(t, y) thinned to at most ~n_max points by keeping each bin's minimum
+    and maximum in time order: every extreme of the curve stays visible."""
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(y)
+    if n <= n_max:
+        return t, y
+    k = -(-2 * n // n_max)              # bin length
+    nb = n // k
+    yb = y[:nb * k].reshape(nb, k)
+    i_min = np.argmin(yb, axis=1) + np.arange(nb) * k
+    i_max = np.argmax(yb, axis=1) + np.arange(nb) * k
+    idx = np.sort(np.concatenate([i_min, i_max, np.arange(nb * k, n), [0]]))
+    idx = np.unique(idx)
+    return t[idx], y[idx]
+
+
+def _line(ax, t, y, *args, **kw):
+    return ax.plot(*_envelope(t, y), *args, **kw)
+
+
+def _stride(*arrays, n_max=MAX_PLOT_POINTS):
+    """Every k-th point (and the last) of smooth curves such as the 3-D path."""
+    n = len(arrays[0])
+    if n <= n_max:
+        return arrays
+    idx = np.unique(np.r_[np.arange(0, n, -(-n // n_max)), n - 1])
+    return tuple(np.asarray(a)[idx] for a in arrays)
 
 
 def plot_singular_values(design, path: Path, omega=None):
@@ -127,7 +384,7 @@ def plot_path_3d(result: SimulationResult, path: Path):
 
 def _path(ax, result):
     x, y, z = result["x"], result["y"], result["z"]
-    ax.plot(x, y, z, lw=1.0)
+    ax.plot(*_stride(x, y, z), lw=1.0)
     ax.scatter([x[0]], [y[0]], [z[0]], color="g", s=40, label="start")
     ax.scatter([result["x_ref"][-1]], [result["y_ref"][-1]], [result["z_ref"][-1]], color="r",
                marker="*", s=120, label="target")
@@ -143,10 +400,10 @@ def plot_cyclic_references(result: SimulationResult, path: Path, window=None):
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     t = result.t
-    ax[0].plot(t, result["phi_ref"], lw=0.8, label=r"$\phi_d$")
-    ax[0].plot(t, result["phi"], lw=0.6, alpha=0.7, label=r"$\phi$")
-    ax[1].plot(t, result["theta_ref"], lw=0.8, label=r"$\theta_d$")
-    ax[1].plot(t, result["theta"], lw=0.6, alpha=0.7, label=r"$\theta$")
+    _line(ax[0], t, result["phi_ref"], lw=0.8, label=r"$\phi_d$")
+    _line(ax[0], t, result["phi"], lw=0.6, alpha=0.7, label=r"$\phi$")
+    _line(ax[1], t, result["theta_ref"], lw=0.8, label=r"$\theta_d$")
+    _line(ax[1], t, result["theta"], lw=0.6, alpha=0.7, label=r"$\theta$")
     for a, name in zip(ax, ("roll", "pitch")):
         a.set_ylabel(f"{name} (rad)")
         a.legend(loc="upper right")
@@ -167,23 +424,23 @@ def plot_overview(result: SimulationResult, summary: dict, path: Path):
     _path(ax3, result)
     axp = fig.add_subplot(gs[0, 1])
     for k in ("x", "y", "z"):
-        axp.plot(t, result[k], label=k)
-        axp.plot(t, result[f"{k}_ref"], "k:", lw=0.7)
+        _line(axp, t, result[k], label=k)
+        _line(axp, t, result[f"{k}_ref"], "k:", lw=0.7)
     axp.set_ylabel("position (m)")
     axp.legend(loc="upper right")
     axa = fig.add_subplot(gs[0, 2])
-    axa.plot(t, result["phi"], lw=0.7, label=r"$\phi$")
-    axa.plot(t, result["theta"], lw=0.7, label=r"$\theta$")
+    _line(axa, t, result["phi"], lw=0.7, label=r"$\phi$")
+    _line(axa, t, result["theta"], lw=0.7, label=r"$\theta$")
     axa.set_ylabel("attitude (rad)")
     axa.legend(loc="upper right")
     axr = fig.add_subplot(gs[1, 1])
-    axr.plot(t, result["r"], label="r")
-    axr.plot(t, result["r_ref"], "k:", lw=0.8, label=r"$r_d$")
+    _line(axr, t, result["r"], label="r")
+    _line(axr, t, result["r_ref"], "k:", lw=0.8, label=r"$r_d$")
     axr.set_ylabel("spin rate (rad/s)")
     axr.legend(loc="upper right")
     axf = fig.add_subplot(gs[1, 2])
     for j in range(1, 5):
-        axf.plot(t, result[f"f{j}"], lw=0.7, label=f"f{j}" + (" (failed)" if j == result.rotor else ""))
+        _line(axf, t, result[f"f{j}"], lw=0.7, label=f"f{j}" + (" (failed)" if j == result.rotor else ""))
     for lim in (v.f_min, v.f_max):
         axf.axhline(lim, color="r", ls="--", lw=0.7)
     axf.set_ylabel("thrust (N)")

@@ -1,0 +1,215 @@
+"""Parsing and checking of the command-line values (one-line errors).
+
+Numbers are finite floats written as numbers (never booleans, never NaN/inf),
+within the documented ranges of rotorloss.limits; strings are never empty.
+A light module: no numpy, no simulator import.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+
+from .limits import RANGES, STATE_RANGES, STATE_UNITS, LimitError, check_range
+
+STATE_KEYS = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
+MAX_VALUE_CHARS = 10_000  # longer option values are refused before parsing
+
+# A value that starts with "-" but is a number or a coordinate list, not an option.
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+class UsageError(ValueError):
+    """Bad command-line input (exit 2)."""
+
+
+def join_negative_values(argv, value_options):
+    """``--opt -1,0,1`` -> ``--opt=-1,0,1`` for options that take a value.
+
+    argparse takes a token starting with "-" for an option unless it looks
+    like a plain negative number, so coordinates (``--target -1,0,1``) and
+    exponents (``--f-min -1e-3``) would be refused as "expected one argument".
+    """
+    out, i = [], 0
+    argv = list(argv)
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        if tok in value_options and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _show(text, n=40):
+    r = repr(text)
+    return r if len(r) <= n else f"{r[:n - 14]}...' ({len(text)} chars)"
+
+
+def parse_number(name, text):
+    """A finite float from ``text`` (one-line UsageError otherwise)."""
+    if len(text) > MAX_VALUE_CHARS:
+        raise UsageError(f"{name} must be a number, got {len(text)} characters")
+    try:
+        v = float(text)
+    except ValueError:
+        raise UsageError(f"{name} must be a number, got {_show(text)}") from None
+    if not math.isfinite(v):
+        raise UsageError(f"{name} must be a finite number, got {_show(text)}")
+    return v
+
+
+def number_arg(name, key=None, unit="", sign=None):
+    """argparse type: a finite float (positive or non-negative if ``sign`` says
+    so) within RANGES[key] if ``key`` is given."""
+    def parse(text):
+        try:
+            v = parse_number(name, text)
+            if sign == "positive" and not v > 0:
+                raise UsageError(f"{name} must be positive, got {_show(text)}")
+            if sign == "non-negative" and v < 0:
+                raise UsageError(f"{name} must be non-negative, got {_show(text)}")
+            return check_range(name, v, key, unit) if key else v
+        except (UsageError, LimitError) as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    return parse
+
+
+def positive_arg(name, key=None, unit=""):
+    return number_arg(name, key, unit, sign="positive")
+
+
+def nonneg_arg(name, key=None, unit=""):
+    return number_arg(name, key, unit, sign="non-negative")
+
+
+def text_arg(name):
+    """argparse type: a non-empty string (an empty one never means "default")."""
+    def parse(text):
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"{name} must not be empty")
+        if len(text) > MAX_VALUE_CHARS:
+            raise argparse.ArgumentTypeError(f"{name} is {len(text)} characters long")
+        return text
+    return parse
+
+
+def rotor_arg(text):
+    if text.strip() not in ("1", "2", "3", "4"):
+        raise argparse.ArgumentTypeError(f"failed rotor must be 1, 2, 3 or 4, got {_show(text)}")
+    return int(text)
+
+
+def _check_position(option, name, value):
+    lo, hi = STATE_RANGES[name]
+    if not lo <= value <= hi:
+        where = "below ground" if name == "z" and value < lo else "outside its range"
+        raise UsageError(f"{option}: {name} = {value:g} m is {where} [{lo:g}, {hi:g}] m")
+
+
+def parse_target(text):
+    """--target X,Y,Z in metres: three finite numbers, z >= 0, within RANGES."""
+    if not text.strip():
+        raise UsageError("--target must not be empty")
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise UsageError(f"--target must be three numbers X,Y,Z in metres, got {_show(text)}")
+    vals = []
+    for name, part in zip("xyz", parts):
+        try:
+            v = float(part) if len(part) <= 100 else float("nan")
+        except ValueError:
+            raise UsageError(f"--target must be X,Y,Z in metres, got {_show(text)}") from None
+        if not math.isfinite(v):
+            raise UsageError(f"--target must be three finite numbers X,Y,Z, got {_show(text)}")
+        _check_position("--target", name, v)
+        vals.append(v)
+    return tuple(vals)
+
+
+def _state_value(key, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        raise UsageError(f"--initial: {key} must be a number, got {_show(json.dumps(v))}")
+    if isinstance(v, str):
+        text = v.strip()
+        try:
+            v = float(text) if len(text) <= 100 else float("nan")
+        except ValueError:
+            raise UsageError(f"--initial values must be numbers, got {key}={_show(text)}") from None
+    else:
+        try:
+            v = float(v)
+        except OverflowError:
+            raise UsageError(f"--initial: {key} is out of range (an integer of about {int(abs(v).bit_length() * 0.30103) + 1} digits)") from None
+    if not math.isfinite(v):
+        raise UsageError(f"--initial: {key} must be a finite number")
+    lo, hi = STATE_RANGES[key]
+    strict = key in ("phi", "theta")
+    if not ((lo < v < hi) if strict else (lo <= v <= hi)):
+        unit = STATE_UNITS[key]
+        if strict:
+            raise UsageError(f"--initial: |{key}| = {abs(v):g} rad is not below the loss-of-control "
+                             f"tilt limit {hi:g} rad")
+        if key == "z" and v < lo:
+            raise UsageError(f"--initial starts below ground (z = {v:g} m)")
+        raise UsageError(f"--initial: {key} = {v:g} {unit} is outside its range [{lo:g}, {hi:g}] {unit}")
+    return v
+
+
+def parse_initial(text):
+    """Initial-state overrides {state: value}: a JSON list of all 12 states, a
+    JSON object, or key=value pairs; applied over the scenario's default state.
+
+    JSON values must be JSON numbers (not booleans, not strings); each state
+    at most once; every value within limits.STATE_RANGES.
+    """
+    if not text.strip():
+        raise UsageError("--initial must not be empty")
+    if len(text) > MAX_VALUE_CHARS:
+        raise UsageError(f"--initial is {len(text)} characters long")
+    text = text.strip()
+    if text.startswith(("[", "{")):
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise UsageError(f"--initial is not valid JSON: {e}") from None
+        except (RecursionError, ValueError):
+            raise UsageError("--initial is not valid JSON (nested too deeply or a number too long)") from None
+        if isinstance(data, list):
+            if len(data) != 12:
+                raise UsageError(f"--initial list must have 12 states ({', '.join(STATE_KEYS)})")
+            items = list(zip(STATE_KEYS, data))
+        elif isinstance(data, dict):
+            items = list(data.items())
+        else:
+            raise UsageError("--initial JSON must be a list of 12 numbers or an object")
+        for _, v in items:
+            if isinstance(v, str):
+                raise UsageError(f"--initial JSON values must be numbers, got {_show(v)}")
+    else:
+        pairs = [kv.split("=", 1) for kv in text.split(",")]
+        if any(len(kv) != 2 for kv in pairs):
+            raise UsageError(f"--initial must be key=value pairs or JSON, got {_show(text)}")
+        items = [(k, v) for k, v in pairs]
+    overrides = {}
+    for k, v in items:
+        k = str(k).strip()
+        if k not in STATE_KEYS:
+            raise UsageError(f"--initial: unknown state {_show(k)} (known: {', '.join(STATE_KEYS)})")
+        if k in overrides:
+            raise UsageError(f"--initial: {k} is given twice")
+        overrides[k] = _state_value(k, v)
+    if len(overrides) == 0:
+        raise UsageError("--initial names no state")
+    return overrides
+
+
+def scenario_ranges_text():
+    """The documented ranges, for --help."""
+    return "; ".join(f"{k} [{lo:g}, {hi:g}]" for k, (lo, hi) in RANGES.items())
