@@ -85,6 +85,9 @@ def test_summarize_inner_flight():
     theta = np.full(N, 1e-4)
     theta[-1] = 2e-3                  # leaves at the last sample: not settled
     r = R_BAR + step(0.3, -0.005, k_r)
+    r[k_r - 1] = R_BAR + 0.015        # outside 1e-2 (and inside 2e-2)
+    r[-1] = R_BAR + 0.002             # the final error is the last sample's
+    phi[-1] = -1e-3
     # thrusts: f2 is the failed rotor (always 0); f4 on f_min for samples [100, 612);
     # f1 on f_max for [50, 70) plus one sample within tol (1e-9) below it; f3 clear of both
     f1 = np.full(N, 2.5)
@@ -106,7 +109,7 @@ def test_summarize_inner_flight():
     assert sat["f4"] == {"at_f_min_s": 512 * DT, "at_f_max_s": 0.0}
     assert sat["f1"] == {"at_f_min_s": 0.0, "at_f_max_s": 21 * DT}
     assert sat["f3"] == {"at_f_min_s": 0.0, "at_f_max_s": 0.0}
-    assert s["final_error"] == {"phi": 1e-3, "theta": 2e-3, "r_minus_r_bar": pytest.approx(-0.005, abs=1e-15)}
+    assert s["final_error"] == {"phi": -1e-3, "theta": 2e-3, "r_minus_r_bar": pytest.approx(0.002, abs=1e-15)}
     assert s["max_abs_phi"] == 0.2 and s["max_abs_theta"] == 2e-3 and s["max_tilt"] == 0.2
     assert s["altitude_change_m"] == pytest.approx(-1.5, abs=1e-12)
 
@@ -117,35 +120,45 @@ def test_summarize_window_includes_its_first_sample():
     phi = np.zeros(N)
     phi[j] = 0.01
     phi[j - 1] = 0.5
-    s = summarize(make_result(phi=phi), window=5.0)
+    s = summarize(make_result(phi=phi))              # default window: the last 5 s
     assert s["max_abs_last_5s"]["phi"] == 0.01
     assert s["max_abs_phi"] == 0.5
 
 
 def failure_log(k_fail=256, k_spun=700, k_track=900, t_fail=2.0, detect_delay=0.1):
-    """A mid-flight failure at sample k_fail (t = 2 s): the spin reaches 5 % of
-    r_bar at k_spun, roll tracks its reference to 0.05 rad from k_track; before
-    the failure both were far out (which must not count)."""
+    """A mid-flight failure at sample k_fail (t = 2 s): the spin is within 5 % of
+    r_bar from k_spun, roll tracks its reference to 0.05 rad from k_track; before
+    the failure both were far out (which must not count).  The sample just before
+    each of those lies between the band and twice the band (roll: on the edge,
+    0.05 rad, outside a strict band)."""
     assert T[k_fail] == t_fail
     r = step(0.0, 1.04 * R_BAR, k_spun)        # not spinning, then 4 % off r_bar
+    if k_spun - 1 > k_fail:
+        r[k_spun - 1] = 1.07 * R_BAR
     phi = step(0.3, 0.01, k_track)
+    if k_track - 1 > k_fail:
+        phi[k_track - 1] = 0.05
+    phi_ref = np.zeros(N)
     phi[:k_fail] = 0.4                         # large tilt before the failure: excluded
-    phi[k_fail + 10] = 0.35                    # largest tilt after the failure
-    phi_ref = np.full(N, 0.01)
-    phi_ref[k_fail + 10] = 0.35                # ... tracked: an early visit, not a recovery
+    phi[k_fail] = phi_ref[k_fail] = 0.35       # largest tilt after (at) the failure, tracked
     z = np.full(N, 2.0)
     z[k_fail:k_fail + 400] = 2.0 - 1.25 * np.sin(np.linspace(0, np.pi, 400))   # dips to 0.75 m
     x = step(3.0, 0.04, 1500)                  # position error 3 m, then 0.04 m <= band
     x[1500] = 0.05                             # on the band edge: inside (err <= band)
+    x[-1] = -0.03
+    # the target is the last sample's reference (the references before differ)
+    refs = {name: np.r_[np.full(N - 1, before), last] for name, before, last in
+            (("x_ref", 1.0, 0.0), ("y_ref", -1.0, 0.0), ("z_ref", 3.0, 2.0))}
+    vx = step(0.5, 0.0, 1280)
+    vx[1280] = 0.3                             # t = 10 s = t[-1] - window: inside the window
     failure = {"t_fail": t_fail, "detect_delay": detect_delay}
-    cols = dict(r=r, phi=phi, phi_ref=phi_ref, z=z, z_ref=np.full(N, 2.0), x=x,
-                vx=step(0.5, 0.0, 1280))       # at rest from t = 10 s = t[-1] - window on
+    cols = dict(r=r, phi=phi, phi_ref=phi_ref, z=z, x=x, vx=vx, **refs)
     return make_result(failure=failure, outer=True, **cols), (k_fail, k_spun, k_track)
 
 
 def test_summarize_flight_times_since_failure():
     res, (k_fail, k_spun, k_track) = failure_log()
-    s = summarize_flight(res, window=10.0, band=0.05)
+    s = summarize_flight(res)                  # defaults: window 10 s, band 0.05 m
     assert s["time_to_spin_up_s"] == T[k_spun] - T[k_fail]
     assert s["time_to_recover_s"] == T[k_track] - T[k_fail]
     assert s["fail_at_s"] == 2.0 and s["detect_delay_s"] == 0.1
@@ -153,10 +166,36 @@ def test_summarize_flight_times_since_failure():
     assert s["altitude_lost_m"] == pytest.approx(1.25, abs=1e-4)   # sampled sine: peak within 4e-5
     assert s["settling_time_0.05m_s"] == T[1500]
     assert s["target"] == [0.0, 0.0, 2.0]
-    assert s["final_position_error_m"] == pytest.approx(0.04, abs=1e-15)
+    assert s["final_position_error_m"] == pytest.approx(0.03, abs=1e-15)
     assert s["largest_distance_from_target_m"] == pytest.approx(np.hypot(3.0, 1.25), abs=1e-4)
-    assert s["max_speed_last_10s_mps"] == 0.0
+    assert s["max_speed_last_10s_mps"] == 0.3
+    assert s["max_position_error_last_10s_m"] == 3.0
     assert s["min_altitude_m"] == pytest.approx(0.75, abs=1e-4)
+
+
+def test_recovery_waits_for_the_spin():
+    """Roll tracks first, the spin arrives later: recovered when both hold."""
+    res, (k_fail, k_spun, _k) = failure_log(k_spun=1000, k_track=900)
+    s = summarize_flight(res)
+    assert s["time_to_recover_s"] == T[k_spun] - T[k_fail]
+    assert s["time_to_spin_up_s"] == T[k_spun] - T[k_fail]
+
+
+def test_failure_after_the_last_sample():
+    """Nothing flown after the failure: no tilt and no altitude lost after it."""
+    res, _ = failure_log()
+    res.settings["failure"]["t_fail"] = T[-1] + 1.0
+    s = summarize_flight(res)
+    assert s["max_tilt_after_failure_rad"] == 0.0 and s["altitude_lost_m"] == 0.0
+
+
+def test_climbing_after_the_failure_loses_no_altitude():
+    """Failure between two samples, climbing from there on: 0 m lost (not negative)."""
+    res, _ = failure_log()
+    res.settings["failure"]["t_fail"] = T[256] + DT / 2
+    res["z"][:] = 2.0 + T                      # climbing all the time
+    s = summarize_flight(res)
+    assert s["altitude_lost_m"] == 0.0
 
 
 def test_recovered_at_the_failure_counts_zero():
