@@ -21,7 +21,7 @@ from scipy.optimize import brentq
 from rotorloss import FailureCase
 from rotorloss.inner_design import (design_inner_loop, design_parked_rotor_loop,
                                     parked_rotor_directions)
-from rotorloss.outer_design import OuterLoopDesign
+from rotorloss.outer_design import NominalDesign, OuterLoopDesign
 
 ROTORS = (1, 2, 3, 4)
 CROSSOVERS = (10.0, 30.0, 100.0)   # rad/s: a decade and more above the open-loop
@@ -156,6 +156,19 @@ def test_outer_loop_poles_at_triple_w(design):
         poles = np.linalg.eigvals(A)
         np.testing.assert_allclose(poles.real, -w, atol=1e-4 * w)   # triple root: eps^(1/3) spread
         np.testing.assert_allclose(poles.imag, 0.0, atol=1e-4 * w)
+
+
+@pytest.mark.parametrize("design", [NominalDesign(), NominalDesign(w_att=17.0, w_pos=0.6, w_yaw=3.5)],
+                         ids=["defaults", "w17-0.6-3.5"])
+def test_nominal_pd_loops_are_critically_damped(design):
+    """The healthy law makes each output a double integrator, y'' = w; the PD
+    w = -kp e - kd e' gives s^2 + kd s + kp = (s + w)^2 for attitude, yaw,
+    position and altitude."""
+    g = design.gains()
+    for w, kp, kd in ((design.w_att, g["kp_att"], g["kd_att"]), (design.w_yaw, g["kp_yaw"], g["kd_yaw"]),
+                      (design.w_pos, g["kp_pos"], g["kd_pos"]), (design.w_pos, g["kp_alt"], g["kd_alt"])):
+        A = np.array([[0.0, 1.0], [-kp, -kd]])
+        np.testing.assert_allclose(np.poly(A), [1.0, 2 * w, w ** 2], rtol=1e-12)
 
 
 # -- parked-rotor directions -------------------------------------------------------------

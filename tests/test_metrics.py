@@ -152,7 +152,8 @@ def failure_log(k_fail=256, k_spun=700, k_track=900, t_fail=2.0, detect_delay=0.
     vx = step(0.5, 0.0, 1280)
     vx[1280] = 0.3                             # t = 10 s = t[-1] - window: inside the window
     failure = {"t_fail": t_fail, "detect_delay": detect_delay}
-    cols = dict(r=r, phi=phi, phi_ref=phi_ref, z=z, x=x, vx=vx, **refs)
+    theta = np.full(N, 0.03)                   # pitch tracks its (nonzero) reference exactly
+    cols = dict(r=r, phi=phi, phi_ref=phi_ref, theta=theta, theta_ref=theta, z=z, x=x, vx=vx, **refs)
     return make_result(failure=failure, outer=True, **cols), (k_fail, k_spun, k_track)
 
 
