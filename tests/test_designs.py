@@ -20,7 +20,7 @@ from scipy.optimize import brentq
 
 from rotorloss import FailureCase
 from rotorloss.inner_design import (design_inner_loop, design_parked_rotor_loop,
-                                    parked_rotor_directions)
+                                    high_frequency_gain, parked_rotor_directions)
 from rotorloss.outer_design import NominalDesign, OuterLoopDesign
 
 ROTORS = (1, 2, 3, 4)
@@ -40,6 +40,14 @@ def designs(case):
 
 def freq(sys, w):
     return np.atleast_2d(np.asarray(sys(1j * w)))
+
+
+def test_decoupling_weight_is_the_decoupling_matrix_at_hover(case):
+    """W1's static part is M(0)^-1: the rows C_i A^(r_i - 1) B of (A_r, B_r, C_r)
+    equal Eq. (25)'s decoupling matrix at x_hat = 0 (generated from the Lie derivatives)."""
+    A, B, C = case.linearization()
+    np.testing.assert_allclose(high_frequency_gain(A, B, C), case.decoupling_matrix(np.zeros(5)),
+                               rtol=1e-12, atol=1e-12)
 
 
 # -- inner loop: crossovers ---------------------------------------------------------
