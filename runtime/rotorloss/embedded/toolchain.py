@@ -55,34 +55,83 @@ class StepCounts:
     total: int
     stdout: str
     status: int
+    profiles: list | None = None
 
 
-def count_steps(elf, timeout=600.0) -> StepCounts:
-    """Count executed instructions per marked step (see module docstring)."""
+_BEGIN = b" rl_mark_begin\n"
+_END = b" rl_mark_end\n"
+
+
+def _read_exec_log(path, profile):
+    """Instructions between marker lines, read in large blocks (counts newlines
+    between marker positions at C speed).  With ``profile``, also a per-symbol
+    histogram of the marked instructions, one list entry per interval."""
+    counts, hists, total = [], [], 0
+    inside, n = False, 0
+    hist = {}
+    tail = b""
+    with open(path, "rb") as f:
+        while True:
+            block = f.read(1 << 22)
+            if not block:
+                break
+            data = tail + block
+            cut = data.rfind(b"\n") + 1
+            data, tail = data[:cut], data[cut:]
+            total += data.count(b"\n")
+            pos = 0
+            while True:
+                b = data.find(_BEGIN, pos) if not inside else -1
+                e = data.find(_END, pos) if inside else -1
+                hit = b if not inside else e
+                if hit < 0:
+                    if inside:
+                        n += data.count(b"\n", pos)
+                        if profile:
+                            _histogram(data[pos:], hist)
+                    break
+                end_of_line = data.index(b"\n", hit) + 1
+                if inside:
+                    line_start = data.rfind(b"\n", 0, hit) + 1
+                    n += data.count(b"\n", pos, line_start)
+                    if profile:
+                        _histogram(data[pos:line_start], hist)
+                    counts.append(n)
+                    hists.append(hist)
+                    inside, hist = False, {}
+                else:
+                    inside, n = True, 0
+                pos = end_of_line
+    return {"counts": counts, "total": total, "profiles": hists if profile else None}
+
+
+def _histogram(chunk, hist):
+    for line in chunk.splitlines():
+        name = line.rsplit(b" ", 1)[-1].decode(errors="replace")
+        hist[name] = hist.get(name, 0) + 1
+
+
+def count_steps(elf, timeout=600.0, profile=False) -> StepCounts:
+    """Count executed instructions per marked step (see module docstring); with
+    ``profile``, ``StepCounts.profiles`` holds each step's {function: instructions}."""
     with tempfile.TemporaryDirectory() as tmp:
         fifo = Path(tmp) / "exec.fifo"
         os.mkfifo(fifo)
         result = {}
 
         def reader():
-            counts, total, inside, n = [], 0, False, 0
-            with open(fifo, "r", errors="replace") as f:
-                for line in f:
-                    total += 1
-                    if inside:
-                        n += 1
-                    if line.endswith(" rl_mark_begin\n"):
-                        inside, n = True, 0
-                    elif line.endswith(" rl_mark_end\n") and inside:
-                        counts.append(n - 1)  # the marker's own line was counted
-                        inside = False
-            result["counts"], result["total"] = counts, total
+            try:
+                result.update(_read_exec_log(fifo, profile))
+            except Exception as e:  # reported below, in the caller's thread
+                result["error"] = e
 
         th = threading.Thread(target=reader, daemon=True)
         th.start()
         status, out = run_qemu(elf, timeout=timeout,
                                extra=("-singlestep", "-d", "exec,nochain", "-D", str(fifo)))
         th.join(timeout=60)
+        if "error" in result:
+            raise ToolchainError(f"reading the QEMU execution log failed: {result['error']}")
         if th.is_alive() or "counts" not in result:
             raise ToolchainError("the QEMU execution log was not read to its end")
     counts = result["counts"]
@@ -91,8 +140,10 @@ def count_steps(elf, timeout=600.0) -> StepCounts:
     base = counts[:CALIBRATION_PAIRS]
     if len(set(base)) != 1:
         raise ToolchainError(f"the empty marker pairs differ: {base}")
+    profiles = result["profiles"][CALIBRATION_PAIRS:] if profile else None
     return StepCounts(per_step=[c - base[0] for c in counts[CALIBRATION_PAIRS:]],
-                      marker_cost=base[0], total=result["total"], stdout=out, status=status)
+                      marker_cost=base[0], total=result["total"], stdout=out, status=status,
+                      profiles=profiles)
 
 
 def section_sizes(elf) -> dict:
