@@ -259,6 +259,19 @@ def test_cli_refuses_to_overwrite_foreign_files(tmp_path):
     assert (tmp_path / "keep.txt").read_text() == "mine"
 
 
+def test_export_replaces_a_previous_bundle_whole(designs, tmp_path):
+    out = tmp_path / "b"
+    export.export_bundle(out, precision="float", design=designs["float"])
+    (out / "build").mkdir()
+    export.export_bundle(out, precision="double", design=designs["double"])
+    assert '"precision": "double"' in (out / "bundle.json").read_text()
+    assert not (out / "build").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b"]  # no staging directory left
+    with pytest.raises(export.ExportError, match="the design is float"):
+        export.export_bundle(out, precision="double", design=designs["float"])
+    assert '"precision": "double"' in (out / "bundle.json").read_text()
+
+
 def test_cli_export_writes_a_bundle(tmp_path, capsys):
     vehicle = tmp_path / "v.toml"
     vehicle.write_text('name = "heavier"\nextends = "paper"\nm = 0.6\n')

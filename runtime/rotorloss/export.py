@@ -16,7 +16,9 @@ import ctypes
 import hashlib
 import json
 import math
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -88,7 +90,8 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
     Parameters
     ----------
     out_dir : path
-        New or empty directory (or a previous bundle, which is overwritten).
+        New or empty directory, or a previous bundle (replaced).  The bundle is
+        written beside it and moved into place whole.
     vehicle : Vehicle, optional
         Design vehicle (default: the paper's).
     rate_hz : float
@@ -132,29 +135,43 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         "files": None,
     }
     env = _environment()
-    out.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     written = {}
 
     def put(rel, data: bytes):
-        path = out / rel
+        path = stage / rel
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
         written[rel] = hashlib.sha256(data).hexdigest()
 
-    for name in CONTROLLER_FILES:
-        put(name, (CSRC_DIR / name).read_bytes())
-    for name in LAW_FILES:
-        put(name, (laws / name).read_bytes())
-    for name in STATIC_FILES:
-        put(name, (TEMPLATES_DIR / name).read_bytes())
-    for name in ("rl_design.h", "rl_design.c", "Makefile"):
-        put(name, env.get_template(name + ".j2").render(**ctx).encode())
-    ctx["files"] = sorted(written)
-    put("README.md", env.get_template("README.md.j2").render(**ctx).encode())
-    manifest = {"vehicle": ctx["vehicle_name"], "rate_hz": rate, "precision": precision,
-                "capacities": caps, "defines": ctx["defines"],
-                "sizeof_rl_design": ctx["sizeof_design"], "files": written}
-    (out / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    try:
+        for name in CONTROLLER_FILES:
+            put(name, (CSRC_DIR / name).read_bytes())
+        for name in LAW_FILES:
+            put(name, (laws / name).read_bytes())
+        for name in STATIC_FILES:
+            put(name, (TEMPLATES_DIR / name).read_bytes())
+        for name in ("rl_design.h", "rl_design.c", "Makefile"):
+            put(name, env.get_template(name + ".j2").render(**ctx).encode())
+        ctx["files"] = sorted(written)
+        put("README.md", env.get_template("README.md.j2").render(**ctx).encode())
+        manifest = {"vehicle": ctx["vehicle_name"], "rate_hz": rate, "precision": precision,
+                    "capacities": caps, "defines": ctx["defines"],
+                    "sizeof_rl_design": ctx["sizeof_design"], "files": written}
+        (stage / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        # the whole bundle moves into place at once; a previous bundle (or an
+        # empty directory) is replaced, nothing else (checked above)
+        _check_out(out)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(stage, 0o777 & ~umask)  # mkdtemp's 0700 would outlive the move
+        if out.is_dir():
+            shutil.rmtree(out)
+        os.replace(stage, out)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
     return out
 
 
@@ -171,7 +188,7 @@ def _rate(text):
 def register(subparsers):
     """Add ``export`` to the CLI's subparsers."""
     p = subparsers.add_parser("export", help="write the onboard controller as a C99 firmware bundle",
-                              description=__doc__.splitlines()[0])
+                              description=__doc__.splitlines()[0], allow_abbrev=False)
     p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
     p.add_argument("--rate", type=_rate, default=1000.0, metavar="HZ",
                    help="controller rate in Hz (default 1000)")
