@@ -131,6 +131,15 @@ def test_rate_check_compares_rad_per_s(case, designs, wc):
         designs[wc].discretize(limit_hz * (1 - 1e-6))
 
 
+def test_reference_scaling_is_the_dc_gain_of_w2(designs):
+    """N = W2d(1) = W2(0) (Tustin keeps the DC gain): identity for W2 = diag(1, 1, 3wc/(s+3wc));
+    the full-input loop drives v directly (S = I)."""
+    for wc, d in designs.items():
+        ctl = d.discretize()
+        np.testing.assert_allclose(ctl.N, np.eye(3), atol=1e-9)
+        np.testing.assert_array_equal(ctl.S, np.eye(3))
+
+
 def test_parked_rate_check_compares_rad_per_s(case):
     d = design_parked_rotor_loop(case)
     limit_hz = 10.0 * d.crossover / (2.0 * np.pi)
