@@ -54,7 +54,7 @@ TESTS_FOR = {
     "scenarios.py": ["tests/test_metrics.py"],
     "simulator.py": ["tests/test_metrics.py", "tests/test_outer_loop.py"],
     "inner_design.py": ["tests/test_designs.py"],
-    "outer_design.py": ["tests/test_designs.py", "-k", "outer"],
+    "outer_design.py": ["tests/test_designs.py", "-k", "outer or nominal"],
     "loopshaping.py": ["tests/test_loopshaping.py", "tests/test_designs.py"],
     "failure_case.py": ["tests/test_exact_linearization.py", "tests/test_designs.py"],
     "vehicle.py": ["tests/test_vehicle.py", "tests/test_plant_independent.py"],
