@@ -193,3 +193,33 @@ def test_controller_state_fits_and_stack_is_measured(replays):
     for p, (host, m4) in replays.items():
         assert m4.sizeof_controller <= host.sizeof_controller  # 32-bit pointers and longs
         assert 0 < m4.stack_bytes < 4096, (p, m4.stack_bytes)
+
+
+# --- the simulator's own failure flight ---------------------------------------------------------
+
+def test_bundle_replays_the_simulators_failure_flight(bundles, vehicle):
+    """The measurements the simulator handed its controller, replayed through the bundle: the
+    commands are the simulator's (the same controller source, the same design), on the host and
+    on the M4; the float M4 build stays within 1e-5 of them."""
+    from rotorloss import scenarios as sc
+    from rotorloss.failure_case import FailureCase
+    x0 = sc.failure_initial_state()
+    res, _sim = sc.run_failure(FailureCase(2, vehicle), duration=1.5, fail_at=0.3, detect_delay=0.1,
+                               target=sc.FAILURE_TARGET, x0=x0, measurements=True)
+    flight = rp.flight_from_simulation(res, x0, sc.FAILURE_TARGET, 1000.0)
+    assert len(flight.meas) >= 1000 and flight.mode[-1] == 1 and flight.mode[0] == 0
+    outs = {}
+    for p, b in bundles.items():
+        data = b / "replay-sim"
+        rp.write_replay_header(flight, data / "replay_data.h", p)
+        make(b, "replay", REPLAY_DATA=data, HOST_DIR="build/host-sim", M4_DIR="build/m4-sim")
+        host = subprocess.run([str(b / "build/host-sim/replay")], capture_output=True, text=True)
+        status, text = tc.run_qemu(b / "build/m4-sim/replay.elf")
+        assert host.returncode == 0 and status == 0
+        outs[p] = [rp.parse_replay_output(t, p, len(flight.meas)) for t in (host.stdout, text)]
+    for out in outs["double"]:
+        assert np.array_equal(out.mode, flight.mode)
+        assert np.max(normwise(out.cmd, flight.cmd)) <= 1e-12
+    m4_float = outs["float"][1]
+    assert np.array_equal(m4_float.mode, flight.mode)
+    assert np.max(normwise(m4_float.cmd, flight.cmd)) <= 1e-5

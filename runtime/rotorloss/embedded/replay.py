@@ -48,6 +48,7 @@ class FailureFlight:
     mode : (N,) rl_step return values
     hold, yaw, thrust0 : rl_init position (m) and yaw (rad); seeded thrusts (N)
     fail_sample, rotor : rl_report_failure(rotor) is called before sample fail_sample
+    target : rl_set_target after rl_init (None: not called)
     """
 
     meas: np.ndarray
@@ -59,6 +60,7 @@ class FailureFlight:
     fail_sample: int
     rotor: int
     rate_hz: float
+    target: np.ndarray | None = None
 
 
 def bundle_defines(bundle: Path) -> list[str]:
@@ -138,6 +140,31 @@ def record_failure_flight(bundle, vehicle, rotor=2, t_fail=0.3, detect_delay=0.1
                          thrust0=f0, fail_sample=fail_sample, rotor=rotor, rate_hz=rate)
 
 
+def flight_from_simulation(result, x0, target, rate_hz) -> FailureFlight:
+    """The failure flight the simulator flew (``Simulator.run(..., measurements=True)``):
+    the measurements it handed the controller and the commands it got back.
+
+    The world calls rl_init_design(x0[6:9], x0[2]), rl_set_target(target),
+    rl_set_thrust_estimate(m g / 4 each) and, at the sample it reports the
+    failure (``summary['declared_at']``), rl_report_failure(rotor).
+    """
+    from ..simulator import LOG_COLUMNS
+    if result.measurements is None:
+        raise ReplayError("the simulation was run without measurements=True")
+    declared = result.summary.get("declared_at", -1.0)
+    if declared is None or declared < 0:
+        raise ReplayError("the simulated flight never handed over to the fault-tolerant loops")
+    log = result.log
+    cmd = np.c_[[log[:, LOG_COLUMNS.index(f"f{j}_cmd")] for j in range(1, 5)]].T
+    tv = result.vehicle
+    return FailureFlight(meas=np.asarray(result.measurements, float), cmd=cmd,
+                         mode=log[:, LOG_COLUMNS.index("mode")].astype(int),
+                         hold=np.asarray(x0[6:9], float), yaw=float(x0[2]),
+                         thrust0=np.full(4, tv.m * tv.g / 4.0),
+                         fail_sample=int(round(declared * rate_hz)), rotor=result.rotor,
+                         rate_hz=rate_hz, target=np.asarray(target, float))
+
+
 def _rk4(plant, x, f, params, h):
     k1 = np.asarray(plant(x, f, params)).ravel()
     k2 = np.asarray(plant(x + 0.5 * h * k1, f, params)).ravel()
@@ -161,7 +188,10 @@ def write_replay_header(flight: FailureFlight, path, precision) -> Path:
         f"static const rl_real rl_replay_hold[3] = {{{arr(flight.hold)}}};\n"
         f"static const rl_real rl_replay_yaw = {c_real(flight.yaw, precision)};\n"
         f"static const rl_real rl_replay_thrust0[4] = {{{arr(flight.thrust0)}}};\n"
-        f"static const rl_real rl_replay_meas[RL_REPLAY_N * 12] = {{\n{rows}\n}};\n\n"
+        + ("" if flight.target is None else
+           "#define RL_REPLAY_HAS_TARGET 1\n"
+           f"static const rl_real rl_replay_target[3] = {{{arr(flight.target)}}};\n")
+        + f"static const rl_real rl_replay_meas[RL_REPLAY_N * 12] = {{\n{rows}\n}};\n\n"
         "#endif\n")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

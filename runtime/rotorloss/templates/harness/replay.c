@@ -75,6 +75,9 @@ int main(void) {
     rl_mark_end();
   }
   status = rl_init(&replay_ctl, rl_replay_hold, rl_replay_yaw);
+#ifdef RL_REPLAY_HAS_TARGET
+  status |= rl_set_target(&replay_ctl, rl_replay_target);
+#endif
   status |= rl_set_thrust_estimate(&replay_ctl, rl_replay_thrust0);
   for (k = 0; k < RL_REPLAY_N; ++k) {
     if (k == RL_REPLAY_FAIL_SAMPLE) {

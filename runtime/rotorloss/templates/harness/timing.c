@@ -31,6 +31,9 @@ static int replay(rl_controller* ctl, long long* per_step, volatile rl_real* sin
   struct timespec t0, t1;
   long k;
   int status = rl_init(ctl, rl_replay_hold, rl_replay_yaw);
+#ifdef RL_REPLAY_HAS_TARGET
+  status |= rl_set_target(ctl, rl_replay_target);
+#endif
   status |= rl_set_thrust_estimate(ctl, rl_replay_thrust0);
   for (k = 0; k < RL_REPLAY_N; ++k) {
     if (k == RL_REPLAY_FAIL_SAMPLE) {
