@@ -132,7 +132,10 @@ def main(argv=None):
             rp.write_replay_header(flight, b / "replay" / "replay_data.h", p)
             make(b, "replay", "m4-probes")
             r = fig[p] = flash_and_ram(b, tc)
-            r["design_bytes"] = json.loads((b / "bundle.json").read_text())["sizeof_rl_design"]
+            manifest = json.loads((b / "bundle.json").read_text())
+            r["design_bytes"] = manifest["sizeof_rl_design"]
+            # the sources measured: exported READMEs say whether theirs are the same
+            r["sources"] = {k: manifest["files"][k] for k in export.MEASURED_SOURCES}
             r["design_bytes_simulator_capacities"] = ctypes.sizeof(
                 type(build_design(vehicle, precision=p).struct))
             status, text = tc.run_qemu(b / "build/m4/replay.elf")

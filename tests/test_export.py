@@ -225,6 +225,30 @@ def test_readme_states_api_and_rate(bundles):
         assert needle in text, needle
 
 
+def test_readme_says_whether_its_figures_were_measured_on_its_sources(designs, tmp_path,
+                                                                      monkeypatch):
+    import hashlib
+    import json
+    src = {k: hashlib.sha256(((CSRC_DIR if k.startswith("rotorloss") else
+                                export.law_dir("float")) / k).read_bytes()).hexdigest()
+           for k in export.MEASURED_SOURCES}
+    keys = ("rodata_bytes", "sizeof_controller", "ram_bytes", "stack_bytes", "instr_worst",
+            "instr_median", "host_median_ns")
+    fig = {"design": "d", "measured_on": "m", "flight": "f",
+           "float": {"sources": src, "text_bytes": 11111, **dict.fromkeys(keys, 1)},
+           "double": {"text_bytes": 22222, **dict.fromkeys(keys, 2)}}
+    path = tmp_path / "figures.json"
+    path.write_text(json.dumps(fig))
+    monkeypatch.setattr(export, "FIGURES_FILE", path)
+    out = export.export_bundle(tmp_path / "b", precision="float", design=designs["float"])
+    text = (out / "README.md").read_text()
+    assert "| 11111 B | 22222 B |" in text and "are the ones in this bundle" in text
+    fig["float"]["sources"]["rotorloss.c"] = "0" * 64
+    path.write_text(json.dumps(fig))
+    out = export.export_bundle(tmp_path / "b", precision="float", design=designs["float"])
+    assert "differ from the ones measured" in (out / "README.md").read_text()
+
+
 # --- command line -------------------------------------------------------------------------------
 
 def _parser():

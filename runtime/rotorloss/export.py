@@ -30,6 +30,8 @@ LAW_FILES = ("rl_laws.c", "rl_laws.h", "rl_laws_api.h")
 STATIC_FILES = ("example.c", "m4/startup.c", "m4/semihost.c", "m4/semihost.h",
                 "m4/mps2_an386.ld", "m4/size_probe.c", "harness/replay.c", "harness/timing.c")
 MANIFEST = "bundle.json"
+# the files whose measured figures the README quotes (bench/bench_embedded.py records their sha256)
+MEASURED_SOURCES = ("rotorloss.h", "rotorloss.c", "rl_laws.c")
 
 
 class ExportError(ValueError):
@@ -155,6 +157,8 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         for name in ("rl_design.h", "rl_design.c", "Makefile"):
             put(name, env.get_template(name + ".j2").render(**ctx).encode())
         ctx["files"] = sorted(written)
+        measured = (ctx["figures"] or {}).get(precision, {}).get("sources", {})
+        ctx["figures_current"] = all(measured.get(k) == written[k] for k in MEASURED_SOURCES)
         put("README.md", env.get_template("README.md.j2").render(**ctx).encode())
         manifest = {"vehicle": ctx["vehicle_name"], "rate_hz": rate, "precision": precision,
                     "capacities": caps, "defines": ctx["defines"],
