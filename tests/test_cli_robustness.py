@@ -98,6 +98,9 @@ REFUSED = [
     (SIM + ["--scenario", "outer", "--target", "nan,0,1"], "finite"),
     (SIM + ["--scenario", "outer", "--target", "1e5,0,1"], "outside its range"),
     (SIM + ["--scenario", "outer", "--target", "0,0,-1"], "below ground"),
+    (SIM + ["--scenario", "outer", "--target", "0,0,0"], "on the ground"),
+    (SIM + ["--scenario", "outer", "--initial", "z=0"], "starts on the ground"),
+    (SIM + ["--scenario", "failure", "--initial", "z=0"], "starts on the ground"),
     (SIM + ["--scenario", "outer", "--target", "1,2,3,4"], "three numbers"),
     (SIM + ["--scenario", "outer", "--target", "true,0,1"], "X,Y,Z"),
     (SIM + ["--target", "-1,0,1"], "--target needs --scenario outer"),
@@ -145,6 +148,8 @@ REFUSED = [
     (["info", "--failed-rotor", "1" * 5000], "failed rotor must be 1, 2, 3 or 4"),
     (["info", "--failed-rotor", " "], "failed rotor must be 1, 2, 3 or 4"),
     (["info"], "required"),
+    (["export", "--rate", "-5"], "--rate must be positive"),      # the other commands, wired in too
+    (["campaign", "--n", "0"], "--n must be >= 1"),
     ([], "required"),
 ]
 
@@ -280,6 +285,13 @@ def test_out_that_is_a_file_is_refused(tmp_path, capsys):
     f.write_text("x")
     code, _, err = run(SIM + QUICK + ["--out", str(f)], capsys)
     assert code == 2 and "is not a directory" in err and f.read_text() == "x"
+
+
+def test_out_below_a_file_is_refused_before_flying(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    code, _, err = run(SIM + QUICK + ["--out", str(f / "sub" / "o")], capsys)
+    assert code == 2 and "cannot create anything in" in err and len(err.splitlines()) == 1
 
 
 @pytest.mark.parametrize("exc,code", [(RuntimeError("disk on fire"), 1), (OSError(28, "No space left"), 2),

@@ -22,8 +22,8 @@ import threading
 import time
 import warnings
 
-from .cliargs import (STATE_KEYS, UsageError, join_negative_values, nonneg_arg, number_arg,
-                      parse_initial, parse_target, positive_arg, rotor_arg, text_arg)
+from .cliargs import (STATE_KEYS, UsageError, check_initial_altitude, join_negative_values, nonneg_arg,
+                      number_arg, parse_initial, parse_target, positive_arg, rotor_arg, text_arg)
 from .limits import LimitError, flight_budget
 from .vehicle import Vehicle, VehicleError
 
@@ -154,6 +154,7 @@ def _check_simulate(args):
                          "parked-rotor inner loop, which has its own design)")
     target = parse_target(args.target) if args.target is not None else None
     overrides = parse_initial(args.initial) if args.initial is not None else {}
+    check_initial_altitude(overrides, scen)
     fail_at = 2.0 if args.fail_at is None else args.fail_at
     delay = 0.1 if args.detect_delay is None else args.detect_delay
     if scen == "failure" and fail_at + delay >= args.duration:
@@ -315,6 +316,11 @@ def build_parser():
     sim.add_argument("--no-plots", action="store_true")
     _vehicle_args(sim)
     sim.set_defaults(func=cmd_simulate)
+
+    from . import export
+    from .campaign import cli as campaign_cli
+    export.register(sub)          # `rotorloss export`: its bundle moves into place whole (export.py)
+    campaign_cli.register(sub)    # `rotorloss campaign`: stores flights as they finish, resumable
     return p
 
 

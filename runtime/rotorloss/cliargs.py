@@ -108,13 +108,15 @@ def rotor_arg(text):
 
 def _check_position(option, name, value):
     lo, hi = STATE_RANGES[name]
+    if name == "z" and value <= 0:
+        where = "below ground" if value < 0 else "on the ground (a hover target needs z > 0)"
+        raise UsageError(f"{option} is {where} (z = {value:g} m)")
     if not lo <= value <= hi:
-        where = "below ground" if name == "z" and value < lo else "outside its range"
-        raise UsageError(f"{option}: {name} = {value:g} m is {where} [{lo:g}, {hi:g}] m")
+        raise UsageError(f"{option}: {name} = {value:g} m is outside its range [{lo:g}, {hi:g}] m")
 
 
 def parse_target(text):
-    """--target X,Y,Z in metres: three finite numbers, z >= 0, within RANGES."""
+    """--target X,Y,Z in metres: three finite numbers, z > 0, within RANGES."""
     if not text.strip():
         raise UsageError("--target must not be empty")
     parts = text.split(",")
@@ -146,7 +148,8 @@ def _state_value(key, v):
         try:
             v = float(v)
         except OverflowError:
-            raise UsageError(f"--initial: {key} is out of range (an integer of about {int(abs(v).bit_length() * 0.30103) + 1} digits)") from None
+            digits = int(abs(v).bit_length() * 0.30103) + 1
+            raise UsageError(f"--initial: {key} is out of range (an integer of about {digits} digits)") from None
     if not math.isfinite(v):
         raise UsageError(f"--initial: {key} must be a finite number")
     lo, hi = STATE_RANGES[key]
@@ -160,6 +163,14 @@ def _state_value(key, v):
             raise UsageError(f"--initial starts below ground (z = {v:g} m)")
         raise UsageError(f"--initial: {key} = {v:g} {unit} is outside its range [{lo:g}, {hi:g}] {unit}")
     return v
+
+
+def check_initial_altitude(overrides, scenario):
+    """The outer and failure scenarios model the ground: a flight that starts
+    on it (z = 0) would end at once as a ground impact."""
+    if scenario != "inner" and overrides.get("z", 1.0) <= 0:
+        raise UsageError(f"--initial starts on the ground (z = 0 m); --scenario {scenario} ends at "
+                         "ground contact: start above it")
 
 
 def parse_initial(text):

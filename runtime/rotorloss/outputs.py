@@ -55,6 +55,11 @@ def check_out(out, force=False):
         raise OutputError(f"--out {out} exists and is not empty (pass --force to replace it)")
     if out.name in ("", ".", ".."):
         raise OutputError(f"--out {out} cannot be replaced (name a directory of its own)")
+    base = out.parent
+    while not base.exists() and base.parent != base:
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):
+        raise OutputError(f"--out {out}: cannot create anything in {base}")
     return out
 
 
