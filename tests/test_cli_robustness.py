@@ -321,7 +321,23 @@ def test_atomic_file_write_leaves_nothing_on_error(tmp_path):
     target.write_text("old")
     with pytest.raises(TypeError):
         outputs.write_json({"x": object()}, target)
+    with pytest.raises(RuntimeError, match="non-finite"):   # a bug upstream, not bad input
+        outputs.write_json({"x": [1.0, float("nan")]}, target)
     assert target.read_text() == "old" and os.listdir(tmp_path) == ["f.json"]
+
+
+def test_design_report_without_a_crossing_writes_null_not_nan(tmp_path, capsys):
+    """At a 1 rad/s target the achieved crossovers and margins are what they
+    are; whatever does not exist (no 0 dB crossing) is null in design.json."""
+    out = tmp_path / "d"
+    for c in ("1", "1000"):
+        code, stdout, err = run(["design", "--failed-rotor", "2", "--crossover", c, "--rate", "100000",
+                                 "--out", str(out), "--force"], capsys)
+        assert code == 0, err
+        rep = json.loads((out / "design.json").read_text())     # strict JSON: no NaN token
+        assert rep["crossover_target"] == float(c)
+    assert outputs.finite_or_none({"a": [1.0, float("nan")], "b": float("inf"), "c": "x"}) == \
+        {"a": [1.0, None], "b": None, "c": "x"}
 
 
 def test_plot_envelope_keeps_every_extreme():

@@ -135,7 +135,7 @@ def cmd_design(args):
     design.discretize(args.rate)  # rate check before writing anything
     rep = design.report()
     with outputs.staged_directory(out, force=args.force) as tmp:
-        outputs.write_json(rep, tmp / "design.json")
+        outputs.write_json(outputs.finite_or_none(rep), tmp / "design.json")
         outputs.plot_singular_values(design, tmp / "singular_values")
     (_print_parked_report if parked else _print_report)(rep)
     print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")

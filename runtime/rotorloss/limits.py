@@ -23,7 +23,7 @@ RANGES = {
     "duration": (0.0, 86400.0),       # s, low exclusive; at least one controller sample
     "step": (1e-7, 0.01),             # s, RK4 step
     "rate": (1.0, 1e5),               # Hz, controller rate
-    "crossover": (0.1, 1000.0),       # rad/s, inner-loop crossover target
+    "crossover": (1.0, 1000.0),       # rad/s, inner-loop crossover target (the study's 1-100 and up)
     "fail_at": (0.0, 86400.0),        # s
     "detect_delay": (0.0, 60.0),      # s
     "position": (-1e4, 1e4),          # m, x and y of --target and --initial

@@ -242,9 +242,27 @@ def write_csv(result: SimulationResult, path: Path):
 
 
 def write_json(data, path: Path):
-    text = json.dumps(data, indent=2, allow_nan=False, default=_jsonable) + "\n"
+    """``data`` as JSON; a NaN or inf in it is a bug upstream (RuntimeError),
+    never written."""
+    try:
+        text = json.dumps(data, indent=2, allow_nan=False, default=_jsonable) + "\n"
+    except ValueError as e:
+        raise RuntimeError(f"{Path(path).name} would hold a non-finite number ({e})") from None
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def finite_or_none(data):
+    """``data`` with every non-finite float replaced by None (JSON null): for
+    quantities that may not exist, such as the crossover of a loop that never
+    crosses 0 dB and its phase margin."""
+    if isinstance(data, dict):
+        return {k: finite_or_none(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [finite_or_none(v) for v in data]
+    if isinstance(data, (float, np.floating)) and not np.isfinite(data):
+        return None
+    return data
 
 
 def _jsonable(v):
