@@ -54,16 +54,18 @@ def test_the_controller_source_knows_no_plant():
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_commands_depend_only_on_design_and_measurements(precision):
     """Replay a failure flight's measurements (noisy, with motor lag and a
-    different true vehicle) into a fresh controller, one rl_step at a time:
-    every thrust command the world logged is reproduced bit for bit."""
+    different true vehicle; the onboard detector decides the hand-over) into a
+    fresh controller, one rl_step at a time: every thrust command and mode the
+    world logged is reproduced bit for bit."""
     case = FailureCase(3)
     true = Vehicle.paper(m=0.52, kr=6.2e-3, name="heavier")
     sim = sc.outer_simulator(case, precision=precision, true_vehicle=true,
                              world={"tau_motor": 0.02, "noise_attitude": 1e-3, "noise_rate": 5e-3,
                                     "noise_position": 5e-3, "noise_velocity": 5e-3,
                                     "gyro_bias": 0.005, "latency_samples": 1, "seed": 11})
-    r, _ = sc.run_failure(case, duration=4.0, fail_at=1.0, detect_delay=0.1, sim=sim,
+    r, _ = sc.run_failure(case, duration=4.0, fail_at=1.0, detect_delay=None, sim=sim,
                           measurements=True)
+    assert r.summary["declared_rotor"] == 3
     assert r.status == "ok" and r.measurements.shape == (r.log.shape[0], 12)
     x0 = sc.failure_initial_state()
     ctl = OnboardController(sim.onboard, position=x0[6:9], yaw=x0[2])
@@ -71,8 +73,6 @@ def test_commands_depend_only_on_design_and_measurements(precision):
     ctl.set_thrust_estimate(np.full(4, true.m * true.g / 4))
     t, cmds = r.t, np.c_[r["f1_cmd"], r["f2_cmd"], r["f3_cmd"], r["f4_cmd"]]
     for k in range(len(t)):
-        if ctl.state.mode == 0 and t[k] + 1e-12 >= 1.1:
-            ctl.report_failure(3)
         mode, f = ctl.step(r.measurements[k])
         assert mode == r["mode"][k]
         np.testing.assert_array_equal(f, cmds[k])

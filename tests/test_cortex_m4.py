@@ -159,11 +159,15 @@ def test_float_m4_controller_fits_its_flash_and_ram_budgets(bundles):
 # --- the replay: M4 against host ----------------------------------------------------------------
 
 def test_recorded_flight_goes_through_the_hand_over(flight):
-    assert len(flight.meas) >= 1000
-    assert 0 < flight.fail_sample < len(flight.meas) - 1000
-    assert np.all(flight.mode[:flight.fail_sample] == 0)
-    assert np.all(flight.mode[flight.fail_sample:] == 1)
-    assert np.all(flight.cmd[flight.fail_sample:, 1] == 0.0)  # nothing asked of the failed rotor
+    """The baked design's onboard detector hands over by itself, before the
+    recording's report (0.1 s after the failure at 0.3 s, sample 300), and
+    more than 1,000 samples are flown after it."""
+    k_fail = 300
+    switch = int(np.argmax(flight.mode == 1))
+    assert k_fail < switch <= min(flight.fail_sample, k_fail + 50)
+    assert np.all(flight.mode[:switch] == 0) and np.all(flight.mode[switch:] == 1)
+    assert len(flight.meas) - switch >= 1000
+    assert np.all(flight.cmd[switch:, 1] == 0.0)  # nothing asked of the failed rotor
     spin = flight.meas[-200:, 5]
     assert np.all(spin > 1.0)  # spinning about z as the failed-rotor hover needs (r_bar > 0)
 
@@ -204,7 +208,7 @@ def test_bundle_replays_the_simulators_failure_flight(bundles, vehicle):
     from rotorloss import scenarios as sc
     from rotorloss.failure_case import FailureCase
     x0 = sc.failure_initial_state()
-    res, _sim = sc.run_failure(FailureCase(2, vehicle), duration=1.5, fail_at=0.3, detect_delay=0.1,
+    res, _sim = sc.run_failure(FailureCase(2, vehicle), duration=1.5, fail_at=0.3, detect_delay=None,
                                target=sc.FAILURE_TARGET, x0=x0, measurements=True)
     flight = rp.flight_from_simulation(res, x0, sc.FAILURE_TARGET, 1000.0)
     assert len(flight.meas) >= 1000 and flight.mode[-1] == 1 and flight.mode[0] == 0

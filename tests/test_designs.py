@@ -175,17 +175,26 @@ def test_outer_loop_poles_at_triple_w(design):
         np.testing.assert_allclose(poles.imag, 0.0, atol=1e-4 * w)
 
 
-@pytest.mark.parametrize("design", [NominalDesign(), NominalDesign(w_att=17.0, w_pos=0.6, w_yaw=3.5)],
-                         ids=["defaults", "w17-0.6-3.5"])
-def test_nominal_pd_loops_are_critically_damped(design):
-    """The healthy law makes each output a double integrator, y'' = w; the PD
-    w = -kp e - kd e' gives s^2 + kd s + kp = (s + w)^2 for attitude, yaw,
-    position and altitude."""
+@pytest.mark.parametrize("design", [NominalDesign(), NominalDesign(w_att=17.0, w_pos=0.6, w_yaw=3.5),
+                                    NominalDesign(w_int=0.0)],
+                         ids=["defaults", "w17-0.6-3.5", "pd-only"])
+def test_nominal_loops_place_their_poles(design):
+    """The healthy law makes each output a double integrator, y'' = w.  Attitude
+    and yaw: PD, s^2 + kd s + kp = (s + w)^2.  Position and altitude: PID,
+    s^3 + kd s^2 + kp s + ki = (s + w_pos)^2 (s + w_int), and kp / kd the
+    speed-loop form's position gain."""
     g = design.gains()
-    for w, kp, kd in ((design.w_att, g["kp_att"], g["kd_att"]), (design.w_yaw, g["kp_yaw"], g["kd_yaw"]),
-                      (design.w_pos, g["kp_pos"], g["kd_pos"]), (design.w_pos, g["kp_alt"], g["kd_alt"])):
+    for w, kp, kd in ((design.w_att, g["kp_att"], g["kd_att"]), (design.w_yaw, g["kp_yaw"], g["kd_yaw"])):
         A = np.array([[0.0, 1.0], [-kp, -kd]])
         np.testing.assert_allclose(np.poly(A), [1.0, 2 * w, w ** 2], rtol=1e-12)
+    w, wi = design.w_pos, design.w_int
+    expect = np.polymul([1.0, 2 * w, w ** 2], [1.0, wi])
+    for axis in ("pos", "alt"):
+        kp, kd, ki = g[f"kp_{axis}"], g[f"kd_{axis}"], g[f"ki_{axis}"]
+        # state (int e, e, e'): the third derivative of int e is -ki int e - kp e - kd e'
+        A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-ki, -kp, -kd]])
+        np.testing.assert_allclose(np.poly(A), expect, rtol=1e-12, atol=1e-15)
+        assert g[f"pv_{axis}"] == pytest.approx(kp / kd, rel=1e-15)
 
 
 # -- parked-rotor directions -------------------------------------------------------------

@@ -136,7 +136,7 @@ def test_cli_simulate_writes_outputs(tmp_path):
 
 def test_cli_lost_control_exits_nonzero_but_writes(tmp_path):
     out = tmp_path / "lost"
-    p = rotorloss("simulate", "--failed-rotor", "2", "--crossover", "100", "--no-plots",
+    p = rotorloss("simulate", "--failed-rotor", "2", "--loop", "full", "--crossover", "100", "--no-plots",
                   "--out", str(out), cwd=tmp_path)
     assert p.returncode == 3
     assert json.loads((out / "summary.json").read_text())["status"] == "lost_control"
@@ -159,7 +159,9 @@ def test_cli_design(tmp_path):
     (["simulate", "--failed-rotor", "2", "--duration", "abc"], "--duration must be a number"),
     (["simulate", "--failed-rotor", "2", "--f-min", "5", "--f-max", "4"], "f_min"),
     (["simulate", "--failed-rotor", "2", "--f-max", "2"], "cannot hover"),
-    (["simulate", "--failed-rotor", "2", "--rate", "20"], "slower than 10x the crossover"),
+    (["simulate", "--failed-rotor", "2", "--loop", "full", "--rate", "20"], "slower than 10x the crossover"),
+    (["simulate", "--failed-rotor", "2", "--rate", "10"], "slower than 10x the crossover"),
+    (["simulate", "--failed-rotor", "2", "--crossover", "30"], "--crossover belongs to --loop full"),
     (["simulate", "--failed-rotor", "2", "--scenario", "orbit"], "invalid choice"),
     (["simulate", "--failed-rotor", "2", "--vehicle", "missing.toml"], "not found"),
     (["design", "--failed-rotor", "2", "--crossover", "0"], "--crossover must be positive"),

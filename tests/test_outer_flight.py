@@ -49,7 +49,7 @@ def test_cyclic_references_are_tracked_in_the_earth_frame(clib, rotor):
     case = FailureCase(rotor, library=clib)
     sim = outer_simulator(case)
     D = sim.onboard.struct   # the design the controller flies: a pure P loop in x, y
-    D.kp_xy, D.kd_xy, D.ki_xy = 1e-3, 0.0, 0.0
+    D.kd_xy, D.pv_xy, D.ki_xy, D.v_max_xy = 1e-3, 1.0, 0.0, 0.0  # a = 1e-3 (e - v)
     x0 = np.zeros(12)
     x0[5], x0[8] = case.r_bar, 20.0
     far = {"target": (600.0, -800.0, 20.0)}  # ~1 m/s^2 toward (0.6, -0.8): a ~0.1 rad tilt

@@ -23,8 +23,10 @@ def outer_references(case, x, accel):
     v = case.vehicle
     design = build_design(v)
     D = design.struct
-    D.kp_xy, D.kd_xy, D.ki_xy, D.kp_z, D.kd_z, D.ki_z = 1.0, 0.0, 0.0, 1.0, 0.0, 0.0
-    D.tilt_ref_max, D.spin_band = 1.0, 0.9
+    # a = kd (pv e - v) + ki int(e) with kd = pv = 1, ki = 0, no speed limit: a = e at rest
+    D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
+    D.v_max_xy = D.v_max_z = 0.0
+    D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
     x = np.asarray(x, dtype=float)
     ctl = OnboardController(design, position=x[6:9], yaw=x[2])
     ctl.set_target(x[6:9] + np.asarray(accel))
@@ -72,7 +74,7 @@ def test_healthy_quadrotor_holds_hover_under_the_nominal_law(clib):
     x0[[0, 1, 8]] = (0.05, -0.03, 2.0)
     outer = {**OuterLoopDesign().gains(), "target": (0.3, -0.2, 2.5)}
     failure = {"t_fail": 1e9, "detect_delay": 0.1, **NominalDesign().gains()}
-    r = sim.run(15.0, x0=x0, outer=outer, failure=failure)
+    r = sim.run(30.0, x0=x0, outer=outer, failure=failure)
     assert r.status == "ok"
     assert np.all(r["mode"] == 0)
     np.testing.assert_allclose([r["x"][-1], r["y"][-1], r["z"][-1]], (0.3, -0.2, 2.5), atol=2e-3)

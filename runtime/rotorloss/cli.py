@@ -148,50 +148,91 @@ def _check_simulate(args):
     if scen != "failure" and (args.fail_at is not None or args.detect_delay is not None):
         raise UsageError("--fail-at and --detect-delay belong to --scenario failure")
     if scen == "inner" and args.target is not None:
-        raise UsageError("--target needs --scenario outer or failure (the inner loop holds no position)")
-    if scen != "inner" and args.crossover is not None:
-        raise UsageError(f"--crossover belongs to --scenario inner (--scenario {scen} flies the "
-                         "parked-rotor inner loop, which has its own design)")
+        raise UsageError("--target needs --scenario outer, failure or healthy (the inner loop holds "
+                         "no position)")
+    if scen != "inner" and args.loop != "parked":
+        raise UsageError(f"--loop full belongs to --scenario inner (--scenario {scen} flies the "
+                         "parked-rotor inner loop)")
+    if args.crossover is not None and args.loop != "full":
+        raise UsageError("--crossover belongs to --loop full (the parked-rotor loop, which flies "
+                         "every scenario, has its own design)")
     target = parse_target(args.target) if args.target is not None else None
     overrides = parse_initial(args.initial) if args.initial is not None else {}
     check_initial_altitude(overrides, scen)
     fail_at = 2.0 if args.fail_at is None else args.fail_at
-    delay = 0.1 if args.detect_delay is None else args.detect_delay
-    if scen == "failure" and fail_at + delay >= args.duration:
-        raise UsageError(f"--fail-at {fail_at:g} s + --detect-delay {delay:g} s is not before the "
-                         f"end of the flight (--duration {args.duration:g} s)")
+    delay = args.detect_delay          # None: the onboard detector decides
+    if scen == "failure" and fail_at + (delay or 0.0) >= args.duration:
+        raise UsageError(f"--fail-at {fail_at:g} s" + (f" + --detect-delay {delay:g} s" if delay else "")
+                         + f" is not before the end of the flight (--duration {args.duration:g} s)")
     flight_budget(args.duration, args.rate, args.step).check(allow_large=args.allow_large)
     return target, overrides, fail_at, delay
 
 
+def load_world(path):
+    """The world TOML of `--world` (motors and sensors), checked key by key."""
+    import tomllib
+    from .simulator import WORLD_KEYS
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(1 << 20 + 1)
+    except OSError as e:
+        raise UsageError(f"cannot read world file {path}: {e.strerror or e}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise UsageError(f"world file {path} is not valid TOML: {e}") from None
+    known = [k for k in WORLD_KEYS if k != "fail_fraction"]
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise UsageError(f"world file {path}: unknown key(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    for k, v in data.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise UsageError(f"world file {path}: {k} must be a number, got {v!r}")
+    return data
+
+
 def cmd_simulate(args):
+    if args.replay is not None or args.flight is not None:
+        return cmd_replay(args)
     # all input checks first: bad input fails fast, before the heavy imports
     from .defaults import DEFAULT_CROSSOVER
     scen = args.scenario
+    if args.failed_rotor is None:
+        if scen != "healthy":
+            raise UsageError("--failed-rotor J is required (1, 2, 3 or 4)")
+        args.failed_rotor = 1
     target, overrides, fail_at, delay = _check_simulate(args)
+    world_values = load_world(args.world) if args.world else {}
     out = _out_dir(args, f"out/{scen}-rotor{args.failed_rotor}")
     vehicle = vehicle_from_args(args)
     true_vehicle = vehicle_from_args(args, args.true_vehicle) if args.true_vehicle else vehicle
 
-    from . import outputs
     from . import scenarios as sc
     from .failure_case import FailureCase
-    from .simulator import Simulator
+    from .simulator import ConfigError, Simulator
     case = FailureCase(args.failed_rotor, vehicle)
     target = target or (sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
-    base = sc.failure_initial_state() if scen == "failure" else sc.inner_initial_state(case)
+    base = sc.inner_initial_state(case) if scen in ("inner", "outer") else sc.failure_initial_state()
     x0 = _apply(base, overrides)
-    world = {"true_vehicle": true_vehicle, "precision": args.precision}
-    if scen == "inner":
-        crossover = DEFAULT_CROSSOVER if args.crossover is None else args.crossover
-        sim = Simulator(case, crossover=crossover, rate_hz=args.rate, dt=args.step, **world)
-    else:
-        sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step, **world)
+    world = {"true_vehicle": true_vehicle, "precision": args.precision, "world": world_values}
+    try:
+        if scen == "inner":
+            crossover = (DEFAULT_CROSSOVER if args.crossover is None else args.crossover) \
+                if args.loop == "full" else None
+            sim = Simulator(case, crossover=crossover, inner=args.loop, rate_hz=args.rate, dt=args.step,
+                            **world)
+        else:
+            sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step, **world)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
     if scen == "inner":
         result, _ = sc.run_inner(case, duration=args.duration, sim=sim, x0=x0)
         summary = sc.summarize(result)
     elif scen == "outer":
         result, _ = sc.run_outer(case, duration=args.duration, target=target, x0=x0, sim=sim)
+        summary = sc.summarize_flight(result)
+    elif scen == "healthy":
+        result, _ = sc.run_healthy(case, duration=args.duration, target=target, x0=x0, sim=sim)
         summary = sc.summarize_flight(result)
     else:
         result, _ = sc.run_failure(case, duration=args.duration, fail_at=fail_at, detect_delay=delay,
@@ -201,6 +242,16 @@ def cmd_simulate(args):
     summary["design_vehicle"] = {"name": vehicle.name, "file": args.vehicle}
     summary["true_vehicle"] = {"name": true_vehicle.name, "file": args.true_vehicle or args.vehicle}
     summary["precision"] = args.precision
+    _write_flight(args, out, result, summary, scen)
+    _print_flight(summary, case, scen, fail_at, delay)
+    print(f"  controller designed on vehicle {vehicle.name!r}, plant flies {true_vehicle.name!r}, "
+          f"onboard controller in {args.precision}")
+    print(f"wrote {out}/trajectory.csv, summary.json" + ("" if args.no_plots else ", figures"))
+    return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
+
+
+def _write_flight(args, out, result, summary, scen):
+    from . import outputs
     with outputs.staged_directory(out, force=args.force) as tmp:
         outputs.write_csv(result, tmp / "trajectory.csv")
         outputs.write_json(summary, tmp / "summary.json")
@@ -211,10 +262,22 @@ def cmd_simulate(args):
                 outputs.plot_path_3d(result, tmp / "path_3d")
                 outputs.plot_cyclic_references(result, tmp / "cyclic_references")
                 outputs.plot_overview(result, summary, tmp / "overview")
-    _print_flight(summary, case, scen, fail_at, delay)
-    print(f"  controller designed on vehicle {vehicle.name!r}, plant flies {true_vehicle.name!r}, "
-          f"onboard controller in {args.precision}")
-    print(f"wrote {out}/trajectory.csv, summary.json" + ("" if args.no_plots else ", figures"))
+
+
+def cmd_replay(args):
+    """`simulate --replay DIR --flight K`: one campaign flight again, with its full log."""
+    if args.replay is None or args.flight is None:
+        raise UsageError("--replay DIR and --flight K go together")
+    from . import scenarios as sc
+    from .campaign import replay
+    out = _out_dir(args, f"out/replay-{Path(args.replay).name}-{args.flight}")
+    spec, result = replay(args.replay, args.flight)
+    summary = sc.summarize(result) if spec["scenario"] == "inner" else sc.summarize_flight(result)
+    summary["scenario"] = spec["scenario"]
+    summary["campaign"] = {"dir": str(args.replay), "flight": args.flight, "spec": spec}
+    _write_flight(args, out, result, summary, spec["scenario"])
+    print(f"campaign {args.replay} flight {args.flight}: {spec['scenario']}, rotor {spec['rotor']}: "
+          f"{result.status}; wrote {out}")
     return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
 
 
@@ -235,10 +298,17 @@ def _print_flight(summary, case, scen, fail_at, delay):
         print(f"  settling to 0.05 m: {summary['settling_time_0.05m_s']} s; max tilt "
               f"{summary['max_tilt']:.3f} rad; largest distance "
               f"{summary['largest_distance_from_target_m']:.2f} m; lowest z {summary['min_altitude_m']:.2f} m")
-        if scen == "failure":
-            print(f"  failure at {fail_at:g} s, detected after {delay:g} s: max tilt "
-                  f"{summary['max_tilt_after_failure_rad']:.3f} rad, altitude lost "
-                  f"{summary['altitude_lost_m']:.2f} m, recovered after {summary['time_to_recover_s']} s")
+        if scen in ("failure", "healthy"):
+            declared = summary.get("declared_rotor")
+            how = (f"reported after {delay:g} s (oracle)" if delay is not None else
+                   f"declared by the onboard detector: rotor {declared} at {summary['declared_at_s']:.3f} s"
+                   if declared else "never declared")
+            if scen == "healthy":
+                print(f"  healthy flight with position steps: {how}")
+            else:
+                print(f"  failure at {fail_at:g} s, {how}: max tilt "
+                      f"{summary['max_tilt_after_failure_rad']:.3f} rad, altitude lost "
+                      f"{summary['altitude_lost_m']:.2f} m, recovered after {summary['time_to_recover_s']} s")
     for j in range(1, 5):
         sj = summary["saturation_s"][f"f{j}"]
         tag = " (failed)" if sj.get("failed_rotor") else ""
@@ -288,8 +358,21 @@ def build_parser():
     design.set_defaults(func=cmd_design)
 
     sim = sub.add_parser("simulate", help="fly a scenario on the verification model", allow_abbrev=False)
-    sim.add_argument("--failed-rotor", type=rotor_arg, required=True, metavar="J")
-    sim.add_argument("--scenario", choices=("inner", "outer", "failure"), default="inner")
+    sim.add_argument("--failed-rotor", type=rotor_arg, metavar="J",
+                     help="the rotor that fails (healthy: the controller build's label)")
+    sim.add_argument("--scenario", choices=("inner", "outer", "failure", "healthy"), default="inner",
+                     help="inner: Sec. IV.A; outer: Sec. IV.B; failure: a rotor stops mid-flight; "
+                          "healthy: no failure, position steps (false alarms)")
+    sim.add_argument("--loop", choices=("parked", "full"), default="parked",
+                     help="inner loop: parked (flies every scenario, default) or full (the "
+                          "crossover-study loop, inner scenario only)")
+    sim.add_argument("--world", metavar="FILE", type=text_arg("--world"),
+                     help="motors and sensors (TOML: tau_motor, noise_attitude, noise_rate, "
+                          "noise_position, noise_velocity, gyro_bias, latency_samples, seed); "
+                          "default: ideal")
+    sim.add_argument("--replay", metavar="DIR", type=text_arg("--replay"),
+                     help="fly flight --flight K of the campaign in DIR again, with its full log")
+    sim.add_argument("--flight", type=int, metavar="K", help="campaign flight index (with --replay)")
     sim.add_argument("--target", metavar="X,Y,Z", help="hover target (m); outer and failure scenarios")
     sim.add_argument("--initial", metavar="STATE",
                      help="initial state: JSON list/object or key=value pairs, e.g. 'x=1,z=3,r=2'")
@@ -297,11 +380,12 @@ def build_parser():
                      help="failure scenario: rotor failure time (default 2 s)")
     sim.add_argument("--detect-delay", dest="detect_delay",
                      type=nonneg_arg("--detect-delay", "detect_delay", "s"), metavar="S",
-                     help="failure scenario: detection delay (default 0.1 s)")
+                     help="failure scenario: an oracle reports the failure after S seconds "
+                          "(default: none, the onboard detector decides)")
     sim.add_argument("--duration", type=positive_arg("--duration", "duration", "s"), default=60.0,
                      metavar="S")
     sim.add_argument("--crossover", type=positive_arg("--crossover", "crossover", "rad/s"), metavar="W",
-                     help=f"inner scenario only (default {DEFAULT_CROSSOVER:g} rad/s)")
+                     help=f"--loop full only (default {DEFAULT_CROSSOVER:g} rad/s)")
     sim.add_argument("--rate", type=positive_arg("--rate", "rate", "Hz"), default=DEFAULT_RATE, metavar="HZ")
     sim.add_argument("--step", type=positive_arg("--step", "step", "s"), default=5e-4, metavar="S",
                      help="RK4 integration step (default 0.5 ms)")

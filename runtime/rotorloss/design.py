@@ -34,14 +34,16 @@ TILT_MAX_LAW = 1.45
 
 
 @lru_cache(maxsize=64)
-def discretized_inner_loop(vehicle: Vehicle, rotor: int, inner: str, crossover, rate_hz):
-    """(design, DiscreteInnerController) of one failure case (cached: the
-    Glover-McFarlane synthesis takes a fraction of a second)."""
+def discretized_inner_loop(vehicle: Vehicle, rotor: int, inner: str, crossover, rate_hz,
+                           weights=()):
+    """(case, design, DiscreteInnerController) of one failure case (cached: the
+    Glover-McFarlane synthesis takes a fraction of a second).  ``weights``:
+    (name, value) pairs for design_parked_rotor_loop."""
     from .failure_case import FailureCase
     from .inner_design import design_inner_loop, design_parked_rotor_loop
     case = FailureCase(rotor, vehicle)
     if inner == "parked":
-        d = design_parked_rotor_loop(case)
+        d = design_parked_rotor_loop(case, **dict(weights))
     else:
         d = design_inner_loop(case, DEFAULT_CROSSOVER if crossover is None else crossover)
     return case, d, d.discretize(rate_hz)
@@ -71,6 +73,7 @@ class Design:
     crossover: float | None
     outer: object
     nominal: object
+    detector: object
     struct: object = field(repr=False)
     r_bar: tuple = ()
 
@@ -87,7 +90,7 @@ class Design:
         return {"vehicle": {k: getattr(self.vehicle, k) for k in self.vehicle.__dataclass_fields__},
                 "rate_hz": self.rate_hz, "precision": self.precision, "inner": self.inner,
                 "crossover": self.crossover, "outer": asdict(self.outer),
-                "nominal": asdict(self.nominal), "rl_design": to_dict(self.struct)}
+                "nominal": asdict(self.nominal), "detector": asdict(self.detector), "rl_design": to_dict(self.struct)}
 
     def save(self, path):
         from .outputs import write_json
@@ -95,7 +98,8 @@ class Design:
 
 
 def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision="double",
-                 inner="parked", crossover=None, outer=None, nominal=None) -> Design:
+                 inner="parked", crossover=None, outer=None, nominal=None, weights=None,
+                 detector=None) -> Design:
     """The controller's design for ``vehicle`` (default the paper's).
 
     Parameters
@@ -107,7 +111,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     outer, nominal : OuterLoopDesign, NominalDesign (defaults).
     """
     from .native import default_library, flight_library
-    from .outer_design import NominalDesign, OuterLoopDesign
+    from .outer_design import DetectorDesign, NominalDesign, OuterLoopDesign
     vehicle = vehicle or Vehicle.paper()
     if inner not in INNER_LOOPS:
         raise ValueError(f"inner loop must be one of {', '.join(INNER_LOOPS)}, got {inner!r}")
@@ -118,6 +122,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         raise ValueError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
     outer = outer or OuterLoopDesign()
     nominal = nominal or NominalDesign()
+    detector = detector or DetectorDesign()
     fl = flight_library(precision)
     D = fl.structs["rl_design"]()
     p = vehicle.params
@@ -131,15 +136,22 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     D.kt_over_m = vehicle.kt / vehicle.m
     D.md_over_kr = vehicle.m * vehicle.d / vehicle.kr
     D.lift_max = 2.0 * vehicle.f_max / vehicle.m
+    D.l_over_Ixx = vehicle.l / vehicle.Ixx
+    D.kr_over_Ixx = vehicle.kr / vehicle.Ixx
+    D.gyro_coupling = (vehicle.Izz - vehicle.Ixx) / vehicle.Ixx
+    for k, v in detector.fields().items():
+        setattr(D, k, v)
     for k, v in nominal.gains().items():
         setattr(D, k, v)
     og = outer.gains()
-    for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band"):
+    for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
+              "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z"):
         setattr(D, k, og[k])
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
     r_bars = []
     for j in (1, 2, 3, 4):
-        case, _d, ctl = discretized_inner_loop(vehicle, j, inner, crossover, float(rate_hz))
+        case, _d, ctl = discretized_inner_loop(vehicle, j, inner, crossover, float(rate_hz),
+                                               tuple(sorted((weights or {}).items())))
         _fill_inner(D.inner[j - 1], case, ctl)
         r_bars.append(case.r_bar)
     # the outer loop runs every whole number of controller periods nearest its period
@@ -147,7 +159,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
                   crossover=(crossover if crossover is not None else DEFAULT_CROSSOVER)
                   if inner == "full" else None,
-                  outer=outer, nominal=nominal, struct=D, r_bar=tuple(r_bars))
+                  outer=outer, nominal=nominal, detector=detector, struct=D, r_bar=tuple(r_bars))
 
 
 def _put(arr, M, capacity_name, cap):

@@ -35,11 +35,15 @@ from dataclasses import asdict, dataclass
 
 @dataclass(frozen=True)
 class OuterLoopDesign:
-    w_xy: float = 0.4          # rad/s
+    w_xy: float = 0.25         # rad/s (0.4 before the robustness campaigns, docs/robustness.md)
     w_z: float = 1.0           # rad/s
-    tilt_ref_max: float = 0.25  # rad
+    tilt_ref_max: float = 0.15  # rad (0.25 before the robustness campaigns)
     period: float = 0.01       # s (100 Hz)
     spin_band: float = 0.3     # |u~3/g - 1| <= 0.3: spin set point within 30% of r_bar
+    trim_band: float = 0.6     # |integral part of u~3| <= 0.6 g: the hover spin's trim range
+    spin_slew: float = 0.5     # rad/s^2: braking an over-fast spin at the hand-over (0: a step)
+    v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
+    v_max_z: float = 1.0       # m/s: vertical speed limit (0: none)
 
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
@@ -47,10 +51,18 @@ class OuterLoopDesign:
         return {"kp_xy": 3 * wx ** 2, "kd_xy": 3 * wx, "ki_xy": wx ** 3,
                 "kp_z": 3 * wz ** 2, "kd_z": 3 * wz, "ki_z": wz ** 3,
                 "tilt_ref_max": self.tilt_ref_max, "outer_period": self.period,
-                "spin_band": self.spin_band}
+                "spin_band": self.spin_band, "trim_band": self.trim_band, "spin_slew": self.spin_slew,
+                "pv_xy": wx, "pv_z": wz, "v_max_xy": self.v_max_xy, "v_max_z": self.v_max_z}
 
     def as_dict(self):
         return asdict(self)
+
+    @classmethod
+    def legacy(cls):
+        """The outer loop before the robustness campaigns (docs/robustness.md):
+        w_xy 0.4 rad/s, tilt 0.25 rad, no speed limit, the integral inside the
+        spin band, the spin set point stepping at the hand-over."""
+        return cls(w_xy=0.4, tilt_ref_max=0.25, trim_band=0.0, spin_slew=0.0, v_max_z=0.0)
 
 
 @dataclass(frozen=True)
@@ -59,12 +71,51 @@ class NominalDesign:
     derived feedback linearization of (phi, theta, psi, z) (derive/nominal.py)
     and a PD position loop with small-angle attitude set points."""
 
-    w_att: float = 30.0   # rad/s, critically damped roll and pitch
+    w_att: float = 15.0   # rad/s, critically damped roll and pitch (30 before the robustness
+                          # campaigns: with 0-30 ms of motor lag it loses 13 of 40 healthy flights)
     w_pos: float = 1.0    # rad/s, critically damped position and altitude
     w_yaw: float = 2.0    # rad/s: yaw authority is small (tau_r = d (f1 - f2 + f3 - f4))
+    w_int: float = 0.3    # rad/s: integral action of the position loops (0: PD only)
+
+    @classmethod
+    def legacy(cls):
+        """The healthy law before the robustness campaigns: 30 rad/s attitude, PD position."""
+        return cls(w_att=30.0, w_int=0.0)
 
     def gains(self):
+        """PD attitude gains; position and altitude PID with the characteristic
+        polynomial (s + w_pos)^2 (s + w_int) (PD at (s + w_pos)^2 when w_int = 0)."""
+        w, wi = self.w_pos, self.w_int
+        kp, kd, ki = w ** 2 + 2 * w * wi, 2 * w + wi, w ** 2 * wi
         return {"kp_att": self.w_att ** 2, "kd_att": 2 * self.w_att,
                 "kp_yaw": self.w_yaw ** 2, "kd_yaw": 2 * self.w_yaw,
-                "kp_pos": self.w_pos ** 2, "kd_pos": 2 * self.w_pos,
-                "kp_alt": self.w_pos ** 2, "kd_alt": 2 * self.w_pos}
+                "kp_pos": kp, "kd_pos": kd, "ki_pos": ki, "pv_pos": kp / kd,
+                "kp_alt": kp, "kd_alt": kd, "ki_alt": ki, "pv_alt": kp / kd}
+
+
+@dataclass(frozen=True)
+class DetectorDesign:
+    """The onboard failure detector (csrc/rotorloss.c, docs/fault_detection.md).
+
+    Residual: the measured change of (p, q) over ``window`` samples minus
+    the change Euler's equations predict from the controller's own thrust
+    model.  A stopped rotor leaves a residual along its signature (rotor 1:
+    +q, 2: +p, 3: -q, 4: -p) of the size of its lost torque; it is declared
+    when, for ``persist`` samples, that component exceeds ``ratio`` of a
+    complete loss plus ``model_error`` of the predicted change plus
+    ``noise``.
+    """
+
+    enable: bool = True
+    window: int = 20            # samples (20 ms at 1 kHz)
+    persist: int = 3            # samples
+    ratio: float = 0.5          # of a complete loss's residual
+    model_error: float = 0.3    # of the predicted change (inertia, l, motor lag)
+    min_thrust: float = 0.3     # N
+    noise: float = 0.05         # rad/s
+
+    def fields(self):
+        return {"det_enable": int(self.enable), "det_window": self.window,
+                "det_persist": self.persist, "det_ratio": self.ratio,
+                "det_model_error": self.model_error, "det_min_thrust": self.min_thrust,
+                "det_noise": self.noise}

@@ -42,8 +42,10 @@ def summarize(result: SimulationResult, window=5.0):
     last = t >= t[-1] - window
     dr = result["r"] - result.r_bar
     sat = result.saturation_times()
-    failed = f"f{result.rotor}"
-    sat[failed]["failed_rotor"] = True
+    fail = result.settings.get("failure") or {}
+    healthy = "t_fail" in fail and fail["t_fail"] is None
+    if not healthy:
+        sat[f"f{result.rotor}"]["failed_rotor"] = True
     tilt = np.maximum(np.abs(result["phi"]), np.abs(result["theta"]))
 
     def fl(v):
@@ -51,7 +53,7 @@ def summarize(result: SimulationResult, window=5.0):
 
     return {
         "status": result.status,
-        "failed_rotor": result.rotor,
+        "failed_rotor": None if healthy else result.rotor,
         "r_bar": result.r_bar,
         "duration_flown_s": float(t[-1]),
         "settings": result.settings,
@@ -102,7 +104,7 @@ def failure_initial_state(start=FAILURE_START):
     return x0
 
 
-def run_failure(case: FailureCase, duration=60.0, fail_at=2.0, detect_delay=0.1,
+def run_failure(case: FailureCase, duration=60.0, fail_at=2.0, detect_delay=None,
                 target=FAILURE_TARGET, x0=None, sim=None, outer_design=None, nominal_design=None,
                 fail_fraction=None, **run_kw):
     """Healthy hover under the nominal law, rotor J fails at ``fail_at``, the
@@ -112,6 +114,22 @@ def run_failure(case: FailureCase, duration=60.0, fail_at=2.0, detect_delay=0.1,
     x0 = failure_initial_state() if x0 is None else x0
     failure = {"t_fail": fail_at, "detect_delay": detect_delay, "fail_fraction": fail_fraction}
     return sim.run(duration, x0=x0, outer={"target": tuple(target)}, failure=failure, **run_kw), sim
+
+
+# position steps of the healthy flight (false-alarm checks): (time s, target m)
+HEALTHY_STEPS = ((10.0, (2.0, 0.0, 2.0)), (20.0, (2.0, 2.0, 3.0)), (30.0, (0.0, 2.0, 2.0)),
+                 (40.0, (0.0, 0.0, 1.5)), (50.0, (0.0, 0.0, 2.0)))
+
+
+def run_healthy(case: FailureCase, duration=60.0, target=FAILURE_TARGET, x0=None, sim=None,
+                steps=HEALTHY_STEPS, **run_kw):
+    """No failure: the healthy vehicle hovers and flies position steps with
+    the onboard detector running (false alarms); ``case`` only names the
+    controller build (all four failure cases are in every design)."""
+    sim = sim or outer_simulator(case)
+    x0 = failure_initial_state() if x0 is None else x0
+    outer = {"target": tuple(target), "waypoints": [s for s in steps if s[0] < duration]}
+    return sim.run(duration, x0=x0, outer=outer, failure={"t_fail": None}, **run_kw), sim
 
 
 def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
@@ -133,8 +151,18 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
         "largest_distance_from_target_m": float(np.max(err)),
         "min_altitude_m": float(np.min(result["z"])),
     })
+    world = result.summary or {}
     fail = result.settings.get("failure")
-    if fail:
+    failed = bool(fail) and fail.get("t_fail") is not None
+    declared = int(world.get("declared_rotor", 0)) or None
+    base.update({
+        "failure_time_s": (fail["t_fail"] if failed else None) if fail else 0.0,
+        "declared_rotor": declared,
+        "declared_at_s": float(world["declared_at"]) if declared else None,
+        "declared_by": ("detector" if fail and fail.get("detect_delay") is None else "oracle")
+        if declared else None,
+    })
+    if failed:
         t_fail = fail["t_fail"]
         after = t >= t_fail
         z_fail = float(np.interp(t_fail, t, result["z"]))

@@ -164,7 +164,7 @@ class Simulator:
 
     def __init__(self, case: FailureCase, crossover=None, rate_hz=DEFAULT_RATE, dt=5e-4,
                  tilt_limit=1.2, inner=None, true_vehicle=None, precision="double", world=None,
-                 outer_design=None, nominal_design=None):
+                 outer_design=None, nominal_design=None, inner_weights=None, detector_design=None):
         from .design import build_design, discretized_inner_loop
         from .native import GeneratedCodeError, flight_library
         dt = _finite("integration step", dt)
@@ -195,9 +195,11 @@ class Simulator:
         try:
             self.onboard = build_design(self.vehicle, rate_hz=rate_hz, precision=precision,
                                         inner=inner, crossover=crossover,
-                                        outer=outer_design, nominal=nominal_design)
+                                        outer=outer_design, nominal=nominal_design,
+                                        weights=inner_weights, detector=detector_design)
             _case, self.design, self.controller = discretized_inner_loop(
-                self.vehicle, case.rotor, inner, crossover, float(rate_hz))
+                self.vehicle, case.rotor, inner, crossover, float(rate_hz),
+                tuple(sorted((inner_weights or {}).items())))
             self._flight = flight_library(precision)
         except GeneratedCodeError as e:
             raise ConfigError(str(e)) from None
@@ -266,12 +268,17 @@ class Simulator:
         W.hold[:] = list(x0[6:9])
         W.yaw = x0[2]
         W.window = 10.0
-        if failure:
+        detector = 0
+        if failure and failure.get("t_fail") is None:
+            W.fail_rotor, W.report = 0, 0            # a healthy flight (false alarms)
+            detector = self.onboard.detector.enable
+        elif failure:
             t_fail = _finite("failure time", failure["t_fail"], 0.0)
             delay = failure.get("detect_delay")
             W.t_fail = t_fail
             if delay is None:
-                W.report = 0                       # the controller must find out itself
+                W.report = 0                       # the onboard detector must find out
+                detector = self.onboard.detector.enable
             else:
                 W.t_report = t_fail + _finite("detection delay", delay, 0.0)
             if failure.get("fail_fraction") is not None:
@@ -281,6 +288,14 @@ class Simulator:
         if outer:
             W.has_target = 1
             W.target[:] = list(_vector("target", outer["target"], 3))
+            steps = outer.get("waypoints") or ()
+            cap = self._flight.structs["#defines"]["RL_WORLD_MAX_WAYPOINTS"]
+            if len(steps) > cap:
+                raise ConfigError(f"at most {cap} waypoints, got {len(steps)}")
+            W.n_waypoints = len(steps)
+            for i, (t_wp, pos) in enumerate(steps):
+                W.waypoint_t[i] = _finite("waypoint time", t_wp, 0.0)
+                W.waypoint[3 * i:3 * i + 3] = list(_vector("waypoint", pos, 3))
         else:
             r_d = case.r_bar if refs[2] is None else refs[2]
             W.attitude_only = 1
@@ -305,6 +320,7 @@ class Simulator:
         log_arr = np.empty((n_samples + 1, ncol)) if log else None
         meas = np.empty((n_samples + 1, 12)) if measurements else None
         summ = self._flight.structs["rl_world_summary"]()
+        self.onboard.struct.det_enable = int(detector)   # the detector flies unless an oracle reports
         rows = self._call(W, x0, f0, log_arr, meas, summ)
         if summ.status == 3:
             raise ConfigError("the world rejected the configuration")

@@ -68,6 +68,12 @@ def register(subparsers):
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="fly on a dask.distributed cluster")
     p.add_argument("--time-limit", dest="time_limit", type=_positive("--time-limit"), default=300.0,
                    metavar="S", help="wall time after which a flight is recorded as an error (default 300)")
+    p.add_argument("--detector", action="store_true",
+                   help="failure scenario: the onboard detector decides the hand-over (the drawn "
+                        "detect_delay is not used); default: the report after detect_delay")
+    p.add_argument("--controller", choices=("robust", "legacy"), default=None,
+                   help="robust: the controller's defaults; legacy: the design before the "
+                        "robustness campaigns (docs/robustness.md)")
     p.add_argument("--resume", action="store_true", help="finish the campaign stored in --out")
     p.add_argument("--no-figures", dest="no_figures", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -94,7 +100,8 @@ def plan_from_args(args):
     """The Plan the options describe (None on --resume when no plan option is given)."""
     given = {k: getattr(args, k) for k in ("scenario", "failed_rotor", "n", "dispersions", "seed",
                                           "duration") if getattr(args, k) is not None}
-    if args.resume and not given and not args.grid and not args.vehicle:
+    if args.resume and not given and not args.grid and not args.vehicle and not args.detector \
+            and not args.controller:
         return None
     o = {**DEFAULTS, **given}
     if args.grid and "n" not in given:
@@ -103,10 +110,14 @@ def plan_from_args(args):
     design = Vehicle.from_toml(args.vehicle) if args.vehicle else Vehicle.paper()
     if args.scheduler and not args.scheduler.strip():
         raise CampaignError("--scheduler needs an address, e.g. tcp://127.0.0.1:8786")
+    dispersions = load(o["dispersions"])
+    if getattr(args, "detector", False):
+        from .dispersions import Dispersion
+        dispersions["detector"] = Dispersion("scenario", "detector", "constant", (1,))
     return Plan(scenarios=_list(o["scenario"], SCENARIOS, "--scenario"),
                 rotors=_list(str(o["failed_rotor"]), ROTORS, "--failed-rotor"),
                 n=o["n"], seed=o["seed"], duration=float(o["duration"]),
-                dispersions=load(o["dispersions"]), grid=[parse_grid(g) for g in args.grid or []],
+                dispersions=dispersions, controller=args.controller or "robust", grid=[parse_grid(g) for g in args.grid or []],
                 design=vehicle_mapping(design))
 
 

@@ -63,6 +63,8 @@ _STATE_OFFSETS = {"dx": 6, "dy": 7, "dz": 8, "dphi": 0, "dtheta": 1, "dpsi": 2, 
 SCENARIO_KEYS = {
     "t_fail": (2.0, "s", ("failure",), "rotor failure time"),
     "detect_delay": (0.1, "s", ("failure",), "time from the failure to the fault-tolerant loops"),
+    "detector": (0, "", ("failure",), "1: the onboard detector decides the hand-over "
+                                     "(detect_delay is then not used); 0: the report after detect_delay"),
     "speed": (0.0, "m/s", ("failure",),
               "horizontal speed at the failure, heading drawn uniformly in [0, 2 pi)"),
     **{k: (0.0, "rad" if k in ("dphi", "dtheta", "dpsi") else "rad/s" if k in ("dp", "dq", "dr") else "m",
@@ -72,7 +74,7 @@ SCENARIO_KEYS = {
 STATE_OFFSET_INDEX = _STATE_OFFSETS
 TABLES = {"vehicle": VEHICLE_KEYS, "world": tuple(WORLD_KEYS), "scenario": tuple(SCENARIO_KEYS)}
 ALL_KEYS = {k: t for t, keys in TABLES.items() for k in keys}
-INTEGER_KEYS = ("latency_samples",)
+INTEGER_KEYS = ("latency_samples", "detector")
 FORMS = ("uniform", "rel_uniform", "rel_normal", "with")
 
 

@@ -78,12 +78,12 @@ class _CoastingNominal:
     """The healthy law with the horizontal position loop open: the vehicle
     coasts level at its velocity until the failure (altitude and attitude held)."""
 
-    def __init__(self):
+    def __init__(self, legacy=False):
         from ..outer_design import NominalDesign
-        self.base = NominalDesign()
+        self.base = NominalDesign.legacy() if legacy else NominalDesign()
 
     def gains(self):
-        return {**self.base.gains(), "kp_pos": 0.0, "kd_pos": 0.0}
+        return {**self.base.gains(), "kp_pos": 0.0, "kd_pos": 0.0, "ki_pos": 0.0, "pv_pos": 0.0}
 
 
 def _case_and_sim(spec):
@@ -100,13 +100,20 @@ def _case_and_sim(spec):
     coast = bool(spec["scenario_values"].get("coast"))
     kw = {}
     if world_support():
+        from ..outer_design import NominalDesign, OuterLoopDesign
+        legacy = spec.get("controller") == "legacy"
         kw = {"true_vehicle": _vehicle(spec["true_vehicle"]), "world": dict(spec["world"])}
+        if legacy:
+            kw["outer_design"] = OuterLoopDesign.legacy()
+            kw["nominal_design"] = NominalDesign.legacy()
         if coast:
-            kw["nominal_design"] = _CoastingNominal()
+            kw["nominal_design"] = _CoastingNominal(legacy)
     elif not is_ideal(spec):
         raise FlightError("this simulator has no true_vehicle=/world= yet: only [scenario] "
                           "dispersions can be flown")
     if scenario == "inner":
+        kw.pop("outer_design", None)
+        kw.pop("nominal_design", None)
         sim = Simulator(case, crossover=DEFAULT_CROSSOVER, **kw)
     else:
         sim = sc.outer_simulator(case, **kw)
@@ -151,8 +158,9 @@ def simulate(spec, log=True):
         return sc.run_outer(case, duration=duration, x0=x0, sim=sim, **run_kw)[0]
     if not world_support() and scen.get("coast"):
         run_kw["nominal_design"] = _CoastingNominal()
+    delay = None if scen.get("detector") else scen["detect_delay"]
     return sc.run_failure(case, duration=duration, fail_at=scen["t_fail"],
-                          detect_delay=scen["detect_delay"], x0=x0, sim=sim, **run_kw)[0]
+                          detect_delay=delay, x0=x0, sim=sim, **run_kw)[0]
 
 
 def _world_metrics(spec, s):

@@ -42,6 +42,7 @@ class Plan:
     dispersions: dict            # key -> Dispersion
     grid: list = field(default_factory=list)   # [(key, [values])]
     design: dict = field(default_factory=lambda: vehicle_mapping(Vehicle.paper()))
+    controller: str = "robust"   # "robust" (the defaults) or "legacy" (before the campaigns)
 
     def __post_init__(self):
         for s in self.scenarios:
@@ -182,21 +183,24 @@ class Plan:
             scen["heading"] = used.get("heading", 0.0)
         return {"flight": flight, "draw": draw, "seed": seed, "scenario": scenario, "rotor": rotor,
                 "duration": self.duration, "drawn": used, "design_vehicle": dict(self.design),
-                "true_vehicle": true_vehicle, "world": world, "scenario_values": scen}
+                "true_vehicle": true_vehicle, "world": world, "scenario_values": scen,
+                "controller": self.controller}
 
     # -- storage -------------------------------------------------------------------
     def to_json(self):
         return {"scenarios": list(self.scenarios), "rotors": list(self.rotors), "n": self.n,
                 "seed": self.seed, "duration": self.duration,
                 "dispersions": dsp.to_json(self.dispersions),
-                "grid": [[k, list(v)] for k, v in self.grid], "design": dict(self.design)}
+                "grid": [[k, list(v)] for k, v in self.grid], "design": dict(self.design),
+                "controller": self.controller}
 
     @classmethod
     def from_json(cls, data):
         return cls(scenarios=list(data["scenarios"]), rotors=list(data["rotors"]), n=int(data["n"]),
                    seed=int(data["seed"]), duration=float(data["duration"]),
                    dispersions=dsp.from_json(data["dispersions"]),
-                   grid=[(k, list(v)) for k, v in data["grid"]], design=dict(data["design"]))
+                   grid=[(k, list(v)) for k, v in data["grid"]], design=dict(data["design"]),
+                   controller=data.get("controller", "robust"))
 
 
 def applies(key, scenario):

@@ -30,7 +30,20 @@ static const rl_alloc_fn ALLOCATION[4] = {rl_rotor1_allocation_eval, rl_rotor2_a
                                           rl_rotor3_allocation_eval, rl_rotor4_allocation_eval};
 
 static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (v > hi ? hi : v); }
-static rl_real min2(rl_real a, rl_real b) { return a < b ? a : b; }
+
+/* Speed-limited PID acceleration of one axis: kd (clamp(pv e, +-vmax) - v) + ki i.
+ * With vmax = 0 (no limit) this is kp e - kd v + ki i.  *limited: the speed
+ * limit is active (the caller then holds the integrator). */
+static rl_real axis_accel(rl_real e, rl_real v, rl_real integral, rl_real pv, rl_real kd,
+                          rl_real ki, rl_real vmax, int* limited) {
+  rl_real v_ref = pv * e;
+  *limited = 0;
+  if (vmax > RL_C(0.0) && RL_FABS(v_ref) > vmax) {
+    v_ref = v_ref > RL_C(0.0) ? vmax : -vmax;
+    *limited = 1;
+  }
+  return kd * (v_ref - v) + ki * integral;
+}
 
 /* out = C x + D in (row-major, p x n and p x m) */
 static void lti_output(int n, int m, int p, const rl_real* C, const rl_real* D, const rl_real* x,
@@ -117,6 +130,8 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
   if (!(d->Ts > RL_C(0.0)) || d->outer_every < 1) return RL_ERR_ARG;
   for (i = 0; i < 4; ++i) {
     const rl_inner_design* in = &d->inner[i];
+    if (d->det_enable && (d->det_window < 2 || d->det_window > RL_DET_N_MAX || d->det_persist < 1))
+      return RL_ERR_ARG;
     if ((in->ny != 3 && in->ny != 5) || in->nw < 1 || in->nw > RL_NW_MAX || in->nks < 0 ||
         in->nks > RL_NK_MAX || in->nw1 < 0 || in->nw1 > RL_NW1_MAX || in->nw2 < 0 ||
         in->nw2 > RL_NW2_MAX)
@@ -175,6 +190,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->samples_ft = 0;
   /* the fault-tolerant loops start from rest */
   memset(ctl->oi, 0, sizeof ctl->oi);
+  ctl->r_cmd_set = 0;
   memset(ctl->xw2, 0, sizeof ctl->xw2);
   memset(ctl->xks, 0, sizeof ctl->xks);
   memset(ctl->xw1, 0, sizeof ctl->xw1);
@@ -189,11 +205,11 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   rl_real y[4], dy[4], w[4], e[3], ax, ay;
   const rl_real sp = RL_SIN(x[2]), cp = RL_COS(x[2]);
   const rl_real lim = d->tilt_ref_max_healthy;
-  int i;
+  int i, lx, ly, lz;
   rl_nominal_outputs_eval(x, d->k, y, dy);
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  ax = d->kp_pos * e[0] - d->kd_pos * x[9] + d->ki_pos * ctl->hi[0];
-  ay = d->kp_pos * e[1] - d->kd_pos * x[10] + d->ki_pos * ctl->hi[1];
+  ax = axis_accel(e[0], x[9], ctl->hi[0], d->pv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &lx);
+  ay = axis_accel(e[1], x[10], ctl->hi[1], d->pv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &ly);
   ctl->ref[0] = clamp((sp * ax - cp * ay) * d->inv_g, -lim, lim);
   ctl->ref[1] = clamp((cp * ax + sp * ay) * d->inv_g, -lim, lim);
   ctl->ref[2] = RL_C(0.0);
@@ -201,14 +217,14 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   w[1] = -d->kp_att * (y[1] - ctl->ref[1]) - d->kd_att * dy[1];
   /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
   w[2] = -d->kp_yaw * (y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
-  w[3] = d->kp_alt * e[2] - d->kd_alt * dy[3] + d->ki_alt * ctl->hi[2];
+  w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->kd_alt, d->ki_alt, d->v_max_z, &lz);
   rl_nominal_law_eval(x, w, d->k, f_cmd);
-  /* integrate only while the tilt set points are not saturated */
-  if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {
+  /* integrate only while no set point saturates */
+  if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim && !lx && !ly) {
     ctl->hi[0] += d->Ts * e[0];
     ctl->hi[1] += d->Ts * e[1];
   }
-  ctl->hi[2] += d->Ts * e[2];
+  if (!lz) ctl->hi[2] += d->Ts * e[2];
 }
 
 /* Outer loop (Sec. III.C.2): PID on the Earth-frame accelerations of Eqs.
@@ -219,15 +235,35 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
   const rl_real g = d->params[1];
   rl_real e[3], a[3], ut3, sp, cp, u1, u2;
   const rl_real lim = d->tilt_ref_max;
-  int i, sat_xy, sat_z;
+  int i, sat_xy, sat_z, lx, ly, lz;
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  a[0] = d->kp_xy * e[0] - d->kd_xy * x[9] + d->ki_xy * ctl->oi[0] + d->kt_over_m * x[9];
-  a[1] = d->kp_xy * e[1] - d->kd_xy * x[10] + d->ki_xy * ctl->oi[1] + d->kt_over_m * x[10];
-  a[2] = d->kp_z * e[2] - d->kd_z * x[11] + d->ki_z * ctl->oi[2] + d->kt_over_m * x[11];
-  /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr r_d / (d m) */
-  ut3 = clamp(a[2] + g, (RL_C(1.0) - d->spin_band) * g,
-              min2((RL_C(1.0) + d->spin_band) * g, d->lift_max));
-  sat_z = (a[2] + g) != ut3;
+  a[0] = axis_accel(e[0], x[9], ctl->oi[0], d->pv_xy, d->kd_xy, d->ki_xy, d->v_max_xy, &lx) +
+         d->kt_over_m * x[9];
+  a[1] = axis_accel(e[1], x[10], ctl->oi[1], d->pv_xy, d->kd_xy, d->ki_xy, d->v_max_xy, &ly) +
+         d->kt_over_m * x[10];
+  a[2] = axis_accel(e[2], x[11], RL_C(0.0), d->pv_z, d->kd_z, RL_C(0.0), d->v_max_z, &lz) +
+         d->kt_over_m * x[11];
+  /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr r_d / (d m).  The transient
+   * part stays within +-spin_band g; the integral acts outside that band as
+   * the trim of the hover spin, which a mass or k_r / d error moves away from
+   * the model's r_bar (bounded to the trim band) */
+  if (d->trim_band <= RL_C(0.0)) {
+    /* the design before the robustness campaigns: the integral inside the band */
+    const rl_real all = a[2] + d->ki_z * ctl->oi[2] + g;
+    ut3 = clamp(all, (RL_C(1.0) - d->spin_band) * g, (RL_C(1.0) + d->spin_band) * g);
+    if (ut3 > d->lift_max) ut3 = d->lift_max;
+    sat_z = ut3 != all;
+  } else {
+    const rl_real trim = clamp(d->ki_z * ctl->oi[2], -d->trim_band * g, d->trim_band * g);
+    const rl_real pd = clamp(a[2], -d->spin_band * g, d->spin_band * g);
+    sat_z = pd != a[2];
+    ut3 = pd + g + trim;
+    if (ut3 > d->lift_max) {
+      ut3 = d->lift_max;
+      sat_z = 1;
+    }
+    if (ut3 < RL_C(0.1) * g) ut3 = RL_C(0.1) * g;
+  }
   /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2) */
   sp = RL_SIN(x[2]);
   cp = RL_COS(x[2]);
@@ -237,13 +273,38 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
   ctl->ref[0] = clamp(u1, -lim, lim);
   ctl->ref[1] = clamp(u2, -lim, lim);
   ctl->ref[2] = (r_bar > RL_C(0.0) ? ut3 : -ut3) * d->md_over_kr;
+  if (d->spin_slew > RL_C(0.0) && ctl->r_cmd_set < 2) {
+    /* soften the braking of an over-fast spin at the hand-over: thrust is
+     * what brakes it (tau_r = d u_f), so a spin set point that steps below
+     * the measured spin cuts the thrust and drops the vehicle.  From the
+     * measured spin the set point slews at spin_slew down to the outer
+     * loop's; once it has met it (at once when spinning up) it follows it. */
+    const rl_real step = d->spin_slew * h;
+    if (!ctl->r_cmd_set) {
+      ctl->r_cmd = x[5];
+      ctl->r_cmd_set = 1;
+    }
+    if (RL_FABS(ctl->ref[2]) >= RL_FABS(ctl->r_cmd) || ctl->ref[2] * ctl->r_cmd <= RL_C(0.0)) {
+      ctl->r_cmd_set = 2;
+    } else {
+      ctl->r_cmd -= ctl->r_cmd > RL_C(0.0) ? step : -step;
+      ctl->ref[2] = ctl->r_cmd;
+    }
+  }
   /* conditional integration: no windup while a set point saturates */
-  sat_xy = RL_FABS(u1) >= lim || RL_FABS(u2) >= lim;
+  sat_xy = RL_FABS(u1) >= lim || RL_FABS(u2) >= lim || lx || ly;
+  sat_z = sat_z || lz;
   if (!sat_xy) {
     ctl->oi[0] += h * e[0];
     ctl->oi[1] += h * e[1];
   }
-  if (!sat_z) ctl->oi[2] += h * e[2];
+  if (!sat_z) {
+    /* the trim stops at its band (no windup beyond it) */
+    const rl_real next = ctl->oi[2] + h * e[2];
+    if (d->trim_band <= RL_C(0.0) || RL_FABS(d->ki_z * next) <= d->trim_band * g ||
+        RL_FABS(next) < RL_FABS(ctl->oi[2]))
+      ctl->oi[2] = next;
+  }
 }
 
 /* One fault-tolerant sample: outer loop, inner loop, robust law, allocation,
@@ -318,6 +379,95 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
   ++ctl->samples_ft;
 }
 
+/* The failure detector (healthy mode), once per sample with the measured
+ * rates and the thrust model of the sample that just ended.
+ *
+ * Residual over the window: R = (p, q)_now - (p, q)_N ago - sum of the
+ * model's predicted changes (Euler's equations with the thrust model).  A
+ * stopped rotor j removes its torque: R points along its signature
+ * (rotor 1: +q, 3: -q, 2: +p, 4: -p) with the size N Ts l f_j / I_xx of a
+ * complete loss.  Declared when, for det_persist samples, one rotor's
+ * component exceeds det_ratio of that size plus a margin for what the model
+ * may miss (det_model_error of the predicted change, det_noise), and the
+ * other axis' residual is smaller. */
+static void detect(rl_controller* ctl, const rl_real* x) {
+  const rl_design* d = ctl->design;
+  const int n = d->det_window;
+  const int head = ctl->det_head;
+  rl_real* rate = &ctl->det_rate[2 * head];
+  rl_real* pred = &ctl->det_pred[2 * head];
+  rl_real* thr = &ctl->det_thrust[4 * head];
+  const int oldest = (head + 1) % n; /* the slot of N samples ago, after this one is written */
+  rl_real pp, pq;
+  int i, best = 0;
+  /* predicted change over the sample that ended now, from the previous rates */
+  if (ctl->det_filled > 0) {
+    const int prev = (head + n - 1) % n;
+    const rl_real p0 = ctl->det_rate[2 * prev], q0 = ctl->det_rate[2 * prev + 1];
+    const rl_real* f = ctl->f_est;
+    pp = d->l_over_Ixx * (f[3] - f[1]) - d->kr_over_Ixx * p0 - d->gyro_coupling * q0 * x[5];
+    pq = d->l_over_Ixx * (f[2] - f[0]) - d->kr_over_Ixx * q0 + d->gyro_coupling * p0 * x[5];
+    pred[0] = pp * d->Ts;
+    pred[1] = pq * d->Ts;
+  } else {
+    pred[0] = pred[1] = RL_C(0.0);
+  }
+  for (i = 0; i < 4; ++i) thr[i] = ctl->f_est[i];
+  rate[0] = x[3];
+  rate[1] = x[4];
+  ctl->det_head = (head + 1) % n;
+  ++ctl->det_filled;
+  ctl->det_score = RL_C(0.0);
+  if (ctl->det_filled > n) {
+    /* window: samples oldest+1 .. head (n - 1 changes) */
+    rl_real Rp = rate[0] - ctl->det_rate[2 * oldest], Rq = rate[1] - ctl->det_rate[2 * oldest + 1];
+    rl_real Pp = RL_C(0.0), Pq = RL_C(0.0), fbar[4] = {RL_C(0.0), RL_C(0.0), RL_C(0.0), RL_C(0.0)};
+    rl_real span = RL_C(0.0);
+    int k = (oldest + 1) % n, m;
+    for (m = 0; m < n - 1; ++m) {
+      Pp += ctl->det_pred[2 * k];
+      Pq += ctl->det_pred[2 * k + 1];
+      for (i = 0; i < 4; ++i) fbar[i] += ctl->det_thrust[4 * k + i];
+      span += d->Ts;
+      k = (k + 1) % n;
+    }
+    Rp -= Pp;
+    Rq -= Pq;
+    {
+      /* signature axis and sign per rotor: 1 +q, 2 +p, 3 -q, 4 -p */
+      static const int axis[4] = {1, 0, 1, 0};
+      static const int sign[4] = {1, 1, -1, -1};
+      rl_real best_score = RL_C(0.0);
+      for (i = 0; i < 4; ++i) {
+        const rl_real f_mean = fbar[i] / (rl_real)(n - 1);
+        const rl_real along = (axis[i] ? Rq : Rp) * (rl_real)sign[i];
+        const rl_real across = axis[i] ? Rp : Rq;
+        const rl_real full = span * d->l_over_Ixx * f_mean; /* complete loss */
+        const rl_real margin =
+            d->det_model_error * RL_FABS(axis[i] ? Pq : Pp) + d->det_noise;
+        rl_real score;
+        if (f_mean < d->det_min_thrust) continue;
+        score = (along - margin) / full;
+        if (score > best_score && RL_FABS(across) < along) {
+          best_score = score;
+          best = i + 1;
+        }
+      }
+      ctl->det_score = best_score;
+      if (best_score < d->det_ratio) best = 0;
+    }
+  }
+  if (best && best == ctl->det_candidate) {
+    if (++ctl->det_count >= d->det_persist) {
+      rl_report_failure(ctl, best);
+      ctl->detected = 1;
+    }
+  } else {
+    ctl->det_candidate = best;
+    ctl->det_count = best ? 1 : 0;
+  }
+}
+
 int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   const rl_design* d;
   rl_real f[4];
@@ -333,6 +483,7 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
     for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
     return RL_ERR_SINGULAR;
   }
+  if (ctl->mode == RL_MODE_HEALTHY && d->det_enable) detect(ctl, meas);
   if (ctl->mode == RL_MODE_FAULT_TOLERANT)
     fault_tolerant_step(ctl, meas, f);
   else

@@ -48,6 +48,9 @@ typedef double rl_real;
 #define RL_NW2_MAX 1 /* order of W2 */
 #endif
 #define RL_NY_MAX 5 /* measured outputs of the inner loop: 3 or 5 (x_hat) */
+#ifndef RL_DET_N_MAX
+#define RL_DET_N_MAX 32 /* longest residual window of the failure detector (samples) */
+#endif
 #define RL_NW_MAX 3 /* shaped inputs w, v = S w */
 
 /* modes (rl_step's return value when >= 0) and errors (< 0) */
@@ -109,6 +112,14 @@ typedef struct {
   rl_real kd_alt;
   rl_real ki_alt;
   rl_real tilt_ref_max_healthy; /* rad */
+  /* both position loops: a = kd (v_ref - v) + ki int(e), v_ref = clamp(pv e, +-v_max):
+   * the PID kp e - kd v + ki int(e) with pv = kp / kd, and a speed limit (0: none) */
+  rl_real pv_pos;
+  rl_real pv_alt;
+  rl_real pv_xy;
+  rl_real pv_z;
+  rl_real v_max_xy;   /* m/s */
+  rl_real v_max_z;    /* m/s */
   /* outer loop of the fault-tolerant mode: PID at (s + w)^3 per axis */
   rl_real kp_xy;
   rl_real kd_xy;
@@ -117,8 +128,23 @@ typedef struct {
   rl_real kd_z;
   rl_real ki_z;
   rl_real tilt_ref_max; /* rad */
-  rl_real spin_band;    /* |u~3 / g - 1| <= spin_band */
+  rl_real spin_band;    /* transient part of u~3: within +-spin_band g */
+  rl_real trim_band;    /* hover trim (the integral) of u~3: within +-trim_band g */
+  rl_real spin_slew;    /* the spin set point moves at most this fast (rad/s^2); 0: a step */
   int outer_every;      /* the outer loop runs every outer_every samples */
+  /* onboard failure detection (healthy mode): the body-rate change over the
+   * last det_window samples against the change the model predicts from the
+   * commanded thrusts; a rotor whose signature explains the residual */
+  int det_enable;       /* 1: detect and hand over by itself */
+  int det_window;       /* samples in the residual window (<= RL_DET_N_MAX) */
+  int det_persist;      /* consecutive samples the decision must hold */
+  rl_real det_ratio;    /* residual along a rotor's signature / that of its complete loss */
+  rl_real det_model_error; /* part of the predicted change the model may miss */
+  rl_real det_min_thrust;  /* N: a rotor commanded below this is not judged */
+  rl_real det_noise;    /* rad/s: residual floor (sensor noise) */
+  rl_real l_over_Ixx;   /* l / I_xx */
+  rl_real kr_over_Ixx;  /* k_r / I_xx (rotational drag) */
+  rl_real gyro_coupling; /* (I_zz - I_xx) / I_xx */
   rl_inner_design inner[4]; /* one per failed rotor 1..4 */
 } rl_design;
 
@@ -137,11 +163,23 @@ typedef struct {
   rl_real oi[3];       /* outer-loop integrators */
   rl_real hi[3];       /* healthy position-loop integrators */
   rl_real v[3];        /* last linearizing-law input v */
+  rl_real r_cmd;       /* slewed spin set point (rad/s) */
+  int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r, 2 done */
   rl_real xw2[RL_NW2_MAX];
   rl_real xks[RL_NK_MAX];
   rl_real xw1[RL_NW1_MAX];
   rl_real f_cmd[4];  /* last thrust command (N) */
   rl_real f_est[4];  /* the controller's model of the realized thrusts (N) */
+  /* failure detector */
+  rl_real det_rate[RL_DET_N_MAX * 2];  /* measured (p, q), ring */
+  rl_real det_pred[RL_DET_N_MAX * 2];  /* predicted change of (p, q) over each sample, ring */
+  rl_real det_thrust[RL_DET_N_MAX * 4]; /* thrust model over each sample, ring */
+  int det_head;        /* next slot */
+  long det_filled;     /* samples in the rings */
+  int det_candidate;   /* rotor the residual points to (0: none) */
+  int det_count;       /* consecutive samples it did */
+  int detected;        /* 1: the hand-over came from the detector */
+  rl_real det_score;   /* last residual / complete-loss residual of the candidate */
 } rl_controller;
 
 /* Start healthy, holding `position` (m) and `yaw` (rad), with design `d`. */

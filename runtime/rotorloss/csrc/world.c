@@ -97,7 +97,7 @@ static int flying(const rl_world_config* w, const double* x, int* status) {
 static int config_ok(const rl_world_config* w) {
   int i;
   if (!(w->dt > 0.0) || w->steps_per_sample < 1 || w->n_samples < 0 || w->latency_samples < 0 ||
-      w->latency_samples > 64 || w->fail_rotor < 0 || w->fail_rotor > 4 || !(w->tilt_limit > 0.0) ||
+      w->latency_samples > 64 || w->n_waypoints < 0 || w->n_waypoints > RL_WORLD_MAX_WAYPOINTS || w->fail_rotor < 0 || w->fail_rotor > 4 || !(w->tilt_limit > 0.0) ||
       !(w->f_max > w->f_min) || !(w->rate_limit > 0.0) || !(w->tau_motor >= 0.0) ||
       !(w->fail_fraction >= 0.0 && w->fail_fraction <= 1.0) || !(w->window >= 0.0))
     return 0;
@@ -120,7 +120,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   double t = 0.0, Ts, lag, t_window;
   rl_real pos[3], meas[12], cmd_r[4], tmp[4];
   long k, rows = 0;
-  int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, reported = 0;
+  int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, reported = 0, next_wp = 0;
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
@@ -168,6 +168,11 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     if (w->fail_rotor && !failed && t + 1e-12 >= w->t_fail) {
       failed = 1;
       sm->z_at_fail = x[8];
+    }
+    while (next_wp < w->n_waypoints && t + 1e-12 >= w->waypoint_t[next_wp]) {
+      for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->waypoint[3 * next_wp + i];
+      rl_set_target(&ctl, pos);
+      ++next_wp;
     }
     if (w->fail_rotor && w->report && !reported && t + 1e-12 >= w->t_report) {
       rl_report_failure(&ctl, w->fail_rotor);

@@ -26,6 +26,8 @@
   "f3_cmd,f4_cmd,v1,v2,v3,mode,x_ref,y_ref,z_ref"
 #define RL_LOG_COLUMNS 31
 
+#define RL_WORLD_MAX_WAYPOINTS 8
+
 #define RL_WORLD_OK 0
 #define RL_WORLD_LOST_CONTROL 1
 #define RL_WORLD_CRASHED 2
@@ -63,6 +65,9 @@ typedef struct {
   double att_ref[3];
   int seed_thrusts;      /* 1: rl_set_thrust_estimate(f0) after rl_init */
   double window;         /* summary: the last `window` seconds (s) */
+  int n_waypoints;       /* position steps: rl_set_target(waypoint[i]) at waypoint_t[i] */
+  double waypoint_t[RL_WORLD_MAX_WAYPOINTS];
+  double waypoint[RL_WORLD_MAX_WAYPOINTS * 3];
 } rl_world_config;
 
 /* What a flight comes to, computed on the fly (no log needed). */
