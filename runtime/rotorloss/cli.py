@@ -13,6 +13,7 @@ memory of the flight) before anything heavy runs; outputs go through
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import contextlib
 import math
 import os

@@ -99,7 +99,7 @@ class Design:
 
 def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision="double",
                  inner="parked", crossover=None, outer=None, nominal=None, weights=None,
-                 detector=None) -> Design:
+                 detector=None, tau_motor_model=0.0) -> Design:
     """The controller's design for ``vehicle`` (default the paper's).
 
     Parameters
@@ -132,6 +132,8 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     D.k[:] = list(np.asarray(default_library().function("law_constants")(p)).ravel())
     D.f_min, D.f_max, D.rate_limit = vehicle.f_min, vehicle.f_max, vehicle.rate_limit
     D.tilt_max_law = TILT_MAX_LAW
+    # the controller's motor model: first-order lag tau_motor_model (0: none)
+    D.motor_lag = 1.0 - math.exp(-Ts / tau_motor_model) if tau_motor_model > 0 else 1.0
     D.inv_g = 1.0 / vehicle.g
     D.kt_over_m = vehicle.kt / vehicle.m
     D.md_over_kr = vehicle.m * vehicle.d / vehicle.kr
@@ -148,6 +150,9 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
               "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z"):
         setattr(D, k, og[k])
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
+    for k in ("pos", "alt", "xy", "z"):
+        pv = getattr(D, f"pv_{k}")
+        setattr(D, f"ipv_{k}", 1.0 / pv if pv > 0 else 0.0)
     r_bars = []
     for j in (1, 2, 3, 4):
         case, _d, ctl = discretized_inner_loop(vehicle, j, inner, crossover, float(rate_hz),

@@ -107,9 +107,9 @@ class DetectorDesign:
     """
 
     enable: bool = True
-    window: int = 20            # samples (20 ms at 1 kHz)
-    persist: int = 3            # samples
-    ratio: float = 0.5          # of a complete loss's residual
+    window: int = 10            # samples (10 ms at 1 kHz)
+    persist: int = 2            # samples
+    ratio: float = 0.4          # of a complete loss's residual
     model_error: float = 0.3    # of the predicted change (inertia, l, motor lag)
     min_thrust: float = 0.3     # N
     noise: float = 0.05         # rad/s

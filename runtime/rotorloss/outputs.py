@@ -389,10 +389,13 @@ def plot_singular_values(design, path: Path, omega=None):
 
 
 def _events(ax, result):
+    """The failure (red) and the hand-over (grey), when the flight had them."""
     fail = result.settings.get("failure")
-    if fail:
+    if fail and fail.get("t_fail") is not None:
         ax.axvline(fail["t_fail"], color="r", ls=":", lw=0.8)
-        ax.axvline(fail["t_fail"] + fail["detect_delay"], color="0.4", ls=":", lw=0.8)
+    declared_at = (result.summary or {}).get("declared_at", -1.0)
+    if declared_at is not None and declared_at >= 0 and (result.summary or {}).get("declared_rotor"):
+        ax.axvline(declared_at, color="0.4", ls=":", lw=0.8)
 
 
 def plot_path_3d(result: SimulationResult, path: Path):

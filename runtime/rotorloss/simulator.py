@@ -164,7 +164,8 @@ class Simulator:
 
     def __init__(self, case: FailureCase, crossover=None, rate_hz=DEFAULT_RATE, dt=5e-4,
                  tilt_limit=1.2, inner=None, true_vehicle=None, precision="double", world=None,
-                 outer_design=None, nominal_design=None, inner_weights=None, detector_design=None):
+                 outer_design=None, nominal_design=None, inner_weights=None, detector_design=None,
+                 tau_motor_model=None):
         from .design import build_design, discretized_inner_loop
         from .native import GeneratedCodeError, flight_library
         dt = _finite("integration step", dt)
@@ -196,7 +197,9 @@ class Simulator:
             self.onboard = build_design(self.vehicle, rate_hz=rate_hz, precision=precision,
                                         inner=inner, crossover=crossover,
                                         outer=outer_design, nominal=nominal_design,
-                                        weights=inner_weights, detector=detector_design)
+                                        weights=inner_weights, detector=detector_design,
+                                        **({} if tau_motor_model is None else
+                                           {"tau_motor_model": tau_motor_model}))
             _case, self.design, self.controller = discretized_inner_loop(
                 self.vehicle, case.rotor, inner, crossover, float(rate_hz),
                 tuple(sorted((inner_weights or {}).items())))

@@ -32,15 +32,18 @@ static const rl_alloc_fn ALLOCATION[4] = {rl_rotor1_allocation_eval, rl_rotor2_a
 static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 /* Speed-limited PID acceleration of one axis: kd (clamp(pv e, +-vmax) - v) + ki i.
- * With vmax = 0 (no limit) this is kp e - kd v + ki i.  *limited: the speed
- * limit is active (the caller then holds the integrator). */
-static rl_real axis_accel(rl_real e, rl_real v, rl_real integral, rl_real pv, rl_real kd,
-                          rl_real ki, rl_real vmax, int* limited) {
+ * Without the limit (vmax = 0, or |pv e| <= vmax) this is kp e - kd v + ki i.
+ * *sig: what the integrator i integrates: the position error e, or, while the
+ * speed limit holds, the speed error in position units (v_ref - v) / pv, so
+ * that a thrust or drag bias is still trimmed out during a long limited
+ * climb or descent (ipv = 1 / pv). */
+static rl_real axis_accel(rl_real e, rl_real v, rl_real integral, rl_real pv, rl_real ipv, rl_real kd,
+                          rl_real ki, rl_real vmax, rl_real* sig) {
   rl_real v_ref = pv * e;
-  *limited = 0;
+  *sig = e;
   if (vmax > RL_C(0.0) && RL_FABS(v_ref) > vmax) {
     v_ref = v_ref > RL_C(0.0) ? vmax : -vmax;
-    *limited = 1;
+    *sig = (v_ref - v) * ipv;
   }
   return kd * (v_ref - v) + ki * integral;
 }
@@ -103,15 +106,16 @@ static int solve3(const rl_real* Mcm, const rl_real* r, rl_real* z) {
   return 0;
 }
 
-/* The controller's model of its actuators over h seconds: saturation, rate
- * limit, the handed-over rotor at 0 (failed: 1..4, or 0). */
+/* The controller's model of its actuators over one sample: first-order lag
+ * (motor_lag), rate limit, saturation, the handed-over rotor at 0 (failed:
+ * 1..4, or 0). */
 static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd, rl_real* f,
                            rl_real h) {
   int i;
   const rl_real step_max = d->rate_limit * h;
   for (i = 0; i < 4; ++i) {
     rl_real target = clamp(f_cmd[i], d->f_min, d->f_max);
-    rl_real step = clamp(target - f[i], -step_max, step_max);
+    rl_real step = clamp(d->motor_lag * (target - f[i]), -step_max, step_max);
     f[i] = (i == failed - 1) ? RL_C(0.0) : clamp(f[i] + step, d->f_min, d->f_max);
   }
 }
@@ -205,11 +209,12 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   rl_real y[4], dy[4], w[4], e[3], ax, ay;
   const rl_real sp = RL_SIN(x[2]), cp = RL_COS(x[2]);
   const rl_real lim = d->tilt_ref_max_healthy;
-  int i, lx, ly, lz;
+  rl_real sx, sy, sz;
+  int i;
   rl_nominal_outputs_eval(x, d->k, y, dy);
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  ax = axis_accel(e[0], x[9], ctl->hi[0], d->pv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &lx);
-  ay = axis_accel(e[1], x[10], ctl->hi[1], d->pv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &ly);
+  ax = axis_accel(e[0], x[9], ctl->hi[0], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sx);
+  ay = axis_accel(e[1], x[10], ctl->hi[1], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sy);
   ctl->ref[0] = clamp((sp * ax - cp * ay) * d->inv_g, -lim, lim);
   ctl->ref[1] = clamp((cp * ax + sp * ay) * d->inv_g, -lim, lim);
   ctl->ref[2] = RL_C(0.0);
@@ -217,14 +222,14 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   w[1] = -d->kp_att * (y[1] - ctl->ref[1]) - d->kd_att * dy[1];
   /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
   w[2] = -d->kp_yaw * (y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
-  w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->kd_alt, d->ki_alt, d->v_max_z, &lz);
+  w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt, d->v_max_z, &sz);
   rl_nominal_law_eval(x, w, d->k, f_cmd);
   /* integrate only while no set point saturates */
-  if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim && !lx && !ly) {
-    ctl->hi[0] += d->Ts * e[0];
-    ctl->hi[1] += d->Ts * e[1];
+  if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {
+    ctl->hi[0] += d->Ts * sx;
+    ctl->hi[1] += d->Ts * sy;
   }
-  if (!lz) ctl->hi[2] += d->Ts * e[2];
+  ctl->hi[2] += d->Ts * sz;
 }
 
 /* Outer loop (Sec. III.C.2): PID on the Earth-frame accelerations of Eqs.
@@ -235,13 +240,14 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
   const rl_real g = d->params[1];
   rl_real e[3], a[3], ut3, sp, cp, u1, u2;
   const rl_real lim = d->tilt_ref_max;
-  int i, sat_xy, sat_z, lx, ly, lz;
+  rl_real sx, sy, sz;
+  int i, sat_xy, sat_z;
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  a[0] = axis_accel(e[0], x[9], ctl->oi[0], d->pv_xy, d->kd_xy, d->ki_xy, d->v_max_xy, &lx) +
-         d->kt_over_m * x[9];
-  a[1] = axis_accel(e[1], x[10], ctl->oi[1], d->pv_xy, d->kd_xy, d->ki_xy, d->v_max_xy, &ly) +
-         d->kt_over_m * x[10];
-  a[2] = axis_accel(e[2], x[11], RL_C(0.0), d->pv_z, d->kd_z, RL_C(0.0), d->v_max_z, &lz) +
+  a[0] = axis_accel(e[0], x[9], ctl->oi[0], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
+                    &sx) + d->kt_over_m * x[9];
+  a[1] = axis_accel(e[1], x[10], ctl->oi[1], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
+                    &sy) + d->kt_over_m * x[10];
+  a[2] = axis_accel(e[2], x[11], RL_C(0.0), d->pv_z, d->ipv_z, d->kd_z, RL_C(0.0), d->v_max_z, &sz) +
          d->kt_over_m * x[11];
   /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr r_d / (d m).  The transient
    * part stays within +-spin_band g; the integral acts outside that band as
@@ -292,15 +298,14 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
     }
   }
   /* conditional integration: no windup while a set point saturates */
-  sat_xy = RL_FABS(u1) >= lim || RL_FABS(u2) >= lim || lx || ly;
-  sat_z = sat_z || lz;
+  sat_xy = RL_FABS(u1) >= lim || RL_FABS(u2) >= lim;
   if (!sat_xy) {
-    ctl->oi[0] += h * e[0];
-    ctl->oi[1] += h * e[1];
+    ctl->oi[0] += h * sx;
+    ctl->oi[1] += h * sy;
   }
   if (!sat_z) {
     /* the trim stops at its band (no windup beyond it) */
-    const rl_real next = ctl->oi[2] + h * e[2];
+    const rl_real next = ctl->oi[2] + h * sz;
     if (d->trim_band <= RL_C(0.0) || RL_FABS(d->ki_z * next) <= d->trim_band * g ||
         RL_FABS(next) < RL_FABS(ctl->oi[2]))
       ctl->oi[2] = next;

@@ -94,6 +94,7 @@ typedef struct {
   rl_real f_min;          /* the controller's model of its actuators (N, N, N/s) */
   rl_real f_max;
   rl_real rate_limit;
+  rl_real motor_lag;      /* 1 - exp(-Ts / tau_motor) of the controller's motor model (1: no lag) */
   rl_real tilt_max_law;   /* |phi|, |theta| beyond which the law is refused (rad) */
   /* parameter-only quantities of the loops below, precomputed (no division per step) */
   rl_real inv_g;          /* 1 / g */
@@ -118,6 +119,10 @@ typedef struct {
   rl_real pv_alt;
   rl_real pv_xy;
   rl_real pv_z;
+  rl_real ipv_pos;    /* 1 / pv_*: the speed error in position units, for the integrators */
+  rl_real ipv_alt;
+  rl_real ipv_xy;
+  rl_real ipv_z;
   rl_real v_max_xy;   /* m/s */
   rl_real v_max_z;    /* m/s */
   /* outer loop of the fault-tolerant mode: PID at (s + w)^3 per axis */
