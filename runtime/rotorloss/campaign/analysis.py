@@ -109,7 +109,7 @@ def percentiles(rows, metric_names):
 
 # the metric that ranks flights from best to worst, per scenario
 BADNESS = {"failure": "final_position_error_m", "outer": "max_position_error_last_10s_m",
-           "inner": "max_abs_last_5s.phi"}
+           "inner": "max_abs_last_5s.phi", "healthy": "max_tilt"}
 
 
 def worst_flights(rows, scenario, count=10):

@@ -68,7 +68,8 @@ SCENARIO_KEYS = {
     "speed": (0.0, "m/s", ("failure",),
               "horizontal speed at the failure, heading drawn uniformly in [0, 2 pi)"),
     **{k: (0.0, "rad" if k in ("dphi", "dtheta", "dpsi") else "rad/s" if k in ("dp", "dq", "dr") else "m",
-           ("failure", "outer", "inner") if k not in ("dx", "dy", "dz") else ("failure", "outer"),
+           ("failure", "outer", "inner", "healthy") if k not in ("dx", "dy", "dz")
+           else ("failure", "outer", "healthy"),
            f"offset of the initial {k[1:]}") for k in _STATE_OFFSETS},
 }
 STATE_OFFSET_INDEX = _STATE_OFFSETS

@@ -34,6 +34,7 @@ SUCCESS_CRITERIA = {
     "outer": "status ok and max position error over the last 10 s < 0.05 m",
     "failure": "status ok and final position error < 0.1 m",
     "inner": "status ok and, over the last 5 s, |phi|, |theta| < 1e-3 rad and |r - r_bar| < 1e-2 rad/s",
+    "healthy": "status ok and no rotor declared failed (no false alarm) over a flight with position steps",
 }
 # summary entries that are settings or inputs, not outcomes
 _NOT_METRICS = {"status", "failed_rotor", "r_bar", "settings", "target", "saturation_s", "fail_at_s",
@@ -126,7 +127,7 @@ def initial_state(spec, case):
     start plus dx, dy) at t_fail with the drawn horizontal velocity."""
     from .. import scenarios as sc
     scen = spec["scenario_values"]
-    if spec["scenario"] == "failure":
+    if spec["scenario"] in ("failure", "healthy"):
         x0 = sc.failure_initial_state()
     else:
         x0 = sc.inner_initial_state(case)
@@ -156,6 +157,8 @@ def simulate(spec, log=True):
     run_kw = {} if log or not metrics_only_support() else {"log": False}
     if spec["scenario"] == "outer":
         return sc.run_outer(case, duration=duration, x0=x0, sim=sim, **run_kw)[0]
+    if spec["scenario"] == "healthy":
+        return sc.run_healthy(case, duration=duration, x0=x0, sim=sim, **run_kw)[0]
     if not world_support() and scen.get("coast"):
         run_kw["nominal_design"] = _CoastingNominal()
     delay = None if scen.get("detector") else scen["detect_delay"]
@@ -173,6 +176,9 @@ def _world_metrics(spec, s):
          "max_tilt": float(s["max_tilt"]), "min_altitude_m": float(s["min_z"]),
          "controller_errors": float(s["ctl_errors"])}
     reported = {}
+    if spec["scenario"] == "healthy":
+        reported["declared_rotor"] = int(s["declared_rotor"]) or None
+        reported["detection_time_s"] = None if s["declared_at"] < 0 else float(s["declared_at"])
     if spec["scenario"] == "failure":
         t_fail = spec["scenario_values"]["t_fail"]
         m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"])
@@ -194,6 +200,8 @@ def outcome(spec, result):
         metrics = flatten_metrics(summary)
         reported = {k: summary[k] for k in REPORTED if k in summary}
     status = result.status
+    if spec["scenario"] == "healthy":
+        metrics["false_alarm"] = float(bool(reported.get("declared_rotor")))
     return {"status": status, "success": bool(success(spec["scenario"], status, metrics)),
             "metrics": metrics, **reported}
 
@@ -235,5 +243,7 @@ def success(scenario, status, m):
         return m["max_position_error_last_10s_m"] < 0.05
     if scenario == "failure":
         return m["final_position_error_m"] < 0.1
+    if scenario == "healthy":
+        return m.get("false_alarm", 0.0) == 0.0
     return (m["max_abs_last_5s.phi"] < 1e-3 and m["max_abs_last_5s.theta"] < 1e-3
             and m["max_abs_last_5s.r_minus_r_bar"] < 1e-2)

@@ -86,6 +86,7 @@ def build_summary(plan, rows):
 
 
 FIGURE_METRICS = {
+    "healthy": ("max_tilt", "largest_distance_from_target_m", "min_altitude_m", "duration_flown_s"),
     "failure": ("final_position_error_m", "max_tilt_after_failure_rad", "altitude_lost_m",
                 "largest_distance_from_target_m", "time_to_recover_s", "time_to_spin_up_s",
                 "min_altitude_m", "duration_flown_s"),

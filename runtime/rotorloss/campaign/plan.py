@@ -19,11 +19,11 @@ import numpy as np
 from ..vehicle import PARAMETER_TABLE, Vehicle
 from . import dispersions as dsp
 
-SCENARIOS = ("failure", "outer", "inner")
+SCENARIOS = ("failure", "outer", "inner", "healthy")
 ROTORS = (1, 2, 3, 4)
 # initial altitude of each scenario's default initial state (m): scenarios.py
 # FAILURE_START and Table 3
-_START_Z = {"failure": 2.0, "outer": 5.0}
+_START_Z = {"failure": 2.0, "outer": 5.0, "healthy": 2.0}
 
 
 class CampaignError(ValueError):
