@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # Deterministic SymPy/CasADi output does not depend on it, but pin it anyway.
 export PYTHONHASHSEED := 0
 
-.PHONY: venv generate check-generated test demo bench study clean
+.PHONY: venv generate check-generated test demo bench bench-embedded study mutation clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,12 +25,20 @@ test: venv
 	$(PY) -m pytest -q
 
 demo: venv
-	$(VENV)/bin/rotorloss simulate --failed-rotor 2 --scenario outer --out out
+	$(VENV)/bin/rotorloss simulate --failed-rotor 2 --scenario failure --out out --force
 	@echo "open out/overview.png first"
 
 bench: venv
 	$(PY) bench/bench_inner_law.py
 	$(PY) bench/bench_simulator.py
+	$(PY) bench/bench_campaign.py
+
+bench-embedded: venv   # Cortex-M4 size, RAM and instruction counts under QEMU (a few minutes)
+	$(PY) bench/bench_embedded.py
+
+MUTATION_ARGS ?= --max-per-file 15
+mutation: venv   # planted bugs the suite must kill (long; not part of CI): docs/testing.md
+	$(PY) bench/mutation.py $(MUTATION_ARGS)
 
 study: venv
 	$(PY) bench/crossover_study.py

@@ -187,7 +187,14 @@ def _fill_inner(I, case, ctl):
     I.nw1 = WA.shape[0] if WA.size else 0
     I.r_bar = case.r_bar
     I.u_eq[:] = list(case.u_eq)
-    for name, M in (("W2_A", W2A), ("W2_B", W2B), ("W2_C", W2C), ("W2_D", W2D), ("N", ctl.N),
+    N = ctl.N
+    if I.nw2 == 0 and np.array_equal(W2D, N):
+        # z = W2 (y - ref) with a static W2: fold it into Ks (B W2, D W2); the
+        # controller then forms z = y - ref (two dense products fewer per sample)
+        KB, KD = KB @ W2D, KD @ W2D
+        W2D = N = np.eye(W2D.shape[0])
+        I.w2_folded = 1
+    for name, M in (("W2_A", W2A), ("W2_B", W2B), ("W2_C", W2C), ("W2_D", W2D), ("N", N),
                     ("Ks_A", KA), ("Ks_B", KB), ("Ks_C", KC), ("Ks_D", KD),
                     ("W1_A", WA), ("W1_B", WB), ("W1_C", WC), ("W1_D", WD),
                     ("S", ctl.S), ("Spinv", np.linalg.pinv(ctl.S))):

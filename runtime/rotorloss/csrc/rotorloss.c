@@ -350,11 +350,15 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     yref[2] = ctl->ref[2] - r_bar;
   }
   /* z = W2 y - N ref;  u_s = Ks z;  w = W1 u_s (Hanus form) */
-  lti_output(in->nw2, in->ny, in->ny, in->W2_C, in->W2_D, ctl->xw2, y, zw);
-  lti_update(in->nw2, in->ny, in->W2_A, in->W2_B, ctl->xw2, y);
-  for (i = 0; i < in->ny; ++i) {
-    z[i] = zw[i];
-    for (s = 0; s < in->ny; ++s) z[i] -= in->N[in->ny * i + s] * yref[s];
+  if (in->w2_folded) {
+    for (i = 0; i < in->ny; ++i) z[i] = y[i] - yref[i]; /* W2 = N static, inside Ks */
+  } else {
+    lti_output(in->nw2, in->ny, in->ny, in->W2_C, in->W2_D, ctl->xw2, y, zw);
+    lti_update(in->nw2, in->ny, in->W2_A, in->W2_B, ctl->xw2, y);
+    for (i = 0; i < in->ny; ++i) {
+      z[i] = zw[i];
+      for (s = 0; s < in->ny; ++s) z[i] -= in->N[in->ny * i + s] * yref[s];
+    }
   }
   lti_output(in->nks, in->ny, in->nw, in->Ks_C, in->Ks_D, ctl->xks, z, us);
   lti_update(in->nks, in->ny, in->Ks_A, in->Ks_B, ctl->xks, z);

@@ -67,6 +67,7 @@ typedef struct {
   int nw2; /* order of W2 */
   int nks; /* order of Ks */
   int nw1; /* order of W1 */
+  int w2_folded; /* 1: a static W2 (= N) is folded into Ks_B, Ks_D: z = y - ref */
   rl_real r_bar; /* spinning-hover yaw rate (rad/s), Eq. 22a */
   rl_real u_eq[3]; /* (m g, 0, kr r_bar) */
   rl_real W2_A[RL_NW2_MAX * RL_NW2_MAX];
