@@ -1,4 +1,4 @@
-"""Inner-loop crossover study on the verification model (issue 3, docs/inner_loop.md).
+"""Inner-loop crossover study on the verification model (docs/inner_loop.md).
 
 For each crossover (about 1 to 100 rad/s) and failed rotor: design, fly the
 60 s inner scenario (Sec. IV.A) with saturation [0, 5] N and 50 N/s, and

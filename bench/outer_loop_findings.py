@@ -1,6 +1,6 @@
 """Reproduce the outer-loop measurements of docs/outer_loop.md.
 
-Sections 2-5 use the issue-3 inner loop (3 inputs, the opposite rotor used for
+Sections 2-5 use the full inner loop (3 inputs, the opposite rotor used for
 roll) to show why it cannot fly the outer loop; section 6 flies the scenarios
 with the parked-rotor inner loop that the outer and failure scenarios use.
 
@@ -33,7 +33,7 @@ def main():
         z = np.vdot(vec[:2], (T @ vec)[:2]) / 2
         print(f"   w = {ratio:.2f} r_bar: gain {abs(z):.4f}, phase {np.degrees(np.angle(z)):+.2f} deg")
 
-    sim = Simulator(case)  # the issue-3 (3-input) inner loop
+    sim = Simulator(case, inner="full")  # the full (3-input) inner loop
     hover = np.zeros(12)
     hover[5], hover[8] = case.r_bar, 20.0
     print("2. body-roll reference steps on the verification model (rotor 2)")

@@ -69,7 +69,7 @@ def rigid_body_rhs(wrench, extra_moment=(0, 0, 0)):
 
 
 def rotor_speeds(thrusts):
-    """Rotor speeds w_j >= 0 from the thrusts, f_j = b w_j^2 (NOTES.md)."""
+    """Rotor speeds w_j >= 0 from the thrusts, f_j = b w_j^2 (docs/derivation.md: an assumed b)."""
     return [sp.sqrt(sp.Max(f, 0) / b) for f in thrusts]
 
 

@@ -1,4 +1,4 @@
-"""Issue 4: the paper's recovery flight (Sec. IV.B) and a mid-flight failure, every rotor."""
+"""The paper's recovery flight (Sec. IV.B) and a mid-flight failure, every rotor."""
 import json
 import subprocess
 import sys

@@ -1,5 +1,5 @@
 """Outer-loop building blocks (Sec. III.C.2), the failure-scenario plumbing, and
-the measured limitation of the issue-3 inner loop (docs/outer_loop.md)."""
+the measured limitation of the full three-input inner loop (docs/outer_loop.md)."""
 import numpy as np
 import pytest
 

@@ -10,7 +10,7 @@ from .metrics import settled_after
 from .simulator import TABLE3, SimulationResult, Simulator
 
 def inner_initial_state(case: FailureCase):
-    """Sec. IV.A initial condition: Table 3's attitude and rates (NOTES.md).
+    """Sec. IV.A initial condition: Table 3's attitude and rates (docs/derivation.md).
 
     Table 3's r = 2.7 rad/s is the paper's rotor-2 case (r_bar > 0).  For
     rotors 1 and 3 the hover spins the other way (r_bar < 0), so the mirrored
@@ -75,7 +75,7 @@ def summarize(result: SimulationResult, window=5.0):
     }
 
 
-# -- Sec. IV.B and the mid-flight failure (issue 4) ---------------------------
+# -- Sec. IV.B, the mid-flight failure and the healthy flight ---------------------------
 
 OUTER_TARGET = (0.0, 0.0, 1.0)
 FAILURE_START = (0.0, 0.0, 2.0)

@@ -1,4 +1,4 @@
-"""Vehicle parameters: the paper's vehicle (Table 1 + NOTES.md) and user files.
+"""Vehicle parameters: the paper's vehicle (Table 1 + docs/derivation.md) and user files.
 
 Every value carries its unit and where it comes from; assumptions say so.
 User vehicles are TOML files with one key per parameter::
@@ -127,7 +127,7 @@ class Vehicle:
     # -- construction ----------------------------------------------------------
     @classmethod
     def paper(cls, **overrides):
-        """The vehicle of Table 1 with the decisions of NOTES.md."""
+        """The vehicle of Table 1 with the decisions of docs/derivation.md."""
         values = {k: p.value for k, p in PARAMETER_TABLE.items()}
         values["name"] = "paper"
         unknown = set(overrides) - set(values)
