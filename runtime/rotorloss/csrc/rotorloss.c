@@ -385,6 +385,9 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     w_real[s] = in->Spinv[3 * s] * v_real[0] + in->Spinv[3 * s + 1] * v_real[1] +
                 in->Spinv[3 * s + 2] * v_real[2];
   lti_update(in->nw1, in->nw, in->W1_A, in->W1_B, ctl->xw1, w_real);
+  /* the prediction is the actuator model's next state (the model saturates
+   * the command itself, so the command rl_step sends changes nothing) */
+  for (i = 0; i < 4; ++i) ctl->f_est[i] = f_real[i];
   ++ctl->samples_ft;
 }
 
@@ -507,8 +510,9 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
     f[i] = (i == ctl->failed - 1) ? RL_C(0.0) : clamp(f[i], d->f_min, d->f_max);
     ctl->f_cmd[i] = thrust_cmd[i] = f[i];
   }
-  /* the actuator model follows the command actually sent */
-  actuator_model(d, ctl->failed, f, ctl->f_est, d->Ts);
+  /* the actuator model follows the command actually sent (the fault-tolerant
+   * step has advanced it already) */
+  if (ctl->mode == RL_MODE_HEALTHY) actuator_model(d, ctl->failed, f, ctl->f_est, d->Ts);
   ++ctl->samples;
   return ctl->mode;
 }
