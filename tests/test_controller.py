@@ -209,3 +209,16 @@ def test_sanitized_flight(tmp_path):
     assert run.returncode == 0, run.stderr
     rows, status, declared = (int(v) for v in run.stdout.split()[:3])
     assert (rows, status, declared) == (3001, 0, 1)
+
+
+def test_python_law_refuses_bad_shapes_and_the_singular_attitude():
+    case = FailureCase(2)
+    xh = np.array([0.1, -0.05, 0.0, 0.0, 0.0])
+    u = case.robust_linearizing_law(xh, [0.1, 0.0, 0.0])
+    assert u.shape == (3,)
+    with pytest.raises(ValueError, match="vector of 3"):
+        case.robust_linearizing_law(xh, np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="finite"):
+        case.robust_linearizing_law(xh, [np.nan, 0, 0])
+    with pytest.raises(ValueError, match="singularity"):
+        case.robust_linearizing_law([np.pi / 2, 0, 0, 0, 0], [0, 0, 0])

@@ -30,7 +30,7 @@ from .vehicle import Vehicle
 INNER_LOOPS = ("parked", "full")
 # |phi|, |theta| beyond which the controller refuses to evaluate the law
 # (M(x_hat) is singular at pi/2; the simulator calls loss of control at 1.2 rad)
-TILT_MAX_LAW = 1.45
+from .failure_case import TILT_MAX_LAW  # noqa: E402  (one value for Python and the C design)
 
 
 @lru_cache(maxsize=64)

@@ -11,6 +11,19 @@ INNER_STATES = ("phi", "theta", "p", "q", "r - r_bar")
 INNER_OUTPUTS = ("phi", "theta", "r - r_bar")
 
 
+# |phi|, |theta| beyond which the law is refused (the onboard controller's limit too)
+TILT_MAX_LAW = 1.45
+
+
+def _vector(name, value, n):
+    a = np.asarray(value, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must be a vector of {n} numbers, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
 def check_rotor(rotor):
     if isinstance(rotor, bool) or not isinstance(rotor, (int, np.integer)) or rotor not in ROTORS:
         raise ValueError(f"failed rotor must be 1, 2, 3 or 4, got {rotor!r}")
@@ -83,8 +96,18 @@ class FailureCase:
         return self._fn["coords_jacobian"](xh, self.params)
 
     def robust_linearizing_law(self, xh, v):
-        """u = u_eq + alpha(x_hat) + beta(x_hat) v: the full input (u_f, torque, tau_r)."""
-        return self.u_eq + self.alpha(xh) + self.beta(xh) @ np.asarray(v, dtype=float)
+        """u = u_eq + alpha(x_hat) + beta(x_hat) v: the full input (u_f, torque, tau_r).
+
+        ``xh`` and ``v`` are vectors of 5 and 3 finite numbers; an attitude
+        with |phi| or |theta| beyond TILT_MAX_LAW (the decoupling matrix is
+        singular at pi/2) is refused rather than answered with 1e16.
+        """
+        xh = _vector("x_hat", xh, 5)
+        v = _vector("v", v, 3)
+        if max(abs(xh[0]), abs(xh[1])) > TILT_MAX_LAW:
+            raise ValueError(f"|phi| or |theta| beyond {TILT_MAX_LAW} rad: the law is near its "
+                             "singularity at pi/2 (M(x_hat) is not invertible there)")
+        return self.u_eq + self.alpha(xh) + self.beta(xh) @ v
 
     def linearization(self):
         """(A_r, B_r, C_r) of Eq. (26)."""
