@@ -20,7 +20,8 @@ control and within 0.1 m of the target at the end of the 60 s flight.
 
 Usage::
 
-    .venv/bin/python bench/detection_delay_sweep.py [--draws 40] [--step 0.01]
+    .venv/bin/python bench/detection_delay_sweep.py [--draws 40] [--step 0.01] [--draw-step 0.02]
+        [--controller robust|legacy]
         [--out /work/campaigns/delay-sweep] [--figure docs/figures/detection_delay_sweep.png]
 """
 from __future__ import annotations
@@ -38,6 +39,7 @@ from rotorloss.campaign import dispersions as dsp
 from rotorloss.campaign import flight as fl
 from rotorloss.campaign.plan import Plan
 from rotorloss.failure_case import FailureCase
+from rotorloss.outer_design import NominalDesign, OuterLoopDesign
 
 ROTORS = (1, 2, 3, 4)
 FAIL_AT = 2.0
@@ -75,22 +77,28 @@ def drawn_flight(spec, delay):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--step", type=float, default=0.01, help="delay step (s)")
+    ap.add_argument("--draw-step", type=float, default=0.02, help="delay step of the tolerance10 draws (s)")
     ap.add_argument("--max-delay", type=float, default=0.5)
     ap.add_argument("--draws", type=int, default=40, help="tolerance10 draws per delay (0: none)")
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--controller", choices=("robust", "legacy"), default="robust",
+                    help="legacy: the design before the robustness campaigns")
     ap.add_argument("--out", default="/work/campaigns/delay-sweep")
     ap.add_argument("--figure", default="docs/figures/detection_delay_sweep.png")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     delays = np.round(np.arange(0.0, a.max_delay + 1e-9, a.step), 4)
+    draw_delays = np.round(np.arange(0.0, a.max_delay + 1e-9, a.draw_step), 4)
     rows = []
     t0 = time.time()
     # -- ideal world, paper vehicle -------------------------------------------------
     det_ideal = {}
     for j in ROTORS:
         case = FailureCase(j)
-        sim = sc.outer_simulator(case)
+        kw = ({"outer_design": OuterLoopDesign.legacy(), "nominal_design": NominalDesign.legacy()}
+              if a.controller == "legacy" else {})
+        sim = sc.outer_simulator(case, **kw)
         d = ideal_flight(case, sim, None)
         det_ideal[j] = d
         rows.append({"world": "ideal", "rotor": j, "draw": 0, "delay": "detector", **d})
@@ -102,14 +110,14 @@ def main(argv=None):
     det_tol = {}
     if a.draws:
         plan = Plan(scenarios=["failure"], rotors=list(ROTORS), n=a.draws, seed=a.seed,
-                    duration=60.0, dispersions=dsp.load("tolerance10"))
+                    duration=60.0, dispersions=dsp.load("tolerance10"), controller=a.controller)
         for k in range(plan.n_flights):
             spec = plan.spec(k)
             d = drawn_flight(spec, None)
             det_tol.setdefault(spec["rotor"], []).append(d)
             rows.append({"world": "tol10", "rotor": spec["rotor"], "draw": spec["draw"],
                          "delay": "detector", **d})
-            for T in delays:
+            for T in draw_delays:
                 rows.append({"world": "tol10", "rotor": spec["rotor"], "draw": spec["draw"],
                              "delay": float(T), **drawn_flight(spec, float(T))})
         print(f"tol10 sweep ({a.draws} draws per rotor): {time.time() - t0:.0f} s")
@@ -119,7 +127,8 @@ def main(argv=None):
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
-    report(rows, delays, det_ideal, det_tol, a.figure)
+    print(f"controller: {a.controller}")
+    report(rows, delays, draw_delays, det_ideal, det_tol, a.figure)
 
 
 def _table(rows, world, delays):
@@ -145,12 +154,13 @@ def _last_safe(success, delays, level):
     return float(delays[-1] if bad.size == 0 else delays[bad[0] - 1])
 
 
-def report(rows, delays, det_ideal, det_tol, figure):
+def report(rows, delays, draw_delays, det_ideal, det_tol, figure):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     worlds = ["ideal"] + (["tol10"] if det_tol else [])
-    tables = {w: _table(rows, w, delays) for w in worlds}
+    grid = {"ideal": delays, "tol10": draw_delays}
+    tables = {w: _table(rows, w, grid[w]) for w in worlds}
     det_time = {"ideal": {j: det_ideal[j]["detection_time"] for j in ROTORS}}
     print("\nIdeal world, paper vehicle: success (1/0) per delay")
     print("delay_s  " + "  ".join(f"rotor{j}" for j in ROTORS))
@@ -164,7 +174,7 @@ def report(rows, delays, det_ideal, det_tol, figure):
         det_time["tol10"] = {}
         print("\ntolerance10 draws: success fraction per delay")
         print("delay_s  " + "  ".join(f"rotor{j}" for j in ROTORS))
-        for i, T in enumerate(delays):
+        for i, T in enumerate(draw_delays):
             print(f"{T:6.3f}   " + "  ".join(f"{tables['tol10'][j][0][i]:6.3f}" for j in ROTORS))
         for j in ROTORS:
             d = det_tol[j]
@@ -174,15 +184,15 @@ def report(rows, delays, det_ideal, det_tol, figure):
                   f"declared right {np.mean([x['declared_rotor'] == j for x in d]):.3f}, "
                   f"mean detection {det_time['tol10'][j]}")
         print("Largest delay with every shorter delay at 100 % (tol10):",
-              {j: _last_safe(tables["tol10"][j][0], delays, 1.0) for j in ROTORS})
+              {j: _last_safe(tables["tol10"][j][0], draw_delays, 1.0) for j in ROTORS})
     fig, ax = plt.subplots(len(worlds), 3, figsize=(14, 4.2 * len(worlds)), squeeze=False)
     colors = {1: "C0", 2: "C1", 3: "C2", 4: "C3"}
     for r, w in enumerate(worlds):
         for j in ROTORS:
             s, e, h = tables[w][j]
-            ax[r, 0].plot(delays, s, "-o", ms=2.5, color=colors[j], label=f"rotor {j}")
-            ax[r, 1].semilogy(delays, np.maximum(e, 1e-4), "-o", ms=2.5, color=colors[j])
-            ax[r, 2].plot(delays, h, "-o", ms=2.5, color=colors[j])
+            ax[r, 0].plot(grid[w], s, "-o", ms=2.5, color=colors[j], label=f"rotor {j}")
+            ax[r, 1].semilogy(grid[w], np.maximum(e, 1e-4), "-o", ms=2.5, color=colors[j])
+            ax[r, 2].plot(grid[w], h, "-o", ms=2.5, color=colors[j])
             td = det_time[w].get(j)
             if td is not None:
                 for c in range(3):
