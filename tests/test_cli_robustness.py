@@ -125,8 +125,11 @@ REFUSED = [
     (SIM + ["--rate", "-1000"], "--rate must be positive"),
     (SIM + ["--crossover", "1e5"], "--crossover must be within"),
     # options that do not apply
-    (SIM + ["--scenario", "outer", "--crossover", "20"], "--crossover belongs to --scenario inner"),
-    (SIM + ["--scenario", "failure", "--crossover", "20"], "--crossover belongs to --scenario inner"),
+    (SIM + ["--scenario", "outer", "--crossover", "20"], "--crossover belongs to --loop full"),
+    (SIM + ["--scenario", "failure", "--crossover", "20"], "--crossover belongs to --loop full"),
+    (SIM + ["--scenario", "inner", "--crossover", "20"], "--crossover belongs to --loop full"),
+    (SIM + ["--scenario", "outer", "--loop", "full"], "--loop full belongs to --scenario inner"),
+    (SIM + ["--scenario", "failure", "--fail-at", "1", "--detect-delay", "0.1", "--replay", "x"], "--replay DIR and --flight K go together"),
     (SIM + ["--scenario", "outer", "--detect-delay", "0.1"], "belong to --scenario failure"),
     (SIM + ["--scenario", "failure", "--fail-at", "1e9"], "--fail-at must be within"),
     (SIM + ["--scenario", "failure", "--detect-delay", "100"], "--detect-delay must be within"),
