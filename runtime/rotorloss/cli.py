@@ -24,6 +24,7 @@ import time
 import warnings
 
 from .cliargs import (STATE_KEYS, UsageError, check_initial_altitude, join_negative_values, nonneg_arg,
+                      rotor_or_all_arg,
                       number_arg, parse_initial, parse_target, positive_arg, rotor_arg, text_arg)
 from .limits import LimitError, flight_budget
 from .vehicle import Vehicle, VehicleError
@@ -200,69 +201,124 @@ def cmd_simulate(args):
     scen = args.scenario
     if args.failed_rotor is None:
         if scen != "healthy":
-            raise UsageError("--failed-rotor J is required (1, 2, 3 or 4)")
+            raise UsageError("--failed-rotor J is required (1, 2, 3, 4 or all)")
         args.failed_rotor = 1
     target, overrides, fail_at, delay = _check_simulate(args)
     world_values = load_world(args.world) if args.world else {}
+    rotors = (1, 2, 3, 4) if args.failed_rotor == "all" else (args.failed_rotor,)
     out = _out_dir(args, f"out/{scen}-rotor{args.failed_rotor}")
     vehicle = vehicle_from_args(args)
     true_vehicle = vehicle_from_args(args, args.true_vehicle) if args.true_vehicle else vehicle
+    flights = _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overrides,
+                          fail_at, delay)
+    from . import outputs
+    if len(rotors) == 1:
+        case, result, summary = flights[0]
+        _write_flight(args, out, result, summary, scen)
+    else:
+        with outputs.staged_directory(out, force=args.force) as tmp:
+            for case, result, summary in flights:
+                _write_flight_files(args, tmp / f"rotor{case.rotor}", result, summary, scen)
+            combined = {"scenario": scen, "rotors": {str(c.rotor): s for c, _r, s in flights}}
+            outputs.write_json(combined, tmp / "summary.json")
+            if not args.no_plots:
+                outputs.plot_comparison([r for _c, r, _s in flights], tmp / "comparison")
+    for case, result, summary in flights:
+        _print_flight(summary, case, scen, fail_at, delay)
+    if len(rotors) > 1:
+        _print_table(flights, scen)
+    print(f"  controller designed on vehicle {vehicle.name!r}, plant flies {true_vehicle.name!r}, "
+          f"onboard controller in {args.precision}")
+    what = "rotor1..4/, summary.json" + ("" if args.no_plots else ", comparison.png") if len(rotors) > 1 \
+        else "trajectory.csv, summary.json" + ("" if args.no_plots else ", figures")
+    print(f"wrote {out}/{what}")
+    return EXIT_OK if all(r.status == "ok" for _c, r, _s in flights) else EXIT_FLIGHT_FAILED
 
+
+def _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overrides, fail_at, delay):
+    """Fly one scenario for each rotor (in threads: the C world releases the GIL)."""
+    from concurrent.futures import ThreadPoolExecutor
+    from .defaults import DEFAULT_CROSSOVER
     from . import scenarios as sc
     from .failure_case import FailureCase
     from .simulator import ConfigError, Simulator
-    case = FailureCase(args.failed_rotor, vehicle)
-    target = target or (sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
-    base = sc.inner_initial_state(case) if scen in ("inner", "outer") else sc.failure_initial_state()
-    x0 = _apply(base, overrides)
-    world = {"true_vehicle": true_vehicle, "precision": args.precision, "world": world_values}
-    try:
+    scen = args.scenario
+
+    def fly(rotor):
+        case = FailureCase(rotor, vehicle)
+        tgt = target or (sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
+        base = sc.inner_initial_state(case) if scen in ("inner", "outer") else sc.failure_initial_state()
+        x0 = _apply(base, overrides)
+        kw = {"true_vehicle": true_vehicle, "precision": args.precision, "world": world_values}
+        try:
+            if scen == "inner":
+                crossover = (DEFAULT_CROSSOVER if args.crossover is None else args.crossover) \
+                    if args.loop == "full" else None
+                sim = Simulator(case, crossover=crossover, inner=args.loop, rate_hz=args.rate,
+                                dt=args.step, **kw)
+            else:
+                sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step, **kw)
+        except ConfigError as e:
+            raise UsageError(str(e)) from None
         if scen == "inner":
-            crossover = (DEFAULT_CROSSOVER if args.crossover is None else args.crossover) \
-                if args.loop == "full" else None
-            sim = Simulator(case, crossover=crossover, inner=args.loop, rate_hz=args.rate, dt=args.step,
-                            **world)
+            result, _ = sc.run_inner(case, duration=args.duration, sim=sim, x0=x0)
+            summary = sc.summarize(result)
+        elif scen == "outer":
+            result, _ = sc.run_outer(case, duration=args.duration, target=tgt, x0=x0, sim=sim)
+            summary = sc.summarize_flight(result)
+        elif scen == "healthy":
+            result, _ = sc.run_healthy(case, duration=args.duration, target=tgt, x0=x0, sim=sim)
+            summary = sc.summarize_flight(result)
         else:
-            sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step, **world)
-    except ConfigError as e:
-        raise UsageError(str(e)) from None
-    if scen == "inner":
-        result, _ = sc.run_inner(case, duration=args.duration, sim=sim, x0=x0)
-        summary = sc.summarize(result)
-    elif scen == "outer":
-        result, _ = sc.run_outer(case, duration=args.duration, target=target, x0=x0, sim=sim)
-        summary = sc.summarize_flight(result)
-    elif scen == "healthy":
-        result, _ = sc.run_healthy(case, duration=args.duration, target=target, x0=x0, sim=sim)
-        summary = sc.summarize_flight(result)
-    else:
-        result, _ = sc.run_failure(case, duration=args.duration, fail_at=fail_at, detect_delay=delay,
-                                   target=target, x0=x0, sim=sim)
-        summary = sc.summarize_flight(result)
-    summary["scenario"] = scen
-    summary["design_vehicle"] = {"name": vehicle.name, "file": args.vehicle}
-    summary["true_vehicle"] = {"name": true_vehicle.name, "file": args.true_vehicle or args.vehicle}
-    summary["precision"] = args.precision
-    _write_flight(args, out, result, summary, scen)
-    _print_flight(summary, case, scen, fail_at, delay)
-    print(f"  controller designed on vehicle {vehicle.name!r}, plant flies {true_vehicle.name!r}, "
-          f"onboard controller in {args.precision}")
-    print(f"wrote {out}/trajectory.csv, summary.json" + ("" if args.no_plots else ", figures"))
-    return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
+            result, _ = sc.run_failure(case, duration=args.duration, fail_at=fail_at, detect_delay=delay,
+                                       target=tgt, x0=x0, sim=sim)
+            summary = sc.summarize_flight(result)
+        summary["scenario"] = scen
+        summary["design_vehicle"] = {"name": vehicle.name, "file": args.vehicle}
+        summary["true_vehicle"] = {"name": true_vehicle.name, "file": args.true_vehicle or args.vehicle}
+        summary["precision"] = args.precision
+        return case, result, summary
+
+    if len(rotors) == 1:
+        return [fly(rotors[0])]
+    fly(rotors[0])  # builds and caches the design and the libraries once, then the rest in parallel
+    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
+        return list(pool.map(fly, rotors))
+
+
+def _print_table(flights, scen):
+    """The four failure cases side by side."""
+    rows = [("rotor", "status", "final err m", "max tilt rad", "alt lost m", "largest dist m", "declared")]
+    for case, r, s in flights:
+        rows.append((str(case.rotor), s["status"],
+                     f"{s.get('final_position_error_m', s.get('final_error', {}).get('phi', float('nan'))):.4f}"
+                     if scen != "inner" else f"{s['max_abs_last_5s']['phi']:.2e}",
+                     f"{s['max_tilt']:.3f}", f"{s.get('altitude_lost_m', 0.0):.2f}",
+                     f"{s.get('largest_distance_from_target_m', 0.0):.1f}",
+                     "-" if not s.get("declared_rotor") else f"{s['declared_rotor']} @ {s['declared_at_s']:.3f} s"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        print("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)))
 
 
 def _write_flight(args, out, result, summary, scen):
     from . import outputs
     with outputs.staged_directory(out, force=args.force) as tmp:
-        outputs.write_csv(result, tmp / "trajectory.csv")
-        outputs.write_json(summary, tmp / "summary.json")
-        if not args.no_plots:
-            outputs.plot_angular(result, tmp / "angular_dynamics")
-            outputs.plot_thrusts(result, tmp / "rotor_thrusts")
-            if scen != "inner":
-                outputs.plot_path_3d(result, tmp / "path_3d")
-                outputs.plot_cyclic_references(result, tmp / "cyclic_references")
-                outputs.plot_overview(result, summary, tmp / "overview")
+        _write_flight_files(args, tmp, result, summary, scen)
+
+
+def _write_flight_files(args, tmp, result, summary, scen):
+    from . import outputs
+    tmp.mkdir(parents=True, exist_ok=True)
+    outputs.write_csv(result, tmp / "trajectory.csv")
+    outputs.write_json(summary, tmp / "summary.json")
+    if not args.no_plots:
+        outputs.plot_angular(result, tmp / "angular_dynamics")
+        outputs.plot_thrusts(result, tmp / "rotor_thrusts")
+        if scen != "inner":
+            outputs.plot_path_3d(result, tmp / "path_3d")
+            outputs.plot_cyclic_references(result, tmp / "cyclic_references")
+            outputs.plot_overview(result, summary, tmp / "overview")
 
 
 def cmd_replay(args):
@@ -359,8 +415,9 @@ def build_parser():
     design.set_defaults(func=cmd_design)
 
     sim = sub.add_parser("simulate", help="fly a scenario on the verification model", allow_abbrev=False)
-    sim.add_argument("--failed-rotor", type=rotor_arg, metavar="J",
-                     help="the rotor that fails (healthy: the controller build's label)")
+    sim.add_argument("--failed-rotor", type=rotor_or_all_arg, metavar="J|all",
+                     help="the rotor that fails, or all: the four cases side by side "
+                          "(healthy: the controller build's label)")
     sim.add_argument("--scenario", choices=("inner", "outer", "failure", "healthy"), default="inner",
                      help="inner: Sec. IV.A; outer: Sec. IV.B; failure: a rotor stops mid-flight; "
                           "healthy: no failure, position steps (false alarms)")

@@ -100,6 +100,13 @@ def text_arg(name):
     return parse
 
 
+def rotor_or_all_arg(text):
+    """`simulate --failed-rotor`: 1..4, or "all" for the four failure cases side by side."""
+    if text.strip() == "all":
+        return "all"
+    return rotor_arg(text)
+
+
 def rotor_arg(text):
     if text.strip() not in ("1", "2", "3", "4"):
         raise argparse.ArgumentTypeError(f"failed rotor must be 1, 2, 3 or 4, got {_show(text)}")

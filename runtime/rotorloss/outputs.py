@@ -490,3 +490,48 @@ def plot_overview(result: SimulationResult, summary: dict, path: Path):
                  f"vehicle {v.name!r}", fontsize=13)
     fig.tight_layout()
     _save(fig, path)
+
+
+def plot_comparison(results, path: Path):
+    """The four failure cases side by side (one column each): the path seen
+    from above with the target, the tilt, the spin against r_bar, and each
+    rotor's thrust.  Rotors 1/3 and 2/4 mirror each other; the differences
+    are what this page is for."""
+    plt = _plt()
+    n = len(results)
+    fig, axes = plt.subplots(4, n, figsize=(4.2 * n, 11), squeeze=False, sharex="row")
+    styles = ("-", "--", "-.", ":")
+    for col, r in enumerate(results):
+        t = r.t
+        ax = axes[0, col]
+        ax.plot(r["x"], r["y"], lw=1.0)
+        if "x_ref" in r.columns:
+            ax.plot(r["x_ref"][-1], r["y_ref"][-1], "k+", ms=10, label="target")
+        ax.plot(r["x"][0], r["y"][0], "go", ms=4, label="start")
+        ax.set_title(f"rotor {r.rotor} failed: {r.status}")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.legend(fontsize=7)
+        ax = axes[1, col]
+        _line(ax, t, np.maximum(np.abs(r["phi"]), np.abs(r["theta"])), lw=0.9)
+        _events(ax, r)
+        ax.set_ylabel("max(|φ|, |θ|) (rad)")
+        ax = axes[2, col]
+        _line(ax, t, r["r"], lw=0.9, label="r")
+        ax.axhline(r.r_bar, color="k", ls="--", lw=0.7, label="r̄ (design)")
+        _events(ax, r)
+        ax.set_ylabel("spin r (rad/s)")
+        ax.legend(fontsize=7)
+        ax = axes[3, col]
+        for j in range(4):
+            _line(ax, t, r[f"f{j + 1}"], ls=styles[j], lw=0.9, label=f"f{j + 1}")
+        _events(ax, r)
+        ax.set_ylabel("thrust (N)")
+        ax.set_xlabel("t (s)")
+        ax.legend(fontsize=7, ncol=2)
+    for row in axes[1:]:
+        for ax in row:
+            ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
