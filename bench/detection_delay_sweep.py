@@ -85,8 +85,11 @@ def main(argv=None):
                     help="legacy: the design before the robustness campaigns")
     ap.add_argument("--out", default="/work/campaigns/delay-sweep")
     ap.add_argument("--figure", default="docs/figures/detection_delay_sweep.png")
+    ap.add_argument("--replot", action="store_true", help="tables and figure from OUT/delay_sweep.csv")
     a = ap.parse_args(argv)
     out = Path(a.out)
+    if a.replot:
+        return replot(out / "delay_sweep.csv", a.figure)
     out.mkdir(parents=True, exist_ok=True)
     delays = np.round(np.arange(0.0, a.max_delay + 1e-9, a.step), 4)
     draw_delays = np.round(np.arange(0.0, a.max_delay + 1e-9, a.draw_step), 4)
@@ -131,6 +134,29 @@ def main(argv=None):
     report(rows, delays, draw_delays, det_ideal, det_tol, a.figure)
 
 
+def replot(path, figure):
+    """Tables and figure of a stored sweep (no flights)."""
+    rows = []
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            r["rotor"] = int(r["rotor"])
+            r["success"] = r["success"] == "True"
+            r["delay"] = r["delay"] if r["delay"] == "detector" else float(r["delay"])
+            r["declared_rotor"] = int(r["declared_rotor"] or 0)
+            for k in ("final_error", "altitude_lost", "max_tilt_after_fail"):
+                r[k] = float(r[k])
+            r["detection_time"] = float(r["detection_time"]) if r["detection_time"] else None
+            rows.append(r)
+    grids = {w: np.array(sorted({r["delay"] for r in rows if r["world"] == w and r["delay"] != "detector"}))
+             for w in ("ideal", "tol10")}
+    det_ideal = {r["rotor"]: r for r in rows if r["world"] == "ideal" and r["delay"] == "detector"}
+    det_tol = {}
+    for r in rows:
+        if r["world"] == "tol10" and r["delay"] == "detector":
+            det_tol.setdefault(r["rotor"], []).append(r)
+    report(rows, grids["ideal"], grids["tol10"], det_ideal, det_tol, figure)
+
+
 def _table(rows, world, delays):
     """{rotor: (success fraction, median final error, median altitude lost) per delay}."""
     res = {}
@@ -140,7 +166,9 @@ def _table(rows, world, delays):
             sel = [r for r in rows if r["world"] == world and r["rotor"] == j and r["delay"] == float(T)]
             s.append(np.mean([r["success"] for r in sel]))
             e.append(np.median([r["final_error"] for r in sel]))
-            h.append(np.median([r["altitude_lost"] for r in sel]))
+            # altitude lost by the flights that recovered (a lost flight ends early)
+            ok = [r["altitude_lost"] for r in sel if r["success"]]
+            h.append(np.median(ok) if ok else np.nan)
         res[j] = (np.array(s), np.array(e), np.array(h))
     return res
 
@@ -187,12 +215,13 @@ def report(rows, delays, draw_delays, det_ideal, det_tol, figure):
               {j: _last_safe(tables["tol10"][j][0], draw_delays, 1.0) for j in ROTORS})
     fig, ax = plt.subplots(len(worlds), 3, figsize=(14, 4.2 * len(worlds)), squeeze=False)
     colors = {1: "C0", 2: "C1", 3: "C2", 4: "C3"}
+    lines = {1: "-", 2: "-", 3: "--", 4: "--"}   # 1/3 and 2/4 coincide in the ideal world
     for r, w in enumerate(worlds):
         for j in ROTORS:
             s, e, h = tables[w][j]
-            ax[r, 0].plot(grid[w], s, "-o", ms=2.5, color=colors[j], label=f"rotor {j}")
-            ax[r, 1].semilogy(grid[w], np.maximum(e, 1e-4), "-o", ms=2.5, color=colors[j])
-            ax[r, 2].plot(grid[w], h, "-o", ms=2.5, color=colors[j])
+            ax[r, 0].plot(grid[w], s, lines[j], marker="o", ms=2.5, color=colors[j], label=f"rotor {j}")
+            ax[r, 1].semilogy(grid[w], np.maximum(e, 1e-4), lines[j], marker="o", ms=2.5, color=colors[j])
+            ax[r, 2].plot(grid[w], h, lines[j], marker="o", ms=2.5, color=colors[j])
             td = det_time[w].get(j)
             if td is not None:
                 for c in range(3):
@@ -201,13 +230,15 @@ def report(rows, delays, draw_delays, det_ideal, det_tol, figure):
                 else f"tolerance10 draws ({len(det_tol[1])} per rotor and delay)")
         ax[r, 0].set_ylabel("success" + (" (1/0)" if w == "ideal" else " fraction"))
         ax[r, 1].set_ylabel("final position error (m)" + ("" if w == "ideal" else ", median"))
-        ax[r, 2].set_ylabel("altitude lost after the failure (m)" + ("" if w == "ideal" else ", median"))
+        ax[r, 2].set_ylabel("altitude lost, recovered flights (m)" + ("" if w == "ideal" else ", median"))
         ax[r, 1].axhline(0.1, color="k", lw=0.8, ls="--")
         for c in range(3):
             ax[r, c].set_title(name, fontsize=9)
             ax[r, c].set_xlabel("detection delay (s), oracle report")
             ax[r, c].grid(alpha=0.3)
         ax[r, 0].set_ylim(-0.05, 1.05)
+        for c in range(3):
+            ax[r, c].set_xlim(-0.01, float(grid[w][-1]) + 0.01)
     ax[0, 0].legend(title="dotted: onboard detector's\nmean detection time", fontsize=8, title_fontsize=8)
     fig.tight_layout()
     Path(figure).parent.mkdir(parents=True, exist_ok=True)

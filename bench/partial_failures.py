@@ -69,8 +69,18 @@ def main(argv=None):
     ap.add_argument("--draws", type=int, default=10, help="tolerance10 draws per point (0: none)")
     ap.add_argument("--out", default="/work/campaigns/partial-failures")
     ap.add_argument("--figure", default="docs/figures/partial_failures.png")
+    ap.add_argument("--replot", action="store_true", help="tables and figure from OUT/partial_failures.csv")
     a = ap.parse_args(argv)
     out = Path(a.out)
+    if a.replot:
+        rows = []
+        with open(out / "partial_failures.csv") as fh:
+            for r in csv.DictReader(fh):
+                rows.append({**r, "rotor": int(r["rotor"]), "fraction": float(r["fraction"]),
+                             "declared_rotor": int(r["declared_rotor"]), "recovered": r["recovered"] == "True",
+                             "detection_time": float(r["detection_time"]) if r["detection_time"] else None})
+        fracs = np.array(sorted({r["fraction"] for r in rows}))
+        return report(rows, fracs, a.figure)
     out.mkdir(parents=True, exist_ok=True)
     fracs = np.round(np.arange(0.30, 0.90 + 1e-9, a.step), 3)
     rows = []
@@ -141,7 +151,7 @@ def report(rows, fracs, figure):
             kw = {"color": f"C{j - 1}", "ls": styles[w], "marker": "o", "ms": 3}
             ax[0].plot(fracs, dec, label=f"rotor {j}, {w}", **kw)
             ax[1].plot(fracs, rec, **kw)
-            ax[2].plot(fracs, det, **kw)
+            ax[2].semilogy(fracs, det, **kw)
     ax[0].set_ylabel("fraction of flights: the failed rotor declared")
     ax[1].set_ylabel("fraction of flights recovered")
     ax[2].set_ylabel("detection time (ms), median of the declared")
