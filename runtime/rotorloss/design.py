@@ -99,7 +99,7 @@ class Design:
 
 def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision="double",
                  inner="parked", crossover=None, outer=None, nominal=None, weights=None,
-                 detector=None, tau_motor_model=0.0) -> Design:
+                 detector=None, tau_motor_model=0.015) -> Design:
     """The controller's design for ``vehicle`` (default the paper's).
 
     Parameters

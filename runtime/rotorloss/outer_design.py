@@ -76,11 +76,13 @@ class NominalDesign:
     w_pos: float = 1.0    # rad/s, critically damped position and altitude
     w_yaw: float = 2.0    # rad/s: yaw authority is small (tau_r = d (f1 - f2 + f3 - f4))
     w_int: float = 0.3    # rad/s: integral action of the position loops (0: PD only)
+    w_att_boost: float = 30.0   # rad/s: attitude loop while the body rates are large
+    boost_rate: float = 1.0     # rad/s: max(|p|, |q|) above which w_att_boost flies (0: never)
 
     @classmethod
     def legacy(cls):
         """The healthy law before the robustness campaigns: 30 rad/s attitude, PD position."""
-        return cls(w_att=30.0, w_int=0.0)
+        return cls(w_att=30.0, w_int=0.0, boost_rate=0.0)
 
     def gains(self):
         """PD attitude gains; position and altitude PID with the characteristic
@@ -88,6 +90,8 @@ class NominalDesign:
         w, wi = self.w_pos, self.w_int
         kp, kd, ki = w ** 2 + 2 * w * wi, 2 * w + wi, w ** 2 * wi
         return {"kp_att": self.w_att ** 2, "kd_att": 2 * self.w_att,
+                "kp_att_boost": self.w_att_boost ** 2, "kd_att_boost": 2 * self.w_att_boost,
+                "att_boost_rate": self.boost_rate,
                 "kp_yaw": self.w_yaw ** 2, "kd_yaw": 2 * self.w_yaw,
                 "kp_pos": kp, "kd_pos": kd, "ki_pos": ki, "pv_pos": kp / kd,
                 "kp_alt": kp, "kd_alt": kd, "ki_alt": ki, "pv_alt": kp / kd}
@@ -110,7 +114,7 @@ class DetectorDesign:
     window: int = 10            # samples (10 ms at 1 kHz)
     persist: int = 2            # samples
     ratio: float = 0.4          # of a complete loss's residual
-    model_error: float = 0.3    # of the predicted change (inertia, l, motor lag)
+    model_error: float = 0.6    # of the predicted change: l / I_xx off by up to 1.2 / 0.8, motor lag
     min_thrust: float = 0.3     # N
     noise: float = 0.05         # rad/s
 

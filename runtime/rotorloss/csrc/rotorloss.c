@@ -218,8 +218,23 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   ctl->ref[0] = clamp((sp * ax - cp * ay) * d->inv_g, -lim, lim);
   ctl->ref[1] = clamp((cp * ax + sp * ay) * d->inv_g, -lim, lim);
   ctl->ref[2] = RL_C(0.0);
-  w[0] = -d->kp_att * (y[0] - ctl->ref[0]) - d->kd_att * dy[0];
-  w[1] = -d->kp_att * (y[1] - ctl->ref[1]) - d->kd_att * dy[1];
+  {
+    /* attitude gains: gentle in normal flight (motor lag leaves them stable),
+     * stiff while the body rates are large (a stopped rotor before the
+     * hand-over: the faster the partner rotor is cut, the less tilt builds) */
+    const rl_real rate = RL_FABS(x[3]) > RL_FABS(x[4]) ? RL_FABS(x[3]) : RL_FABS(x[4]);
+    rl_real kp = d->kp_att, kd = d->kd_att;
+    if (d->att_boost_rate > RL_C(0.0)) {
+      if (rate > d->att_boost_rate) ctl->att_boost = 1;
+      else if (rate < RL_C(0.5) * d->att_boost_rate) ctl->att_boost = 0;
+      if (ctl->att_boost) {
+        kp = d->kp_att_boost;
+        kd = d->kd_att_boost;
+      }
+    }
+    w[0] = -kp * (y[0] - ctl->ref[0]) - kd * dy[0];
+    w[1] = -kp * (y[1] - ctl->ref[1]) - kd * dy[1];
+  }
   /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
   w[2] = -d->kp_yaw * (y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
   w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt, d->v_max_z, &sz);

@@ -105,6 +105,9 @@ typedef struct {
   /* healthy law: PD on the linearized (phi, theta, psi, z), PD + I position loop */
   rl_real kp_att;
   rl_real kd_att;
+  rl_real kp_att_boost;   /* stiffer attitude gains while max(|p|, |q|) > att_boost_rate */
+  rl_real kd_att_boost;
+  rl_real att_boost_rate; /* rad/s (0: never); back to kp_att below half of it */
   rl_real kp_yaw;
   rl_real kd_yaw;
   rl_real kp_pos;
@@ -168,6 +171,7 @@ typedef struct {
   rl_real ref[3];      /* inner references in use: phi_d, theta_d, r_d (absolute) */
   rl_real oi[3];       /* outer-loop integrators */
   rl_real hi[3];       /* healthy position-loop integrators */
+  int att_boost;       /* 1: the stiff attitude gains are in use */
   rl_real v[3];        /* last linearizing-law input v */
   rl_real r_cmd;       /* slewed spin set point (rad/s) */
   int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r, 2 done */
