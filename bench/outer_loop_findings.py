@@ -63,7 +63,7 @@ def main():
         c = FailureCase(j)
         x0 = TABLE3.copy()
         x0[5] = np.sign(c.r_bar) * 2.7
-        r = Simulator(c).run(60.0, x0=x0, outer={**OuterLoopDesign().gains(), "target": (0, 0, 1)})
+        r = Simulator(c, inner="full", outer_design=OuterLoopDesign.legacy(), nominal_design=NominalDesign.legacy()).run(60.0, x0=x0, outer={**OuterLoopDesign().gains(), "target": (0, 0, 1)})
         print(f"   rotor {j}: {r.status} at {r.t[-1]:.1f} s, max tilt "
               f"{max(np.abs(r['phi']).max(), np.abs(r['theta']).max()):.2f} rad")
 
@@ -82,9 +82,9 @@ def main():
     print("6. parked-rotor inner loop (the outer and failure scenarios' default), 60 s")
     for j in (1, 2, 3, 4):
         c = FailureCase(j)
-        psim = outer_simulator(c)
+        psim = outer_simulator(c, outer_design=OuterLoopDesign.legacy(), nominal_design=NominalDesign.legacy())
         so = summarize_flight(run_outer(c, sim=psim)[0])
-        sf = summarize_flight(run_failure(c, sim=psim)[0])
+        sf = summarize_flight(run_failure(c, sim=psim, detect_delay=0.1)[0])
         print(f"   rotor {j}: outer {so['status']}, last 10 s max error "
               f"{so['max_position_error_last_10s_m']:.4f} m, speed {so['max_speed_last_10s_mps']:.4f} m/s, "
               f"lowest z {so['min_altitude_m']:.2f} m, settled (0.05 m) at {so['settling_time_0.05m_s']:.1f} s | "
@@ -93,12 +93,12 @@ def main():
               f"farthest {sf['largest_distance_from_target_m']:.1f} m, spun up after "
               f"{sf['time_to_spin_up_s']:.1f} s, recovered after {sf['time_to_recover_s']:.1f} s")
     print("7. failure scenario, rotor 2, by detection delay and nominal attitude bandwidth")
-    psim = outer_simulator(case)
     for w_att in (10.0, 20.0, 30.0):
         cells = []
+        psim = outer_simulator(case, outer_design=OuterLoopDesign.legacy(),
+                               nominal_design=NominalDesign(w_att=w_att, w_int=0.0, boost_rate=0.0))
         for delay in (0.02, 0.05, 0.1):
-            r = run_failure(case, sim=psim, detect_delay=delay,
-                            nominal_design=NominalDesign(w_att=w_att))[0]
+            r = run_failure(case, sim=psim, detect_delay=delay)[0]
             cells.append(f"{delay:.2f} s: {r.status}")
         print(f"   nominal {w_att:g} rad/s: " + ", ".join(cells))
 
