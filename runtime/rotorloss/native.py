@@ -121,8 +121,11 @@ def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Pa
         h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     key = h.hexdigest()[:20]
     out = cache_dir() / f"{stem}-{key}.so"
-    if out.is_file() and _recorded_digest(out) == _file_digest(out):
-        return out
+    if out.is_file():
+        if _recorded_digest(out) == _file_digest(out):
+            return out
+        warnings.warn(f"rotorloss: cached library {out.name} is unusable (its recorded hash does not "
+                      "match); rebuilding it", RuntimeWarning, stacklevel=2)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         srcs = list(map(str, sources))
