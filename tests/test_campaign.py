@@ -243,3 +243,16 @@ def test_replay_equals_campaign_row_and_the_log_agrees(tmp_path):
         i = int(np.argmin(np.abs(t - spec["scenario_values"]["t_fail"])))
         speed = math.hypot(result["vx"][i], result["vy"][i])
         assert abs(speed - spec["drawn"]["speed"]) < 0.02 * spec["drawn"]["speed"]
+
+
+def test_figures_survive_rates_of_exactly_zero_and_one(tmp_path):
+    """Bins where every flight failed or every flight succeeded: the Wilson
+    bars' lengths must not turn negative through rounding (a campaign once
+    lost its figures that way)."""
+    from rotorloss.campaign.figures import success_vs_quantities
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 0.03, 400)
+    rows = [{"drawn": {"tau_motor": float(v), "m": 0.5 + 0.01 * i % 3}, "success": bool(v < 0.02)}
+            for i, v in enumerate(x)]
+    success_vs_quantities(rows, ["tau_motor", "m"], "failure", tmp_path / "success")
+    assert (tmp_path / "success.png").stat().st_size > 5_000

@@ -53,8 +53,9 @@ def success_vs_quantities(rows, keys, scenario, path, n_bins=8):
             w = wilson(m, n)
             centres.append(float(np.median(x[inside])))
             rate.append(m / n)
-            lo.append(m / n - w[0])
-            hi.append(w[1] - m / n)
+            # the interval holds the rate; rounding can put an end 1e-17 past it
+            lo.append(max(0.0, m / n - w[0]))
+            hi.append(max(0.0, w[1] - m / n))
         a.errorbar(centres, rate, yerr=[lo, hi], fmt="o-", ms=3, capsize=2)
         a.set_ylim(-0.05, 1.05)
         a.set_xlabel(k)
@@ -114,8 +115,8 @@ def feasibility_map(cells, grid, scenario, path):
         k = keys[0]
         x = [c["point"][k] for c in cells]
         r = [c["rate"] for c in cells]
-        ax.errorbar(x, r, yerr=[[c["rate"] - c["wilson95"][0] for c in cells],
-                                [c["wilson95"][1] - c["rate"] for c in cells]], fmt="o-", capsize=2)
+        ax.errorbar(x, r, yerr=[[max(0.0, c["rate"] - c["wilson95"][0]) for c in cells],
+                                [max(0.0, c["wilson95"][1] - c["rate"]) for c in cells]], fmt="o-", capsize=2)
         ax.set_xlabel(k)
         ax.set_ylabel("success rate")
         ax.set_ylim(-0.05, 1.05)
