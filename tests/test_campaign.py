@@ -251,7 +251,7 @@ def test_figures_survive_rates_of_exactly_zero_and_one(tmp_path):
     lost its figures that way)."""
     from rotorloss.campaign.figures import success_vs_quantities
     rng = np.random.default_rng(0)
-    x = rng.uniform(0.0, 0.03, 400)
+    x = rng.uniform(0.0, 0.03, 56)   # 8 bins of 7: wilson(0, 7) and wilson(7, 7) round past the rate
     rows = [{"drawn": {"tau_motor": float(v), "m": 0.5 + 0.01 * i % 3}, "success": bool(v < 0.02)}
             for i, v in enumerate(x)]
     success_vs_quantities(rows, ["tau_motor", "m"], "failure", tmp_path / "success")
