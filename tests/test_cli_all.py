@@ -26,3 +26,21 @@ def test_all_rotors_write_four_complete_folders_and_the_page(tmp_path):
     # the table on stdout: one line per rotor
     table = [ln for ln in p.stdout.splitlines() if ln.split()[:1] in (["1"], ["2"], ["3"], ["4"])]
     assert len(table) == 4
+
+
+def test_animate_writes_a_playable_gif_with_the_expected_frames(tmp_path):
+    from PIL import Image
+    from rotorloss.outputs import animation_frames
+    out = tmp_path / "anim"
+    p = subprocess.run([sys.executable, "-m", "rotorloss.cli", "simulate", "--failed-rotor", "3",
+                        "--scenario", "failure", "--duration", "6", "--no-plots", "--animate",
+                        "--out", str(out)], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    t = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1, usecols=0)
+    # real speed within 2 s of the failure at 2 s (0..4 s: 40 frames at 10 fps), 8x after
+    expected = len(animation_frames(t, 2.0))
+    assert 40 < expected < 60
+    im = Image.open(out / "flight.gif")
+    assert im.format == "GIF" and im.n_frames == expected
+    im.seek(im.n_frames - 1)          # every frame decodes
+    assert im.size[0] > 400

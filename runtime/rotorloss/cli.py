@@ -319,6 +319,8 @@ def _write_flight_files(args, tmp, result, summary, scen):
             outputs.plot_path_3d(result, tmp / "path_3d")
             outputs.plot_cyclic_references(result, tmp / "cyclic_references")
             outputs.plot_overview(result, summary, tmp / "overview")
+    if getattr(args, "animate", False):
+        outputs.animate(result, tmp / "flight.gif")
 
 
 def cmd_replay(args):
@@ -456,6 +458,9 @@ def build_parser():
                      help="lift the caps on the flight's log size and RK4 steps")
     _out_args(sim)
     sim.add_argument("--no-plots", action="store_true")
+    sim.add_argument("--animate", action="store_true",
+                     help="also write flight.gif: the airframe and its path, real speed around the "
+                          "failure, 8x elsewhere (about 20 s to render for 60 s of flight)")
     _vehicle_args(sim)
     sim.set_defaults(func=cmd_simulate)
 

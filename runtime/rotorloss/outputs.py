@@ -535,3 +535,103 @@ def plot_comparison(results, path: Path):
             ax.grid(True, alpha=0.3)
     fig.tight_layout()
     _save(fig, path)
+
+
+def animation_frames(t, event=None, fps=10.0, slow=2.0, fast=8.0):
+    """Sample indices of the animation's frames: real speed within ``slow``
+    seconds of ``event`` (the failure or the start), ``fast`` x real speed
+    elsewhere; ``fps`` frames per second of the GIF."""
+    t = np.asarray(t, dtype=float)
+    event = t[0] if event is None else event
+    times, now = [], t[0]
+    while now <= t[-1] + 1e-12:
+        times.append(now)
+        now += (1.0 if abs(now - event) <= slow else fast) / fps
+    return np.unique(np.clip(np.searchsorted(t, times), 0, len(t) - 1))
+
+
+def animate(result: SimulationResult, path: Path, fps=10.0):
+    """An animated GIF of the flight: a close-up of the airframe (arms, each
+    rotor disc coloured by its thrust, the failed rotor crossed out) that
+    follows the vehicle, beside the whole path seen from above with the
+    trail and the target; time and mode written on each frame.  A few
+    seconds around the failure at real speed, the rest 8x faster.
+    Returns the number of frames."""
+    plt = _plt()
+    import matplotlib
+    from matplotlib import animation
+    v = result.vehicle
+    t = result.t
+    fail = (result.settings.get("failure") or {}).get("t_fail")
+    idx = animation_frames(t, fail if fail is not None else t[0], fps=fps)
+    x, y, z = result["x"], result["y"], result["z"]
+    has_target = "x_ref" in result.columns
+    arm = 0.6 / max(v.l, 1e-9)            # the close-up draws the airframe 0.6 m wide per arm
+    # body axes of the rotors (Eq. 4 layout): M1 +x, M2 +y, M3 -x, M4 -y
+    rotors_b = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], dtype=float) * v.l * arm
+    fig = plt.figure(figsize=(10, 5))
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax2 = fig.add_subplot(1, 2, 2)
+    cmap = matplotlib.colormaps["viridis"]
+    ax2.plot(x, y, color="0.85", lw=0.8)
+    if has_target:
+        ax2.plot(result["x_ref"][-1], result["y_ref"][-1], "k+", ms=12)
+    trail, = ax2.plot([], [], "tab:blue", lw=1.2)
+    dot, = ax2.plot([], [], "o", color="tab:red", ms=5)
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.set_xlabel("x (m)")
+    ax2.set_ylabel("y (m)")
+    ax2.set_title("path from above")
+    text = fig.text(0.02, 0.95, "", fontsize=11, family="monospace")
+
+    def rot(phi, theta, psi):
+        c, s = np.cos, np.sin
+        Rz = np.array([[c(psi), -s(psi), 0], [s(psi), c(psi), 0], [0, 0, 1]])
+        Ry = np.array([[c(theta), 0, s(theta)], [0, 1, 0], [-s(theta), 0, c(theta)]])
+        Rx = np.array([[1, 0, 0], [0, c(phi), -s(phi)], [0, s(phi), c(phi)]])
+        return Rz @ Ry @ Rx
+
+    def draw(k):
+        ax3.cla()
+        R = rot(result["phi"][k], result["theta"][k], result["psi"][k])
+        pts = rotors_b @ R.T
+        for a, b in ((0, 2), (1, 3)):
+            ax3.plot(*zip(pts[a], pts[b]), color="0.2", lw=2.5)
+        f = np.array([result[f"f{j}"][k] for j in (1, 2, 3, 4)])
+        ring = np.linspace(0, 2 * np.pi, 24)
+        disc_b = np.c_[np.cos(ring), np.sin(ring), np.zeros_like(ring)] * 0.25
+        for j in range(4):
+            disc = pts[j] + disc_b @ R.T
+            failed = fail is not None and t[k] >= fail and j == result.rotor - 1
+            ax3.plot(*disc.T, color="tab:red" if failed else cmap(f[j] / max(v.f_max, 1e-9)), lw=2)
+            if failed:
+                ax3.plot(*zip(pts[j] - 0.25 * R[:, 0], pts[j] + 0.25 * R[:, 0]), color="tab:red", lw=2)
+                ax3.plot(*zip(pts[j] - 0.25 * R[:, 1], pts[j] + 0.25 * R[:, 1]), color="tab:red", lw=2)
+        thrust = R[:, 2] * 0.4
+        ax3.plot(*zip([0, 0, 0], thrust), color="tab:orange", lw=1)
+        ax3.set_xlim(-1, 1)
+        ax3.set_ylim(-1, 1)
+        ax3.set_zlim(-1, 1)
+        ax3.set_xticks([])
+        ax3.set_yticks([])
+        ax3.set_zticks([])
+        ax3.set_title(f"airframe (x{arm:.1f}), thrust colour 0..{v.f_max:g} N")
+        lo = max(0, k - int(20 * result.settings.get("rate_hz", 1000.0)))
+        trail.set_data(x[lo:k + 1], y[lo:k + 1])
+        dot.set_data([x[k]], [y[k]])
+        mode = "fault tolerant" if result["mode"][k] >= 0.5 else "healthy"
+        text.set_text(f"t = {t[k]:6.2f} s   z = {z[k]:5.2f} m   {mode}   "
+                      f"rotor {result.rotor} {'failed' if fail is not None and t[k] >= fail else ''}")
+        return []
+
+    anim = animation.FuncAnimation(fig, lambda i: draw(idx[i]), frames=len(idx), blit=False)
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial.gif")   # Pillow picks the format by the suffix
+    try:
+        anim.save(tmp, writer=animation.PillowWriter(fps=fps), dpi=80)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    return len(idx)
