@@ -572,8 +572,15 @@ def _signals():
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old_term)
-        signal.signal(signal.SIGINT, old_int)
+        if _SignalState.program:
+            # the program's command is over (its outputs complete or removed): a
+            # signal during the interpreter's teardown must not turn a finished
+            # command into a death by signal
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        else:
+            signal.signal(signal.SIGTERM, old_term)
+            signal.signal(signal.SIGINT, old_int)
         sys.unraisablehook = old_hook
 
 
