@@ -256,3 +256,11 @@ def test_figures_survive_rates_of_exactly_zero_and_one(tmp_path):
             for i, v in enumerate(x)]
     success_vs_quantities(rows, ["tau_motor", "m"], "failure", tmp_path / "success")
     assert (tmp_path / "success.png").stat().st_size > 5_000
+
+
+def test_wilson_interval_always_holds_the_rate():
+    from rotorloss.campaign.analysis import wilson
+    for n in range(1, 300):
+        for m in range(n + 1):
+            lo, hi = wilson(m, n)
+            assert 0.0 <= lo <= m / n <= hi <= 1.0, (m, n, lo, hi)

@@ -27,7 +27,8 @@ def wilson(successes, n, z=Z95):
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return [max(0.0, centre - half), min(1.0, centre + half)]
+    # the interval always holds p; rounding alone would put an end 1e-19 past it
+    return [min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))]
 
 
 def equal_count_bins(x, n_bins):
@@ -68,6 +69,8 @@ def rank_quantities(rows, keys, n_bins=10):
     for k in keys:
         if not rows or not varying(rows, k):
             continue
+        if k == "detect_delay" and all(r["drawn"].get("detector") for r in rows):
+            continue   # drawn, but the onboard detector decided: these flights never used it
         x = np.array([r["drawn"][k] for r in rows], dtype=float)
         mi, hs = mutual_information(x, s, n_bins)
         out.append({"quantity": k, "mutual_information_bits": mi,
