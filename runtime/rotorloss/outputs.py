@@ -465,8 +465,10 @@ def plot_overview(result: SimulationResult, summary: dict, path: Path):
     axr.set_ylabel("spin rate (rad/s)")
     axr.legend(loc="upper right")
     axf = fig.add_subplot(gs[1, 2])
-    for j in range(1, 5):
-        _line(axf, t, result[f"f{j}"], lw=0.7, label=f"f{j}" + (" (failed)" if j == result.rotor else ""))
+    # the mirrored pair (f1, f3 or f2, f4) often coincides: wide solid under thin dashed, both seen
+    for j, (ls, lw) in zip(range(1, 5), (("-", 2.2), ("-", 2.2), ("--", 1.0), ("--", 1.0))):
+        _line(axf, t, result[f"f{j}"], ls=ls, lw=lw,
+              label=f"f{j}" + (" (failed)" if j == result.rotor else ""))
     for lim in (v.f_min, v.f_max):
         axf.axhline(lim, color="r", ls="--", lw=0.7)
     axf.set_ylabel("thrust (N)")
