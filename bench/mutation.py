@@ -51,15 +51,24 @@ RUNTIME = "runtime/rotorloss"
 # The fast tests that should notice a bug in each file (seconds each, no long flights).
 TESTS_FOR = {
     "metrics.py": ["tests/test_metrics.py"],
-    "scenarios.py": ["tests/test_metrics.py"],
-    "simulator.py": ["tests/test_metrics.py", "tests/test_outer_loop.py"],
+    "scenarios.py": ["tests/test_metrics.py", "tests/test_detection.py"],
+    "simulator.py": ["tests/test_metrics.py", "tests/test_outer_loop.py", "tests/test_controller.py"],
     "inner_design.py": ["tests/test_designs.py"],
     "outer_design.py": ["tests/test_designs.py", "-k", "outer or nominal"],
     "loopshaping.py": ["tests/test_loopshaping.py", "tests/test_designs.py"],
-    "failure_case.py": ["tests/test_exact_linearization.py", "tests/test_designs.py"],
+    "failure_case.py": ["tests/test_exact_linearization.py", "tests/test_designs.py",
+                        "tests/test_controller.py"],
     "vehicle.py": ["tests/test_vehicle.py", "tests/test_plant_independent.py"],
-    "native.py": ["tests/test_runtime.py", "tests/test_plant_independent.py"],
-    "world.c": ["tests/test_plant_independent.py"],
+    "native.py": ["tests/test_runtime.py", "tests/test_plant_independent.py", "tests/test_cache.py"],
+    "design.py": ["tests/test_controller.py", "tests/test_outer_loop.py", "tests/test_detection.py"],
+    "controller.py": ["tests/test_controller.py", "tests/test_outer_loop.py"],
+    "cstruct.py": ["tests/test_controller.py"],
+    "export.py": ["tests/test_export.py"],
+    "cliargs.py": ["tests/test_cli_robustness.py"],
+    "limits.py": ["tests/test_cli_robustness.py"],
+    "world.c": ["tests/test_plant_independent.py", "tests/test_controller.py"],
+    "world_plant.c": ["tests/test_plant_independent.py"],
+    "rotorloss.c": ["tests/test_controller.py", "tests/test_detection.py", "tests/test_outer_loop.py"],
 }
 DEFAULT_C_TESTS = ["tests/test_plant_independent.py", "tests/test_outer_loop.py"]
 SKIP_PY = {"__init__.py", "cli.py", "outputs.py", "defaults.py"}   # I/O and wiring: CLI tests cover them
