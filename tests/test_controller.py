@@ -222,3 +222,13 @@ def test_python_law_refuses_bad_shapes_and_the_singular_attitude():
         case.robust_linearizing_law(xh, [np.nan, 0, 0])
     with pytest.raises(ValueError, match="singularity"):
         case.robust_linearizing_law([np.pi / 2, 0, 0, 0, 0], [0, 0, 0])
+
+
+def test_inner_state_takes_the_right_states_by_name():
+    """x_hat = (phi, theta, p, q, r - r_bar), picked by name from the world's state order."""
+    from rotorloss.simulator import STATE_NAMES
+    case = FailureCase(3)
+    x = np.arange(1.0, 13.0) * 0.1
+    named = dict(zip(STATE_NAMES, x))
+    expect = [named["phi"], named["theta"], named["p"], named["q"], named["r"] - case.r_bar]
+    np.testing.assert_array_equal(case.inner_state(x), expect)
