@@ -197,7 +197,6 @@ def cmd_simulate(args):
     if args.replay is not None or args.flight is not None:
         return cmd_replay(args)
     # all input checks first: bad input fails fast, before the heavy imports
-    from .defaults import DEFAULT_CROSSOVER
     scen = args.scenario
     if args.failed_rotor is None:
         if scen != "healthy":
@@ -246,7 +245,6 @@ def _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overr
 
     def fly(rotor):
         case = FailureCase(rotor, vehicle)
-        tgt = target or (sc.OUTER_TARGET if scen == "outer" else sc.FAILURE_TARGET)
         base = sc.inner_initial_state(case) if scen in ("inner", "outer") else sc.failure_initial_state()
         x0 = _apply(base, overrides)
         kw = {"true_vehicle": true_vehicle, "precision": args.precision, "world": world_values}
@@ -260,19 +258,9 @@ def _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overr
                 sim = sc.outer_simulator(case, rate_hz=args.rate, dt=args.step, **kw)
         except ConfigError as e:
             raise UsageError(str(e)) from None
-        if scen == "inner":
-            result, _ = sc.run_inner(case, duration=args.duration, sim=sim, x0=x0)
-            summary = sc.summarize(result)
-        elif scen == "outer":
-            result, _ = sc.run_outer(case, duration=args.duration, target=tgt, x0=x0, sim=sim)
-            summary = sc.summarize_flight(result)
-        elif scen == "healthy":
-            result, _ = sc.run_healthy(case, duration=args.duration, target=tgt, x0=x0, sim=sim)
-            summary = sc.summarize_flight(result)
-        else:
-            result, _ = sc.run_failure(case, duration=args.duration, fail_at=fail_at, detect_delay=delay,
-                                       target=tgt, x0=x0, sim=sim)
-            summary = sc.summarize_flight(result)
+        result = sc.run_scenario(scen, case, sim, duration=args.duration, x0=x0, target=target,
+                                 fail_at=fail_at, detect_delay=delay)
+        summary = sc.summarize_scenario(scen, result)
         summary["scenario"] = scen
         summary["design_vehicle"] = {"name": vehicle.name, "file": args.vehicle}
         summary["true_vehicle"] = {"name": true_vehicle.name, "file": args.true_vehicle or args.vehicle}
@@ -288,11 +276,12 @@ def _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overr
 
 def _print_table(flights, scen):
     """The four failure cases side by side."""
-    rows = [("rotor", "status", "final err m", "max tilt rad", "alt lost m", "largest dist m", "declared")]
+    first = "max |phi| last 5 s" if scen == "inner" else "final err m"
+    rows = [("rotor", "status", first, "max tilt rad", "alt lost m", "largest dist m", "declared")]
     for case, r, s in flights:
         rows.append((str(case.rotor), s["status"],
-                     f"{s.get('final_position_error_m', s.get('final_error', {}).get('phi', float('nan'))):.4f}"
-                     if scen != "inner" else f"{s['max_abs_last_5s']['phi']:.2e}",
+                     f"{s['max_abs_last_5s']['phi']:.2e}" if scen == "inner"
+                     else f"{s['final_position_error_m']:.4f}",
                      f"{s['max_tilt']:.3f}", f"{s.get('altitude_lost_m', 0.0):.2f}",
                      f"{s.get('largest_distance_from_target_m', 0.0):.1f}",
                      "-" if not s.get("declared_rotor") else f"{s['declared_rotor']} @ {s['declared_at_s']:.3f} s"))
@@ -331,7 +320,7 @@ def cmd_replay(args):
     from .campaign import replay
     out = _out_dir(args, f"out/replay-{Path(args.replay).name}-{args.flight}")
     spec, result = replay(args.replay, args.flight)
-    summary = sc.summarize(result) if spec["scenario"] == "inner" else sc.summarize_flight(result)
+    summary = sc.summarize_scenario(spec["scenario"], result)
     summary["scenario"] = spec["scenario"]
     summary["campaign"] = {"dir": str(args.replay), "flight": args.flight, "spec": spec}
     _write_flight(args, out, result, summary, spec["scenario"])

@@ -132,6 +132,33 @@ def run_healthy(case: FailureCase, duration=60.0, target=FAILURE_TARGET, x0=None
     return sim.run(duration, x0=x0, outer=outer, failure={"t_fail": None}, **run_kw), sim
 
 
+SCENARIOS = ("inner", "outer", "failure", "healthy")
+
+
+def run_scenario(scenario, case: FailureCase, sim, duration=60.0, x0=None, target=None, fail_at=2.0,
+                 detect_delay=None, **run_kw):
+    """Fly one named scenario (``SCENARIOS``) -> SimulationResult: the one
+    dispatch the command line, the replay and the campaigns share.  ``target``
+    None keeps each scenario's default; ``run_kw`` goes to Simulator.run
+    (not for ``inner``, which is always logged)."""
+    tgt = {} if target is None else {"target": tuple(target)}
+    if scenario == "inner":
+        return run_inner(case, duration=duration, x0=x0, sim=sim)[0]
+    if scenario == "outer":
+        return run_outer(case, duration=duration, x0=x0, sim=sim, **tgt, **run_kw)[0]
+    if scenario == "healthy":
+        return run_healthy(case, duration=duration, x0=x0, sim=sim, **tgt, **run_kw)[0]
+    if scenario == "failure":
+        return run_failure(case, duration=duration, fail_at=fail_at, detect_delay=detect_delay,
+                           x0=x0, sim=sim, **tgt, **run_kw)[0]
+    raise ValueError(f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})")
+
+
+def summarize_scenario(scenario, result: SimulationResult):
+    """The summary a scenario is judged by: attitudes for ``inner``, position otherwise."""
+    return summarize(result) if scenario == "inner" else summarize_flight(result)
+
+
 def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
     """Position-level summary of an outer or failure flight (JSON-ready)."""
     base = summarize(result, window=window)

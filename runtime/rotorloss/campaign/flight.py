@@ -152,18 +152,12 @@ def simulate(spec, log=True):
     case, sim = _case_and_sim(spec)
     x0 = initial_state(spec, case)
     scen, duration = spec["scenario_values"], spec["duration"]
-    if spec["scenario"] == "inner":
-        return sc.run_inner(case, duration=duration, x0=x0, sim=sim)[0]
     run_kw = {} if log or not metrics_only_support() else {"log": False}
-    if spec["scenario"] == "outer":
-        return sc.run_outer(case, duration=duration, x0=x0, sim=sim, **run_kw)[0]
-    if spec["scenario"] == "healthy":
-        return sc.run_healthy(case, duration=duration, x0=x0, sim=sim, **run_kw)[0]
-    if not world_support() and scen.get("coast"):
+    if spec["scenario"] == "failure" and not world_support() and scen.get("coast"):
         run_kw["nominal_design"] = _CoastingNominal()
-    delay = None if scen.get("detector") else scen["detect_delay"]
-    return sc.run_failure(case, duration=duration, fail_at=scen["t_fail"],
-                          detect_delay=delay, x0=x0, sim=sim, **run_kw)[0]
+    delay = None if scen.get("detector") else scen.get("detect_delay")
+    return sc.run_scenario(spec["scenario"], case, sim, duration=duration, x0=x0,
+                           fail_at=scen.get("t_fail"), detect_delay=delay, **run_kw)
 
 
 def _world_metrics(spec, s):
@@ -196,7 +190,7 @@ def outcome(spec, result):
     if world and spec["scenario"] != "inner":
         metrics, reported = _world_metrics(spec, world)
     else:
-        summary = sc.summarize(result) if spec["scenario"] == "inner" else sc.summarize_flight(result)
+        summary = sc.summarize_scenario(spec["scenario"], result)
         metrics = flatten_metrics(summary)
         reported = {k: summary[k] for k in REPORTED if k in summary}
     status = result.status
