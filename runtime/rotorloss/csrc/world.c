@@ -59,6 +59,9 @@ static double gauss(rl_rng* r) {
   return rad * cos(6.283185307179586 * u2);
 }
 
+/* sigma times a standard normal draw; no draw at all for an ideal sensor */
+static double noise(rl_rng* r, double sigma) { return sigma > 0.0 ? sigma * gauss(r) : 0.0; }
+
 /* motors over one RK4 step: lag towards the saturated command, rate limit, saturation */
 static void motors_step(const rl_world_config* w, double lag, const double* cmd, double* f, double h) {
   int i;
@@ -182,13 +185,10 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     {
       double* m = hist[k % (w->latency_samples + 1)];
       const double* seen;
-      for (i = 0; i < 3; ++i) m[i] = x[i] + w->noise_attitude * (w->noise_attitude > 0 ? gauss(&rng) : 0.0);
-      for (i = 0; i < 3; ++i)
-        m[3 + i] = x[3 + i] + w->gyro_bias[i] + (w->noise_rate > 0 ? w->noise_rate * gauss(&rng) : 0.0);
-      for (i = 0; i < 3; ++i)
-        m[6 + i] = x[6 + i] + (w->noise_position > 0 ? w->noise_position * gauss(&rng) : 0.0);
-      for (i = 0; i < 3; ++i)
-        m[9 + i] = x[9 + i] + (w->noise_velocity > 0 ? w->noise_velocity * gauss(&rng) : 0.0);
+      for (i = 0; i < 3; ++i) m[i] = x[i] + noise(&rng, w->noise_attitude);
+      for (i = 0; i < 3; ++i) m[3 + i] = x[3 + i] + w->gyro_bias[i] + noise(&rng, w->noise_rate);
+      for (i = 0; i < 3; ++i) m[6 + i] = x[6 + i] + noise(&rng, w->noise_position);
+      for (i = 0; i < 3; ++i) m[9 + i] = x[9 + i] + noise(&rng, w->noise_velocity);
       seen = hist[(k >= w->latency_samples ? k - w->latency_samples : 0) % (w->latency_samples + 1)];
       for (i = 0; i < 12; ++i) meas[i] = (rl_real)seen[i];
       if (meas_log)
