@@ -236,9 +236,12 @@ def atomic_path(path):
 
 
 def write_csv(result: SimulationResult, path: Path):
-    header = ",".join(result.columns)
-    with atomic_path(path) as tmp, open(tmp, "w") as fh:
-        np.savetxt(fh, result.table, delimiter=",", header=header, comments="", fmt="%.10g")
+    """trajectory.csv: the log, one row per controller sample, each column at
+    its documented resolution (:mod:`rotorloss.csvlog`, docs/outputs.md)."""
+    from .csvlog import iter_csv
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        for piece in iter_csv(result.table, list(result.columns)):
+            fh.write(piece)
 
 
 def write_json(data, path: Path):
