@@ -75,14 +75,23 @@ def _out_dir(args, default):
 
 # -- commands --------------------------------------------------------------------
 
+def controllability_matrix(A, B):
+    """[B, A B, ..., A^(n-1) B] (numpy only: `info` does not import
+    python-control and SciPy, which take about a second to load)."""
+    import numpy as np
+    blocks = [np.asarray(B, dtype=float)]
+    for _ in range(np.shape(A)[0] - 1):
+        blocks.append(np.asarray(A, dtype=float) @ blocks[-1])
+    return np.hstack(blocks)
+
+
 def cmd_info(args):
-    import control
     import numpy as np
     from .failure_case import FailureCase
     vehicle = load_vehicle(args.vehicle)
     case = FailureCase(args.failed_rotor, vehicle)
     A, B, C = case.linearization()
-    rank = np.linalg.matrix_rank(control.ctrb(A, B))
+    rank = np.linalg.matrix_rank(controllability_matrix(A, B))
     eig = np.linalg.eigvals(A)
     with np.printoptions(precision=5, suppress=True, linewidth=110):
         print(vehicle.describe())
