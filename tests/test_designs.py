@@ -14,6 +14,7 @@ Every expected value is built here from the claim (frequency responses taken
 apart, the closed loop assembled from the gains, the allocation Eq. 4 written
 out), not read back from the design code.
 """
+import control
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -38,7 +39,18 @@ def designs(case):
     return {wc: design_inner_loop(case, wc) for wc in CROSSOVERS}
 
 
+@pytest.fixture(scope="module")
+def parked(case):
+    return design_parked_rotor_loop(case)
+
+
 def freq(sys, w):
+    """Frequency response at j w: C (j w I - A)^-1 B + D for a state-space system."""
+    if isinstance(sys, control.StateSpace):
+        A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D))
+        if A.size == 0:
+            return D.astype(complex)
+        return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
     return np.atleast_2d(np.asarray(sys(1j * w)))
 
 
@@ -226,3 +238,150 @@ def test_parked_directions_keep_the_opposite_rotor(case, rng):
     assert abs(f[opposite] - f_eq[opposite]) > 0.1
     # and the controller flies along these directions
     np.testing.assert_allclose(design_parked_rotor_loop(case).discretize().S, S)
+
+
+# -- the weights are the documented ones (inner_design's module docstring) ---------------
+
+def documented_shapes(wc, s):
+    """w_angle = (s + wc/3)(s + wc/10) / (s (s + 3 wc)), w_rate = (s + wc/10) / s,
+    roll-off 3 wc / (s + 3 wc)."""
+    w_angle = (s + wc / 3) * (s + wc / 10) / (s * (s + 3 * wc))
+    w_rate = (s + wc / 10) / s
+    return w_angle, w_rate, 3 * wc / (s + 3 * wc)
+
+
+@pytest.mark.parametrize("wc", CROSSOVERS)
+def test_weights_have_the_documented_zeros_and_poles(designs, wc):
+    """M(0) W1 = diag(k1 w_angle, k2 w_angle, k3 w_rate) and W2 = diag(1, 1, roll-off):
+    each channel divided by its documented shape is one constant over four decades
+    (a zero or pole moved by any factor makes the ratio vary)."""
+    d = designs[wc]
+    M0 = d.case.decoupling_matrix(np.zeros(5))
+    ws = wc * np.logspace(-2, 2, 9)
+    ratios = []
+    for w in ws:
+        s = 1j * w
+        w_angle, w_rate, rolloff = documented_shapes(wc, s)
+        W1 = M0 @ freq(d.ncf.W1, w)
+        W2 = freq(d.ncf.W2, w)
+        np.testing.assert_allclose(W1 - np.diag(np.diag(W1)), 0.0, atol=1e-9 * np.abs(W1).max())
+        np.testing.assert_allclose(np.diag(W2), [1.0, 1.0, rolloff], rtol=1e-12)
+        ratios.append(np.diag(W1) / np.array([w_angle, w_angle, w_rate]))
+    ratios = np.array(ratios)
+    np.testing.assert_allclose(ratios, np.broadcast_to(ratios[0], ratios.shape), rtol=1e-9)
+    assert np.all(np.abs(ratios[0].imag) <= 1e-9 * np.abs(ratios[0])) and np.all(ratios[0].real > 0)
+
+
+def test_parked_weights_are_the_documented_ones(case, parked):
+    """design_parked_rotor_loop: W2 = diag(10, 10, 1, 1, 3) on x_hat and
+    W1 = diag(1 / |B_r S_k|) diag(1, (s + 0.3) / s) (its docstring's defaults)."""
+    d = parked
+    A, B, C = case.linearization()
+    scale = 1.0 / np.linalg.norm(B @ d.S, axis=0)
+    for w in (0.01, 0.3, 3.0, 30.0):
+        np.testing.assert_allclose(freq(d.ncf.W2, w), np.diag([10.0, 10.0, 1.0, 1.0, 3.0]), rtol=1e-12)
+        np.testing.assert_allclose(freq(d.ncf.W1, w), np.diag(scale * [1.0, (1j * w + 0.3) / (1j * w)]),
+                                   rtol=1e-12, atol=1e-14 * scale.max())
+
+
+def test_reported_stability_is_that_of_the_closed_loop(designs):
+    """The report's closed_loop_stable is the sign of the poles of G with K in
+    positive feedback (u = K y), assembled here from the state-space matrices."""
+    for wc, d in designs.items():
+        G, K = d.G, d.K
+        A, B, C = (np.asarray(m) for m in (G.A, G.B, G.C))
+        Ak, Bk, Ck, Dk = (np.asarray(m) for m in (K.A, K.B, K.C, K.D))
+        Acl = np.block([[A + B @ Dk @ C, B @ Ck], [Bk @ C, Ak]])
+        assert np.max(np.linalg.eigvals(Acl).real) < 0
+        assert np.max(np.linalg.eigvals(A).real) >= 0        # open loop: not stable by itself
+        assert d.report()["closed_loop_stable"] is True
+
+
+def phase_crossover_margins(design, i, wc):
+    """Gain margins (dB) of loop i at every frequency in wc/100..100 wc where its
+    phase crosses -180 deg (mod 360), from the loop-at-a-time return ratio:
+    angle(-L_i) changes sign there (a log grid brackets, brentq refines)."""
+    L = lambda x: loop_at_a_time(design.G, design.K, np.exp(x), i)
+    lw = np.linspace(np.log(wc / 100), np.log(100 * wc), 600)
+    a = np.array([np.angle(-L(x)) for x in lw])
+    out = []
+    for j in np.flatnonzero((a[:-1] * a[1:] < 0) & (np.abs(a[:-1] - a[1:]) < np.pi)):
+        x = brentq(lambda y: np.angle(-L(y)), lw[j], lw[j + 1], xtol=1e-13)
+        out.append(-20 * np.log10(abs(L(x))))
+    return out
+
+
+def test_reported_gain_and_phase_margins_are_the_loops(designs):
+    """The report's loop-at-a-time margins: the gain margin (dB) is the smallest
+    -20 log10 |L_i| at a -180 deg crossing, the phase margin 180 deg + angle L_i
+    at the achieved crossover; both from the return ratio computed here."""
+    wc = 30.0
+    d = designs[wc]
+    rep = d.report()
+    for i in range(3):
+        gms = phase_crossover_margins(d, i, wc)
+        if gms:
+            assert rep["gain_margin_db"][i] == pytest.approx(min(gms, key=abs), abs=0.02), (i, gms)
+        else:
+            assert rep["gain_margin_db"][i] == float("inf")
+        w = achieved_crossover(d, i)
+        pm = 180.0 + np.degrees(np.angle(loop_at_a_time(d.G, d.K, w, i)))
+        assert rep["phase_margin_deg"][i] == pytest.approx((pm + 180.0) % 360.0 - 180.0, abs=0.05)
+
+
+def test_reported_peaks_of_s_and_t(designs):
+    """peak_S, peak_T: the largest singular values of S = (I - Gs Ks)^-1 and
+    T = I - S (positive feedback) over frequency, from the shaped plant's and
+    controller's frequency responses (a dense grid bounds the exact peak from below)."""
+    d = designs[30.0]
+    rep = d.report()
+    ws = np.logspace(-2, 4, 1500)
+    s_peak = t_peak = 0.0
+    for w in ws:
+        S = np.linalg.inv(np.eye(3) - freq(d.ncf.Gs, w) @ freq(d.ncf.Ks, w))
+        s_peak = max(s_peak, np.linalg.svd(S, compute_uv=False)[0])
+        t_peak = max(t_peak, np.linalg.svd(np.eye(3) - S, compute_uv=False)[0])
+    assert s_peak <= rep["peak_S"] * (1 + 1e-6) and rep["peak_S"] <= s_peak * 1.01
+    assert t_peak <= rep["peak_T"] * (1 + 1e-6) and rep["peak_T"] <= t_peak * 1.01
+
+
+@pytest.mark.parametrize("loop", ["full", "parked"])
+def test_stability_margin_lies_between_1_over_gamma_and_its_optimum(designs, parked, loop):
+    """Glover-McFarlane (McFarlane & Glover 1990): the controller built at gamma
+    achieves b(Gs, Ks) >= 1/gamma, and no controller exceeds 1/gamma_min."""
+    d = designs[30.0] if loop == "full" else parked
+    rep = d.report()
+    assert 1.0 / rep["gamma"] * (1 - 1e-9) <= rep["b_shaped"] <= 1.0 / rep["gamma_min"] * (1 + 1e-9)
+    assert rep["gamma"] == pytest.approx(1.1 * rep["gamma_min"], rel=1e-12)
+
+
+def test_parked_report_poles_are_the_closed_loops(parked):
+    d = parked
+    A, B = np.asarray(d.G.A), np.asarray(d.G.B)
+    Ak, Bk, Ck, Dk = (np.asarray(m) for m in (d.K.A, d.K.B, d.K.C, d.K.D))
+    C = np.eye(5)                                       # state feedback: y = x_hat
+    poles = np.linalg.eigvals(np.block([[A + B @ Dk @ C, B @ Ck], [Bk @ C, Ak]]))
+    rep = d.report()
+    assert rep["closed_loop_stable"] is True
+    assert rep["slowest_pole"] == pytest.approx(poles.real.max(), rel=1e-9, abs=1e-12)
+
+
+def tustin_matches_at_the_prewarp(cont, disc, Ts, w):
+    """A Tustin map prewarped at w is exact there: Kd(e^{j w Ts}) = K(j w)."""
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in disc)
+    z = np.exp(1j * w * Ts)
+    Kd = C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D
+    np.testing.assert_allclose(Kd, freq(cont, w), rtol=1e-8, atol=1e-10 * np.abs(freq(cont, w)).max())
+
+
+@pytest.mark.parametrize("loop", ["full", "parked"])
+@pytest.mark.parametrize("rate_hz", [1000.0, 400.0])
+def test_discretized_blocks_are_tustin_at_the_sample_time(designs, parked, loop, rate_hz):
+    """Ts = 1/rate_hz, and Ks and W1 (rebuilt from the Hanus form: A = Ah + Bh C,
+    B = Bh D) equal their continuous blocks at the prewarp frequency."""
+    d = designs[30.0] if loop == "full" else parked
+    ctl = d.discretize(rate_hz)
+    assert ctl.Ts == 1.0 / rate_hz
+    tustin_matches_at_the_prewarp(d.ncf.Ks, ctl.Ks, ctl.Ts, d.crossover)
+    Ah, Bh, C, D = ctl.W1h
+    tustin_matches_at_the_prewarp(d.ncf.W1, (Ah + Bh @ C, Bh @ D, C, D), ctl.Ts, d.crossover)

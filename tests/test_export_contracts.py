@@ -1,0 +1,49 @@
+"""`rotorloss export`'s documented defaults and refusals, without compiling a bundle.
+
+Expected values come from what users are told: the command's help ("default
+1000" Hz, "default float"), README's `rotorloss export ... --rate 1000`, and the
+rule that a refusal names its real reason (docs/guarantees.md: one line, exit 2).
+"""
+import argparse
+import json
+import math
+
+import pytest
+
+from rotorloss.cli import build_parser
+from rotorloss.export import MANIFEST, ExportError, _rate, export_bundle
+
+
+def test_cli_defaults_are_the_documented_ones():
+    args = build_parser().parse_args(["export", "--out", "bundle"])
+    assert args.rate == 1000.0 and args.precision == "float"
+
+
+def test_rate_option_takes_any_positive_finite_number():
+    """Range checks belong to the design (the 10x crossover rule), not to parsing."""
+    assert _rate("0.5") == 0.5 and _rate("1e5") == 1e5
+    for bad in ("0", "-1", "nan", "inf", "fast"):
+        with pytest.raises(argparse.ArgumentTypeError, match="--rate must be"):
+            _rate(bad)
+
+
+@pytest.mark.parametrize("rate", [math.nan, math.inf, 0.0, -1000.0, "1000", None])
+def test_export_refuses_a_rate_that_is_not_a_positive_number(tmp_path, rate):
+    out = tmp_path / "bundle"
+    with pytest.raises(ExportError, match="positive number of Hz"):
+        export_bundle(out, rate_hz=rate)
+    assert not out.exists()
+
+
+def test_a_rate_too_slow_for_the_design_is_refused_for_that_reason(tmp_path):
+    """1 Hz is a positive rate, so the export's own check passes it; the design
+    refuses it, naming the 10x-crossover rule."""
+    out = tmp_path / "bundle"
+    with pytest.raises(ValueError, match="slower than 10x the crossover"):
+        export_bundle(out, rate_hz=1.0, precision="double")
+    assert not out.exists()
+
+
+def test_default_rate_of_the_python_api_is_1_khz(tmp_path):
+    out = export_bundle(tmp_path / "bundle", precision="double")
+    assert json.loads((out / MANIFEST).read_text())["rate_hz"] == 1000.0
