@@ -149,8 +149,11 @@ def test_dask_local_cluster_gives_the_same_results(tmp_path):
 def _stored(db):
     if not db.exists():
         return {}
-    with sqlite3.connect(db, timeout=10) as c:
-        return dict(c.execute("SELECT flight, finished FROM flights"))
+    try:
+        with sqlite3.connect(db, timeout=10) as c:
+            return dict(c.execute("SELECT flight, finished FROM flights"))
+    except sqlite3.OperationalError:  # the file exists, its schema not yet (a busy machine)
+        return {}
 
 
 def test_resume_after_kill_9(tmp_path):

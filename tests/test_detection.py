@@ -82,9 +82,10 @@ def test_detection_is_reported_in_the_summary(tmp_path):
     s = sc.summarize_flight(r)
     assert s["failure_time_s"] == 2.0 and s["declared_rotor"] == 3 and s["declared_by"] == "detector"
     assert 2.0 < s["declared_at_s"] < 2.05
-    # the logged mode switches at the declaration, not at the failure
+    # the fault-tolerant loop flies from the sample after the declaration (the
+    # declaring call still sends the healthy command), not from the failure
     switch = r.t[np.argmax(r["mode"] == 1)]
-    assert switch == pytest.approx(s["declared_at_s"])
+    assert switch == pytest.approx(s["declared_at_s"] + 1.0 / sc.outer_simulator(case).rate_hz)
     healthy, _ = sc.run_healthy(case, sim=sc.outer_simulator(case), duration=12.0)
     sh = sc.summarize_flight(healthy)
     assert sh["failure_time_s"] is None and sh["declared_rotor"] is None and sh["failed_rotor"] is None

@@ -103,7 +103,8 @@ def test_real_of_the_wrong_precision_is_refused():
 def test_initializer_reproduces_every_field_in_c(precision, cc, tmp_path, rng):
     """Random values in every field of the tight rl_design layout, rendered, compiled, dumped:
     the C bytes read back through ctypes equal the values, field by field."""
-    caps = {"RL_NK_MAX": 3, "RL_NW1_MAX": 2, "RL_NW2_MAX": 1}
+    caps = {"RL_NK_MAX": 3, "RL_NW1_MAX": 2, "RL_NW2_MAX": 1, "RL_KS_NNZ_MAX": 7,
+            "RL_W1_NNZ_MAX": 4}
     cls = export.tight_layout(precision, caps)
     S = cls()
     counter = iter(range(1, 10 ** 6))
@@ -117,6 +118,8 @@ def test_initializer_reproduces_every_field_in_c(precision, cc, tmp_path, rng):
                 for i in range(len(v)):
                     if isinstance(v[i], ctypes.Structure):
                         fill(v[i])
+                    elif v._type_ in (ctypes.c_int, ctypes.c_long):
+                        v[i] = next(counter) * (-1) ** next(counter)
                     else:
                         v[i] = float(rng.standard_normal() * 10.0 ** rng.integers(-8, 8))
             elif t in (ctypes.c_int, ctypes.c_long):

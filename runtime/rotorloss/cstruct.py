@@ -35,18 +35,24 @@ def defines(text, overrides=None):
 
 
 def _dim(expr, consts):
+    """Value of an array size: integers and RL_* constants joined by * and +
+    (products first), optionally in parentheses."""
     tokens = re.findall(r"\w+|\S", expr)
-    value = 1
+    total, term = 0, 1
     for tok in tokens:
-        if tok == "*":
+        if tok in "()*":
             continue
-        if tok.isdigit():
-            value *= int(tok)
+        if tok == "+":
+            total, term = total + term, 1
+        elif tok.isdigit():
+            term *= int(tok)
         elif tok in consts:
-            value *= consts[tok]
+            term *= consts[tok]
         else:
             raise LayoutError(f"array size {expr!r}: unknown constant {tok!r}")
-    return value
+    if "(" in expr and not re.fullmatch(r"\s*\(?[^()]*\)?\s*", expr):
+        raise LayoutError(f"array size {expr!r}: nested parentheses are not read")
+    return total + term
 
 
 def parse_structs(text, consts, real, known=None):

@@ -83,7 +83,9 @@ class Design:
         ins = self.struct.inner
         return {"RL_NK_MAX": max(1, max(i.nks for i in ins)),
                 "RL_NW1_MAX": max(1, max(i.nw1 for i in ins)),
-                "RL_NW2_MAX": max(1, max(i.nw2 for i in ins))}
+                "RL_NW2_MAX": max(1, max(i.nw2 for i in ins)),
+                "RL_KS_NNZ_MAX": max(1, max(i.ks_row[i.nks + i.nw] for i in ins)),
+                "RL_W1_NNZ_MAX": max(1, max(i.w1_row[i.nw1 + i.nw] for i in ins))}
 
     def to_dict(self):
         from .cstruct import to_dict
@@ -195,8 +197,125 @@ def _fill_inner(I, case, ctl):
         W2D = N = np.eye(W2D.shape[0])
         I.w2_folded = 1
     for name, M in (("W2_A", W2A), ("W2_B", W2B), ("W2_C", W2C), ("W2_D", W2D), ("N", N),
-                    ("Ks_A", KA), ("Ks_B", KB), ("Ks_C", KC), ("Ks_D", KD),
-                    ("W1_A", WA), ("W1_B", WB), ("W1_C", WC), ("W1_D", WD),
                     ("S", ctl.S), ("Spinv", np.linalg.pinv(ctl.S))):
         if np.size(M):
             _put(getattr(I, name), M, name, len(getattr(I, name)))
+    Ts = ctl.Ts
+    _put_sparse(I, "ks", *rounding_zeros(*modal_form(KA, KB, KC, KD, Ts), Ts), n_in=I.ny,
+                n_out=I.nw)
+    _put_sparse(I, "w1", WA, WB, WC, WD, n_in=I.nw, n_out=I.nw)  # small: exact zeros only
+
+
+ROUNDING_ZERO = 1e-12  # entries below this times the block's largest are rounding residue
+MODAL_COND_MAX = 1e4   # a worse-conditioned eigenvector basis keeps the realization it came in
+
+
+def modal_form(A, B, C, D, Ts, check=1e-9):
+    """The same discrete block in real modal coordinates: A block-diagonal (1x1
+    per real eigenvalue, [[s, w], [-w, s]] per complex pair s +- jw), B = T^-1 B,
+    C = C T.  A dense n x n A becomes at most 2n non-zero entries, and a
+    channel that the design decouples keeps its own states.
+
+    Kept as it came when the eigenvector basis T is ill-conditioned (cond >
+    MODAL_COND_MAX: nearly repeated eigenvalues), or when the modal frequency
+    response differs from the original by more than ``check`` of its largest
+    gain."""
+    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
+    n = A.shape[0] if A.size else 0
+    if n == 0:
+        return A, B, C, D
+    lam, V = np.linalg.eig(A)
+    cols, blocks, done = [], [], np.zeros(n, bool)
+    for i in np.argsort(-np.abs(lam), kind="stable"):
+        if done[i]:
+            continue
+        done[i] = True
+        if abs(lam[i].imag) <= 1e-14 * max(1.0, abs(lam[i])):
+            cols.append(np.real(V[:, i]))
+            blocks.append(np.array([[lam[i].real]]))
+            continue
+        k = int(np.argmin(np.where(done, np.inf, np.abs(lam - np.conj(lam[i])))))
+        done[k] = True
+        li, vi = (lam[i], V[:, i]) if lam[i].imag > 0 else (lam[k], V[:, k])
+        cols += [np.real(vi), np.imag(vi)]
+        blocks.append(np.array([[li.real, li.imag], [-li.imag, li.real]]))
+    T = np.column_stack(cols)  # unit eigenvectors: a pair's two columns share one scale
+    if np.linalg.cond(T) > MODAL_COND_MAX:
+        return A, B, C, D
+    Am = np.zeros((n, n))
+    r = 0
+    for b in blocks:
+        Am[r:r + len(b), r:r + len(b)] = b
+        r += len(b)
+    Bm, Cm = np.linalg.solve(T, B), C @ T
+    # the same transfer function (z = e^{j w Ts} up to Nyquist)
+    w = np.logspace(-2, np.log10(np.pi / Ts), 60)
+    err = gain = 0.0
+    for z in np.exp(1j * w * Ts):
+        H0 = D + C @ np.linalg.solve(z * np.eye(n) - A, B)
+        H1 = D + Cm @ np.linalg.solve(z * np.eye(n) - Am, Bm)
+        err, gain = max(err, np.abs(H1 - H0).max()), max(gain, np.abs(H0).max())
+    if err > check * gain:
+        return A, B, C, D  # not faithful enough in floating point: keep the realization
+    return Am, Bm, Cm, D
+
+
+def rounding_zeros(A, B, C, D, Ts, rel=ROUNDING_ZERO, check=1e-9):
+    """(A, B, C, D) with the entries that are rounding residue set to exact zeros.
+
+    The Glover-McFarlane Ks of a loop whose channels decouple (the parked-rotor
+    loop: attitude, and the spin) couples them only through entries of 1e-17
+    against O(1e-3..10) (Riccati solutions in floating point).  Entries below
+    ``rel`` times the block's largest are set to zero so that the controller's
+    sparse products skip them; the frequency response (Tustin, z = e^{j w Ts},
+    up to Nyquist) must then equal the original one within ``check`` of its
+    largest gain; if it does not (a genuinely small entry was hit), the block
+    is returned as it came."""
+    mats = [np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D)]
+    if not np.size(mats[3]):
+        return mats
+    scale = max(np.abs(M).max() for M in mats if M.size)
+    out = [np.where(np.abs(M) < rel * scale, 0.0, M) for M in mats]
+    n = mats[0].shape[0] if mats[0].size else 0
+    if n:
+        w = np.logspace(-2, np.log10(np.pi / Ts), 60)
+        err = gain = 0.0
+        for z in np.exp(1j * w * Ts):
+            H0 = mats[3] + mats[2] @ np.linalg.solve(z * np.eye(n) - mats[0], mats[1])
+            H1 = out[3] + out[2] @ np.linalg.solve(z * np.eye(n) - out[0], out[1])
+            err, gain = max(err, np.abs(H1 - H0).max()), max(gain, np.abs(H0).max())
+        if err > check * gain:
+            return mats  # a genuinely small entry was hit: keep them all
+    return out
+
+
+def sparse_block(A, B, C, D, n_in, n_out):
+    """Compressed rows of the state-space block [A B; C D] (rows: next state,
+    then output; columns: state, then input), exact zeros left out.
+
+    Returns (row, col, val): row i holds val[row[i]:row[i+1]] at columns
+    col[row[i]:row[i+1]], ascending, so that each row sums in the order of the
+    dense product (state terms, then input terms) and gives the same numbers."""
+    n = A.shape[0] if np.size(A) else 0
+    M = np.zeros((n + n_out, n + n_in))
+    if n:
+        M[:n, :n], M[:n, n:], M[n:, :n] = A, B, C
+    M[n:, n:] = D
+    row, col, val = [0], [], []
+    for r in M:
+        nz = np.flatnonzero(r)
+        col += nz.tolist()
+        val += r[nz].tolist()
+        row.append(len(col))
+    return row, col, val
+
+
+def _put_sparse(I, prefix, A, B, C, D, n_in, n_out):
+    row, col, val = sparse_block(A, B, C, D, n_in, n_out)
+    entries = getattr(I, prefix)
+    if len(val) > len(entries):
+        raise ValueError(f"{prefix} has {len(val)} non-zero entries, more than the controller's "
+                         f"capacity (RL_{prefix.upper()}_NNZ_MAX = {len(entries)})")
+    getattr(I, f"{prefix}_row")[:len(row)] = row
+    for e, c, v in zip(entries, col, val):
+        e.col, e.val = c, v

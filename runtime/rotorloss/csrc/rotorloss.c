@@ -9,12 +9,10 @@
 #include "rotorloss.h"
 
 #ifdef RL_FLOAT
-#define RL_C(x) x##f
 #define RL_SIN sinf
 #define RL_COS cosf
 #define RL_FABS fabsf
 #else
-#define RL_C(x) x
 #define RL_SIN sin
 #define RL_COS cos
 #define RL_FABS fabs
@@ -30,6 +28,21 @@ static const rl_alloc_fn ALLOCATION[4] = {rl_rotor1_allocation_eval, rl_rotor2_a
                                           rl_rotor3_allocation_eval, rl_rotor4_allocation_eval};
 
 static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+/* An angle moved into [-pi, pi] by whole turns.  Keeps the yaw error of the
+ * healthy loop the short way round, and the argument of sin/cos small: a
+ * spinning vehicle's unwrapped yaw grows by ~20 rad/s, and single-precision
+ * sine and cosine of large arguments take a slow, long argument reduction. */
+static rl_real wrap_pi(rl_real a) {
+  const rl_real pi = RL_C(3.14159265358979323846), two_pi = RL_C(6.28318530717958647692);
+  if (a >= -pi && a <= pi) return a;
+  {
+    /* |a| < RL_YAW_MAX (rl_step refuses more): the turns fit a long */
+    const long turns = (long)(a * (RL_C(1.0) / two_pi) + (a > RL_C(0.0) ? RL_C(0.5) : RL_C(-0.5)));
+    a -= (rl_real)turns * two_pi;
+  }
+  return a > pi ? a - two_pi : (a < -pi ? a + two_pi : a);
+}
 
 /* Speed-limited PID acceleration of one axis: kd (clamp(pv e, +-vmax) - v) + ki i.
  * Without the limit (vmax = 0, or |pv e| <= vmax) this is kp e - kd v + ki i.
@@ -74,49 +87,49 @@ static void lti_update(int n, int m, const rl_real* A, const rl_real* B, rl_real
   for (i = 0; i < n; ++i) x[i] = xn[i];
 }
 
-/* Solve M z = r for 3x3 M (column-major, as the generated beta), partial pivoting. */
-static int solve3(const rl_real* Mcm, const rl_real* r, rl_real* z) {
-  rl_real a[3][4];
-  int i, j, k;
-  for (i = 0; i < 3; ++i) {
-    for (j = 0; j < 3; ++j) a[i][j] = Mcm[i + 3 * j];
-    a[i][3] = r[i];
+/* out[i] = row i of a sparse block times vec, for `nrows` rows from `row`
+ * (compressed rows, see rl_inner_design): row i has row[i+1] - row[i]
+ * entries, and `e` points at the first entry of the first row wanted. */
+static void sparse_rows(const int* row, int nrows, const rl_entry* e, const rl_real* vec,
+                        rl_real* out) {
+  for (; nrows > 0; --nrows, ++row) {
+    const rl_entry* const end = e + (row[1] - row[0]);
+    rl_real acc = RL_C(0.0);
+    if (e < end) do /* (a rotated loop: fewer instructions per entry at -Os) */
+        acc += e->val * vec[e->col];
+      while (++e < end);
+    *out++ = acc;
   }
-  for (k = 0; k < 3; ++k) {
-    int piv = k;
-    for (i = k + 1; i < 3; ++i)
-      if (RL_FABS(a[i][k]) > RL_FABS(a[piv][k])) piv = i;
-    if (a[piv][k] == RL_C(0.0)) return 1;
-    if (piv != k)
-      for (j = 0; j < 4; ++j) {
-        rl_real t = a[k][j];
-        a[k][j] = a[piv][j];
-        a[piv][j] = t;
-      }
-    for (i = k + 1; i < 3; ++i) {
-      rl_real f = a[i][k] / a[k][k];
-      for (j = k; j < 4; ++j) a[i][j] -= f * a[k][j];
-    }
-  }
-  for (i = 2; i >= 0; --i) {
-    rl_real acc = a[i][3];
-    for (j = i + 1; j < 3; ++j) acc -= a[i][j] * z[j];
-    z[i] = acc / a[i][i];
-  }
+}
+
+/* z = M^-1 r for 3x3 M (column-major, as the generated beta), by cofactors;
+ * 1 (z untouched) if M is singular. */
+static int solve3(const rl_real* M, const rl_real* r, rl_real* z) {
+  /* M = [a b c; d e f; g h k] */
+  const rl_real a = M[0], b = M[3], c = M[6], d = M[1], e = M[4], f = M[7], g = M[2], h = M[5],
+                k = M[8];
+  const rl_real A = e * k - f * h, B = f * g - d * k, C = d * h - e * g;
+  const rl_real det = a * A + b * B + c * C;
+  rl_real inv;
+  if (det == RL_C(0.0) || !isfinite(det)) return 1;
+  inv = RL_C(1.0) / det;
+  z[0] = (A * r[0] + (c * h - b * k) * r[1] + (b * f - c * e) * r[2]) * inv;
+  z[1] = (B * r[0] + (a * k - c * g) * r[1] + (c * d - a * f) * r[2]) * inv;
+  z[2] = (C * r[0] + (b * g - a * h) * r[1] + (a * e - b * d) * r[2]) * inv;
   return 0;
 }
 
 /* The controller's model of its actuators over one sample: first-order lag
  * (motor_lag), rate limit, saturation, the handed-over rotor at 0 (failed:
  * 1..4, or 0). */
-static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd, rl_real* f,
-                           rl_real h) {
+static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd,
+                           const rl_real* f, rl_real* f_next, rl_real h) {
   int i;
   const rl_real step_max = d->rate_limit * h;
   for (i = 0; i < 4; ++i) {
     rl_real target = clamp(f_cmd[i], d->f_min, d->f_max);
     rl_real step = clamp(d->motor_lag * (target - f[i]), -step_max, step_max);
-    f[i] = (i == failed - 1) ? RL_C(0.0) : clamp(f[i] + step, d->f_min, d->f_max);
+    f_next[i] = (i == failed - 1) ? RL_C(0.0) : clamp(f[i] + step, d->f_min, d->f_max);
   }
 }
 
@@ -196,8 +209,8 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   memset(ctl->oi, 0, sizeof ctl->oi);
   ctl->r_cmd_set = 0;
   memset(ctl->xw2, 0, sizeof ctl->xw2);
-  memset(ctl->xks, 0, sizeof ctl->xks);
-  memset(ctl->xw1, 0, sizeof ctl->xw1);
+  memset(ctl->ks_x, 0, sizeof ctl->ks_x);
+  memset(ctl->w1_x, 0, sizeof ctl->w1_x);
   ctl->f_est[rotor - 1] = RL_C(0.0);
   return 0;
 }
@@ -207,7 +220,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
 static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   const rl_design* d = ctl->design;
   rl_real y[4], dy[4], w[4], e[3], ax, ay;
-  const rl_real sp = RL_SIN(x[2]), cp = RL_COS(x[2]);
+  const rl_real psi = wrap_pi(x[2]), sp = RL_SIN(psi), cp = RL_COS(psi);
   const rl_real lim = d->tilt_ref_max_healthy;
   rl_real sx, sy, sz;
   int i;
@@ -236,7 +249,7 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
     w[1] = -kp * (y[1] - ctl->ref[1]) - kd * dy[1];
   }
   /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
-  w[2] = -d->kp_yaw * (y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
+  w[2] = -d->kp_yaw * wrap_pi(y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
   w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt, d->v_max_z, &sz);
   rl_nominal_law_eval(x, w, d->k, f_cmd);
   /* integrate only while no set point saturates */
@@ -253,7 +266,7 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
 static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar, rl_real h) {
   const rl_design* d = ctl->design;
   const rl_real g = d->params[1];
-  rl_real e[3], a[3], ut3, sp, cp, u1, u2;
+  rl_real e[3], a[3], ut3, psi, sp, cp, u1, u2;
   const rl_real lim = d->tilt_ref_max;
   rl_real sx, sy, sz;
   int i, sat_xy, sat_z;
@@ -286,8 +299,9 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
     if (ut3 < RL_C(0.1) * g) ut3 = RL_C(0.1) * g;
   }
   /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2) */
-  sp = RL_SIN(x[2]);
-  cp = RL_COS(x[2]);
+  psi = wrap_pi(x[2]);
+  sp = RL_SIN(psi);
+  cp = RL_COS(psi);
   u1 = (sp * a[0] - cp * a[1]) / ut3;
   u2 = (cp * a[0] + sp * a[1]) / ut3;
   /* Eq. 29b: phi_d = u~1 / u~3, theta_d = u~2 / u~3 (bounded) */
@@ -334,8 +348,8 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
   const int j = ctl->failed;
   const rl_inner_design* in = &d->inner[j - 1];
   const rl_real r_bar = in->r_bar;
-  rl_real xh[5], y[RL_NY_MAX], yref[RL_NY_MAX], z[RL_NY_MAX], zw[RL_NY_MAX], us[RL_NW_MAX];
-  rl_real w[RL_NW_MAX], w_real[RL_NW_MAX], alpha[3], beta[9], u[3], f_real[4], u_real[3];
+  rl_real xh[5], y[RL_NY_MAX], yref[RL_NY_MAX], zw[RL_NY_MAX], *z;
+  rl_real w[RL_NW_MAX], alpha[3], beta[9], u[3], u_real[3];
   rl_real dv[3], v_real[3];
   int i, s;
   if (ctl->attitude_only) {
@@ -364,7 +378,9 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     yref[1] = ctl->ref[1];
     yref[2] = ctl->ref[2] - r_bar;
   }
-  /* z = W2 y - N ref;  u_s = Ks z;  w = W1 u_s (Hanus form) */
+  /* z = W2 y - N ref;  u_s = Ks z;  w = W1 u_s (Hanus form); z is Ks's input,
+   * stored after its state */
+  z = ctl->ks_x + in->nks;
   if (in->w2_folded) {
     for (i = 0; i < in->ny; ++i) z[i] = y[i] - yref[i]; /* W2 = N static, inside Ks */
   } else {
@@ -375,9 +391,15 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
       for (s = 0; s < in->ny; ++s) z[i] -= in->N[in->ny * i + s] * yref[s];
     }
   }
-  lti_output(in->nks, in->ny, in->nw, in->Ks_C, in->Ks_D, ctl->xks, z, us);
-  lti_update(in->nks, in->ny, in->Ks_A, in->Ks_B, ctl->xks, z);
-  lti_output(in->nw1, in->nw, in->nw, in->W1_C, in->W1_D, ctl->xw1, us, w);
+  {
+    /* [x_Ks+; u_s] = [A B; C D] [x_Ks; z], then w = C1 x_W1 + D1 u_s (Eq. 27's blocks) */
+    rl_real out[RL_NK_MAX + RL_NW_MAX];
+    const int nks = in->nks, nw1 = in->nw1;
+    sparse_rows(in->ks_row, nks + in->nw, in->ks, ctl->ks_x, out);
+    for (i = 0; i < nks; ++i) ctl->ks_x[i] = out[i];
+    for (i = 0; i < in->nw; ++i) ctl->w1_x[nw1 + i] = out[nks + i];
+    sparse_rows(in->w1_row + nw1, in->nw, in->w1 + in->w1_row[nw1], ctl->w1_x, w);
+  }
   for (i = 0; i < 3; ++i) {
     ctl->v[i] = RL_C(0.0);
     for (s = 0; s < in->nw; ++s) ctl->v[i] += in->S[in->nw * i + s] * w[s];
@@ -389,20 +411,24 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
            beta[i + 6] * ctl->v[2];
   ALLOCATION[j - 1](u, d->k, f_cmd);
   /* Hanus: the input the actuators will realize over this sample, by the
-   * controller's own actuator model, mapped back to w */
-  for (i = 0; i < 4; ++i) f_real[i] = ctl->f_est[i];
-  actuator_model(d, j, f_cmd, f_real, d->Ts);
-  inputs_from_thrusts(j, d->params, f_real, u_real);
-  for (i = 0; i < 3; ++i) dv[i] = u_real[i] - in->u_eq[i] - alpha[i];
+   * controller's own actuator model (advanced here: it saturates the command
+   * itself, so the command rl_step sends changes nothing), mapped back to w */
+  actuator_model(d, j, f_cmd, ctl->f_est, ctl->f_est, d->Ts);
+  inputs_from_thrusts(j, d->params, ctl->f_est, u_real);
+  /* v_real = v + beta^-1 (u_real - u): beta v_real = u_real - u_eq - alpha */
+  for (i = 0; i < 3; ++i) dv[i] = u_real[i] - u[i];
   if (solve3(beta, dv, v_real))
-    for (i = 0; i < 3; ++i) v_real[i] = ctl->v[i];
-  for (s = 0; s < in->nw; ++s)
-    w_real[s] = in->Spinv[3 * s] * v_real[0] + in->Spinv[3 * s + 1] * v_real[1] +
-                in->Spinv[3 * s + 2] * v_real[2];
-  lti_update(in->nw1, in->nw, in->W1_A, in->W1_B, ctl->xw1, w_real);
-  /* the prediction is the actuator model's next state (the model saturates
-   * the command itself, so the command rl_step sends changes nothing) */
-  for (i = 0; i < 4; ++i) ctl->f_est[i] = f_real[i];
+    for (i = 0; i < 3; ++i) v_real[i] = RL_C(0.0);
+  for (i = 0; i < 3; ++i) v_real[i] += ctl->v[i];
+  {
+    rl_real* w_real = ctl->w1_x + in->nw1; /* W1's input in the update */
+    rl_real out[RL_NW1_MAX];
+    for (s = 0; s < in->nw; ++s)
+      w_real[s] = in->Spinv[3 * s] * v_real[0] + in->Spinv[3 * s + 1] * v_real[1] +
+                  in->Spinv[3 * s + 2] * v_real[2];
+    sparse_rows(in->w1_row, in->nw1, in->w1, ctl->w1_x, out);
+    for (i = 0; i < in->nw1; ++i) ctl->w1_x[i] = out[i];
+  }
   ++ctl->samples_ft;
 }
 
@@ -416,8 +442,8 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
  * complete loss.  Declared when, for det_persist samples, one rotor's
  * component exceeds det_ratio of that size plus a margin for what the model
  * may miss (det_model_error of the predicted change, det_noise), and the
- * other axis' residual is smaller. */
-static void detect(rl_controller* ctl, const rl_real* x) {
+ * other axis' residual is smaller.  Returns the rotor declared (0: none). */
+static int detect(rl_controller* ctl, const rl_real* x) {
   const rl_design* d = ctl->design;
   const int n = d->det_window;
   const int head = ctl->det_head;
@@ -485,24 +511,22 @@ static void detect(rl_controller* ctl, const rl_real* x) {
     }
   }
   if (best && best == ctl->det_candidate) {
-    if (++ctl->det_count >= d->det_persist) {
-      rl_report_failure(ctl, best);
-      ctl->detected = 1;
-    }
+    if (++ctl->det_count >= d->det_persist) return best;
   } else {
     ctl->det_candidate = best;
     ctl->det_count = best ? 1 : 0;
   }
+  return 0;
 }
 
 int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   const rl_design* d;
   rl_real f[4];
-  int i;
+  int i, mode, declared = 0;
   if (ctl == 0 || ctl->design == 0 || meas == 0 || thrust_cmd == 0) return RL_ERR_ARG;
   d = ctl->design;
   for (i = 0; i < 12; ++i)
-    if (!isfinite(meas[i])) {
+    if (!isfinite(meas[i]) || (i == 2 && !(RL_FABS(meas[2]) < RL_YAW_MAX))) {
       for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
       return RL_ERR_NONFINITE;
     }
@@ -510,11 +534,13 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
     for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
     return RL_ERR_SINGULAR;
   }
-  if (ctl->mode == RL_MODE_HEALTHY && d->det_enable) detect(ctl, meas);
-  if (ctl->mode == RL_MODE_FAULT_TOLERANT)
+  mode = ctl->mode;
+  if (mode == RL_MODE_FAULT_TOLERANT) {
     fault_tolerant_step(ctl, meas, f);
-  else
+  } else {
     healthy_step(ctl, meas, f);
+    if (d->det_enable) declared = detect(ctl, meas);
+  }
   for (i = 0; i < 4; ++i) {
     if (!isfinite(f[i])) { /* cannot happen for finite measurements within tilt_max_law */
       for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
@@ -527,9 +553,16 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   }
   /* the actuator model follows the command actually sent (the fault-tolerant
    * step has advanced it already) */
-  if (ctl->mode == RL_MODE_HEALTHY) actuator_model(d, ctl->failed, f, ctl->f_est, d->Ts);
+  if (mode == RL_MODE_HEALTHY) actuator_model(d, ctl->failed, f, ctl->f_est, ctl->f_est, d->Ts);
   ++ctl->samples;
-  return ctl->mode;
+  /* a detection hands over after this sample's (healthy) command: the
+   * fault-tolerant loop starts with the next call, so that no single call
+   * runs the detector, the hand-over and the fault-tolerant loop */
+  if (declared) {
+    rl_report_failure(ctl, declared);
+    ctl->detected = 1;
+  }
+  return mode;
 }
 
 #ifdef RL_BAKED_DESIGN

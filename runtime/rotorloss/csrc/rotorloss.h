@@ -31,8 +31,10 @@
 
 #ifdef RL_FLOAT
 typedef float rl_real;
+#define RL_C(x) x##f /* a literal of the build's precision */
 #else
 typedef double rl_real;
+#define RL_C(x) x
 #endif
 
 #include "rl_laws_api.h" /* generated/onboard/<precision>: RL_LAW_NK and the law functions */
@@ -52,13 +54,31 @@ typedef double rl_real;
 #define RL_DET_N_MAX 32 /* longest residual window of the failure detector (samples) */
 #endif
 #define RL_NW_MAX 3 /* shaped inputs w, v = S w */
+/* non-zero entries of the sparse blocks [A B; C D] of Ks and of W1 (at most
+ * (n + outputs) x (n + inputs)); an exported bundle compiles them tight */
+#ifndef RL_KS_NNZ_MAX
+#define RL_KS_NNZ_MAX 255
+#endif
+#ifndef RL_W1_NNZ_MAX
+#define RL_W1_NNZ_MAX 64
+#endif
+
+/* the largest measured yaw (rad) rl_step takes: an unwrapped yaw may grow, by
+ * whole turns, up to this (~16 years at 2 turns per second) */
+#define RL_YAW_MAX RL_C(1.0e9)
 
 /* modes (rl_step's return value when >= 0) and errors (< 0) */
 #define RL_MODE_HEALTHY 0
 #define RL_MODE_FAULT_TOLERANT 1
-#define RL_ERR_NONFINITE (-1) /* a measurement is NaN or inf: safe command issued */
+#define RL_ERR_NONFINITE (-1) /* a measurement is NaN or inf (or |psi| >= RL_YAW_MAX): safe command */
 #define RL_ERR_SINGULAR (-2)  /* |phi| or |theta| too close to pi/2 for the law: safe command */
 #define RL_ERR_ARG (-3)       /* bad argument (rotor index, design) */
+
+/* One non-zero entry of a sparse state-space block. */
+typedef struct {
+  rl_real val;
+  int col; /* column in [state; input] */
+} rl_entry;
 
 /* One failed rotor's fault-tolerant inner loop (discretized, Tustin). */
 typedef struct {
@@ -75,14 +95,14 @@ typedef struct {
   rl_real W2_C[RL_NY_MAX * RL_NW2_MAX];
   rl_real W2_D[RL_NY_MAX * RL_NY_MAX];
   rl_real N[RL_NY_MAX * RL_NY_MAX]; /* reference gain W2(1): z = W2 y - N ref */
-  rl_real Ks_A[RL_NK_MAX * RL_NK_MAX];
-  rl_real Ks_B[RL_NK_MAX * RL_NY_MAX];
-  rl_real Ks_C[RL_NW_MAX * RL_NK_MAX];
-  rl_real Ks_D[RL_NW_MAX * RL_NY_MAX];
-  rl_real W1_A[RL_NW1_MAX * RL_NW1_MAX]; /* Hanus form: A - B D^-1 C */
-  rl_real W1_B[RL_NW1_MAX * RL_NW_MAX];  /* B D^-1 */
-  rl_real W1_C[RL_NW_MAX * RL_NW1_MAX];
-  rl_real W1_D[RL_NW_MAX * RL_NW_MAX];
+  /* Ks and W1 (Hanus form: A - B D^-1 C, B D^-1, C, D) as sparse [A B; C D]:
+   * rows 0..n-1 give the next state, rows n.. the output, from the vector
+   * [state; input]; compressed rows: row i holds the entries row[i] ..
+   * row[i+1]-1 (columns ascending, exact zeros left out) */
+  int ks_row[RL_NK_MAX + RL_NW_MAX + 1];
+  rl_entry ks[RL_KS_NNZ_MAX];
+  int w1_row[RL_NW1_MAX + RL_NW_MAX + 1];
+  rl_entry w1[RL_W1_NNZ_MAX];
   rl_real S[3 * RL_NW_MAX];     /* 3 x nw */
   rl_real Spinv[RL_NW_MAX * 3]; /* nw x 3, pseudo-inverse of S */
 } rl_inner_design;
@@ -176,8 +196,8 @@ typedef struct {
   rl_real r_cmd;       /* slewed spin set point (rad/s) */
   int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r, 2 done */
   rl_real xw2[RL_NW2_MAX];
-  rl_real xks[RL_NK_MAX];
-  rl_real xw1[RL_NW1_MAX];
+  rl_real ks_x[RL_NK_MAX + RL_NY_MAX]; /* Ks: its state, then its input z this sample */
+  rl_real w1_x[RL_NW1_MAX + RL_NW_MAX]; /* W1 (Hanus): its state, then its input */
   rl_real f_cmd[4];  /* last thrust command (N) */
   rl_real f_est[4];  /* the controller's model of the realized thrusts (N) */
   /* failure detector */
@@ -207,8 +227,11 @@ int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]);
 /* Seed the actuator model with known thrusts (N), e.g. from ESC telemetry at start-up. */
 int rl_set_thrust_estimate(rl_controller* ctl, const rl_real f[4]);
 /* One controller period: meas = (phi, theta, psi, p, q, r, x, y, z, vx, vy, vz),
- * thrust_cmd in N within [f_min, f_max].  Returns the mode, or a negative
- * RL_ERR_* with a safe command (the last finite command). */
+ * thrust_cmd in N within [f_min, f_max].  Returns the mode the command was
+ * computed in, or a negative RL_ERR_* with a safe command (the last finite
+ * command).  When the onboard detector declares a failure during a call, that
+ * call's command is still the healthy law's and ctl->mode is already
+ * RL_MODE_FAULT_TOLERANT: the fault-tolerant loop flies from the next call. */
 int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]);
 
 #endif /* ROTORLOSS_H */

@@ -123,7 +123,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   double t = 0.0, Ts, lag, t_window;
   rl_real pos[3], meas[12], cmd_r[4], tmp[4];
   long k, rows = 0;
-  int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, reported = 0, next_wp = 0;
+  int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
@@ -197,6 +197,9 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     /* -- the controller -- */
     mode = rl_step(&ctl, meas, cmd_r);
     if (mode < 0) ++sm->ctl_errors;
+    /* the mode this sample's command was computed in (a detection during the
+     * call takes effect from the next one; ctl.mode already says so) */
+    flown = mode >= 0 ? mode : ctl.mode;
     for (i = 0; i < 4; ++i) cmd[i] = (double)cmd_r[i];
     if (ctl.mode == RL_MODE_FAULT_TOLERANT && sm->declared_rotor == 0) {
       sm->declared_rotor = ctl.failed;
@@ -211,10 +214,10 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
       memcpy(row + 13, fd, sizeof fd);
       row[17] = (double)ctl.ref[0];
       row[18] = (double)ctl.ref[1];
-      row[19] = ctl.mode == RL_MODE_FAULT_TOLERANT ? (double)ctl.ref[2] : 0.0;
+      row[19] = flown == RL_MODE_FAULT_TOLERANT ? (double)ctl.ref[2] : 0.0;
       memcpy(row + 20, cmd, sizeof cmd);
       for (i = 0; i < 3; ++i) row[24 + i] = (double)ctl.v[i];
-      row[27] = (double)ctl.mode;
+      row[27] = (double)flown;
       for (i = 0; i < 3; ++i) row[28 + i] = (double)ctl.hold[i];
     }
     ++rows;

@@ -157,11 +157,14 @@ def flight_from_simulation(result, x0, target, rate_hz) -> FailureFlight:
     log = result.log
     cmd = np.c_[[log[:, LOG_COLUMNS.index(f"f{j}_cmd")] for j in range(1, 5)]].T
     tv = result.vehicle
-    return FailureFlight(meas=np.asarray(result.measurements, float), cmd=cmd,
-                         mode=log[:, LOG_COLUMNS.index("mode")].astype(int),
+    mode = log[:, LOG_COLUMNS.index("mode")].astype(int)
+    # the replay reports the failure at the first sample flown fault tolerant (a
+    # detector's declaring call still flies the healthy law; the replayed
+    # controller's own detector then declares at the same sample)
+    return FailureFlight(meas=np.asarray(result.measurements, float), cmd=cmd, mode=mode,
                          hold=np.asarray(x0[6:9], float), yaw=float(x0[2]),
                          thrust0=np.full(4, tv.m * tv.g / 4.0),
-                         fail_sample=int(round(declared * rate_hz)), rotor=result.rotor,
+                         fail_sample=int(np.argmax(mode == 1)), rotor=result.rotor,
                          rate_hz=rate_hz, target=np.asarray(target, float))
 
 
