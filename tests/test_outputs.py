@@ -120,3 +120,125 @@ def test_simulate_csv_reads_back_as_the_in_memory_log(tmp_path, monkeypatch, cap
     assert np.abs(back - table).max() > 0 and np.array_equal(back[:, header.index("mode")],
                                                              table[:, header.index("mode")])
     assert set(back[:, header.index("mode")]) == {0.0, 1.0}        # the hand-over is in the file
+
+
+# -- the figures: zoom panels, distinguishable lines, the overview's table ---------------
+
+@pytest.fixture(scope="module")
+def flights():
+    """A short failure flight (rotor 1 stops at 1 s, the detector hands over)
+    and a short Sec. IV.A inner flight, with their summaries."""
+    from rotorloss import scenarios as sc
+    from rotorloss.failure_case import FailureCase
+    from rotorloss.simulator import Simulator
+    case = FailureCase(1)
+    fail = sc.run_scenario("failure", case, sc.outer_simulator(case), duration=5.0,
+                           x0=sc.failure_initial_state(), fail_at=1.0)
+    inner = sc.run_scenario("inner", case, Simulator(case, inner="parked"), duration=4.0,
+                            x0=sc.inner_initial_state(case))
+    return {"failure": (fail, sc.summarize_scenario("failure", fail)),
+            "inner": (inner, sc.summarize_scenario("inner", inner))}
+
+
+def _zooms(fig):
+    return [a for a in fig.axes if a.get_label() == "zoom"]
+
+
+def _data_range(ax):
+    ys = np.concatenate([ln.get_ydata() for ln in ax.get_lines() if len(ln.get_xdata()) > 2])
+    return ys.min(), ys.max()
+
+
+def test_failure_figures_zoom_on_the_failure_and_the_hand_over(flights, tmp_path):
+    from rotorloss import outputs
+    result, summary = flights["failure"]
+    assert summary["failure_time_s"] == 1.0 and summary["declared_rotor"] == 1
+    # docs/outputs.md: from 0.25 s before the failure to 3 s after the hand-over
+    expected = (summary["failure_time_s"] - 0.25, summary["declared_at_s"] + 3.0)
+    for plot, n_axes in ((outputs.plot_angular, 4), (outputs.plot_thrusts, 8),
+                         (outputs.plot_cyclic_references, 4)):
+        fig = plot(result, tmp_path / plot.__name__)
+        assert len(fig.axes) == n_axes and len(_zooms(fig)) == n_axes // 2
+        for zoom in _zooms(fig):
+            np.testing.assert_allclose(zoom.get_xlim(), expected, atol=1e-9)
+            assert "failure and hand-over" in zoom.get_title()
+        full = [a for a in fig.axes if a.get_label() != "zoom"]
+        assert all(a.get_xlim()[0] <= 0.0 and a.get_xlim()[1] >= 5.0 for a in full)
+        assert (tmp_path / f"{plot.__name__}.png").stat().st_size > 10_000
+    fig = outputs.plot_overview(result, summary, tmp_path / "overview")
+    zooms = _zooms(fig)
+    assert len(zooms) == 3          # attitude, spin, thrusts
+    for zoom in zooms:
+        np.testing.assert_allclose(zoom.get_xlim(), expected, atol=1e-9)
+
+
+def test_inner_zoom_scales_to_the_transient(flights, tmp_path):
+    """Sec. IV.A: the zoom shows the first 3 s, its vertical scale set by the
+    data inside them (not by the whole flight's)."""
+    from rotorloss import outputs
+    result, _summary = flights["inner"]
+    fig = outputs.plot_angular(result, tmp_path / "angular")
+    zoom_angles = _zooms(fig)[0]
+    np.testing.assert_allclose(zoom_angles.get_xlim(), (0.0, 3.0), atol=1e-9)
+    inside = result.t <= 3.0
+    lo = min(result[k][inside].min() for k in ("phi", "theta", "phi_ref", "theta_ref"))
+    hi = max(result[k][inside].max() for k in ("phi", "theta", "phi_ref", "theta_ref"))
+    assert _data_range(zoom_angles) == pytest.approx((lo, hi))
+    y0, y1 = zoom_angles.get_ylim()
+    assert y0 <= lo and y1 >= hi and (y1 - y0) <= 1.25 * (hi - lo)
+
+
+def test_coinciding_curves_are_drawn_apart(flights, tmp_path):
+    """Curves that often lie on each other (the mirrored thrusts, the command
+    under the actual thrust, roll and pitch) differ in style or width."""
+    from rotorloss import outputs
+    result, summary = flights["failure"]
+
+    def style(ax, label):
+        ln = next(ln for ln in ax.get_lines() if ln.get_label().startswith(label))
+        return ln.get_linestyle(), ln.get_linewidth()
+
+    fig = outputs.plot_overview(result, summary, tmp_path / "overview")
+    thrust = next(a for a in fig.axes if a.get_ylabel() == "thrust (N)" and a.get_label() != "zoom")
+    assert style(thrust, "f1") != style(thrust, "f3") and style(thrust, "f2") != style(thrust, "f4")
+    fig = outputs.plot_thrusts(result, tmp_path / "thrusts")
+    assert style(fig.axes[0], "commanded")[1] > 2 * style(fig.axes[0], "actual")[1]
+    fig = outputs.plot_angular(result, tmp_path / "angular")
+    assert style(fig.axes[0], r"$\phi$") != style(fig.axes[0], r"$\theta$")
+
+
+def test_overview_numbers_are_a_table_with_units(flights, tmp_path):
+    from rotorloss import outputs
+    result, summary = flights["failure"]
+    fig = outputs.plot_overview(result, summary, tmp_path / "overview")
+    tables = [t for a in fig.axes for t in a.tables]
+    assert len(tables) == 2
+    cells = {}
+    for t in tables:
+        grid = {}
+        for (row, col), cell in t.get_celld().items():
+            grid.setdefault(row, {})[col] = cell.get_text().get_text()
+        cells[grid[0][0]] = [[grid[r][c] for c in sorted(grid[r])] for r in sorted(grid) if r > 0]
+    flight = {row[0]: (row[1], row[2]) for row in cells["quantity"]}
+    value, unit = flight["final position error"]
+    assert unit == "m" and float(value) == pytest.approx(summary["final_position_error_m"], abs=5e-5)
+    value, unit = flight["max tilt after the failure"]
+    assert unit == "rad" and float(value) == pytest.approx(summary["max_tilt_after_failure_rad"], abs=5e-4)
+    value, unit = flight["hand-over (fault-tolerant mode) at"]
+    delay_ms = 1e3 * (summary["declared_at_s"] - summary["failure_time_s"])
+    assert unit == "s" and value.startswith(f"{summary['declared_at_s']:.3f}") and f"+{delay_ms:.0f} ms" in value
+    assert all(u in ("", "m", "m/s", "s", "rad") for _v, u in flight.values())
+    limits = {row[0]: row[1:] for row in cells["rotor"]}
+    assert set(limits) == {"f1 (failed)", "f2", "f3", "f4"}
+    assert float(limits["f1 (failed)"][0]) == pytest.approx(summary["saturation_s"]["f1"]["at_f_min_s"], abs=5e-3)
+    # no raw key dump left on the page
+    from matplotlib.text import Text
+    texts = [t.get_text() for t in fig.findobj(Text)]        # titles, labels, free text
+    assert not any("_m:" in s or "final_position_error" in s for s in texts)
+
+
+def test_comparison_page_has_zoom_rows(flights, tmp_path):
+    from rotorloss import outputs
+    result, _summary = flights["failure"]
+    fig = outputs.plot_comparison([result, result], tmp_path / "comparison")
+    assert len(fig.axes) == 12 and len(_zooms(fig)) == 4

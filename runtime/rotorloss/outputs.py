@@ -282,49 +282,65 @@ def _plt():
 
 
 def plot_angular(result: SimulationResult, path: Path):
-    """Fig. 6: roll, pitch and the body rates."""
+    """Fig. 6: roll, pitch and the body rates; left the whole flight, right
+    the first seconds after the event (:func:`zoom_window`)."""
     plt = _plt()
-    t = result.t
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    _line(ax[0], t, result["phi"], label=r"$\phi$")
-    _line(ax[0], t, result["theta"], label=r"$\theta$")
-    _line(ax[0], t, result["phi_ref"], "k:", lw=0.8, label="references")
-    _line(ax[0], t, result["theta_ref"], "k:", lw=0.8)
-    ax[0].set_ylabel("angle (rad)")
-    ax[0].legend(loc="upper right")
-    _line(ax[1], t, result["p"], label="p")
-    _line(ax[1], t, result["q"], label="q")
-    _line(ax[1], t, result["r"], label="r")
-    ax[1].axhline(result.r_bar, color="k", ls=":", lw=0.8, label=r"$\bar r$")
-    ax[1].set_ylabel("body rate (rad/s)")
-    ax[1].set_xlabel("time (s)")
-    ax[1].legend(loc="upper right")
+    fig, ax = plt.subplots(2, 2, figsize=(12, 6), sharex="col", gridspec_kw={"width_ratios": (3, 2)})
+
+    def angles(a, t, y):
+        _line(a, t, y("phi"), lw=1.8, label=r"$\phi$")
+        _line(a, t, y("theta"), "--", lw=1.0, label=r"$\theta$")
+        _line(a, t, y("phi_ref"), "k:", lw=0.8, label="references")
+        _line(a, t, y("theta_ref"), "k:", lw=0.8)
+        a.set_ylabel("angle (rad)")
+
+    def rates(a, t, y):
+        _line(a, t, y("p"), lw=1.8, label="p")
+        _line(a, t, y("q"), "--", lw=1.0, label="q")
+        _line(a, t, y("r"), lw=1.0, label="r")
+        a.axhline(result.r_bar, color="k", ls=":", lw=0.8, label=r"$\bar r$")
+        a.set_ylabel("body rate (rad/s)")
+
+    for row, draw in enumerate((angles, rates)):
+        _full_and_zoom(ax[row, 0], ax[row, 1], result, draw, note=row == 0)
+    ax[0, 0].legend(loc="upper right")
+    ax[1, 0].legend(loc="upper right")
+    ax[1, 0].set_xlabel("time (s)")
+    ax[1, 1].set_xlabel("time (s)")
     fig.suptitle(f"Angular dynamics, rotor {result.rotor} failed ({result.status})")
     fig.tight_layout()
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def plot_thrusts(result: SimulationResult, path: Path):
-    """Fig. 7 / Fig. 9: rotor thrusts after the actuator model, limits drawn."""
+    """Fig. 7 / Fig. 9: rotor thrusts after the actuator model (the command
+    drawn wide and light underneath, so both show where they agree), limits
+    drawn; left the whole flight, right the first seconds after the event."""
     plt = _plt()
-    t, v = result.t, result.vehicle
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    for j, ax in enumerate(axes, start=1):
-        _line(ax, t, result[f"f{j}_cmd"], color="0.7", lw=0.8, label="commanded")
-        _line(ax, t, result[f"f{j}"], label="actual")
-        for lim in (v.f_min, v.f_max):
-            ax.axhline(lim, color="r", ls="--", lw=0.8)
-        ax.set_ylim(v.f_min - 0.1 * (v.f_max - v.f_min), v.f_max + 0.1 * (v.f_max - v.f_min))
-        ax.set_ylabel(f"f{j} (N)" + (" failed" if j == result.rotor else ""))
-    axes[0].legend(loc="upper right")
-    axes[-1].set_xlabel("time (s)")
+    v = result.vehicle
+    fig, axes = plt.subplots(4, 2, figsize=(12, 8), sharex="col", gridspec_kw={"width_ratios": (3, 2)})
+    pad = 0.1 * (v.f_max - v.f_min)
+    for j in range(1, 5):
+        def draw(a, t, y, j=j):
+            _line(a, t, y(f"f{j}_cmd"), color="0.75", lw=2.6, label="commanded")
+            _line(a, t, y(f"f{j}"), color="C0", lw=1.0, label="actual")
+            for lim in (v.f_min, v.f_max):
+                a.axhline(lim, color="r", ls="--", lw=0.8)
+            a.set_ylim(v.f_min - pad, v.f_max + pad)
+            a.set_ylabel(f"f{j} (N)" + (" failed" if j == result.rotor else ""))
+        _full_and_zoom(axes[j - 1, 0], axes[j - 1, 1], result, draw, note=j == 1)
+    axes[0, 0].legend(loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[-1, 1].set_xlabel("time (s)")
     fig.suptitle(f"Rotor thrusts, rotor {result.rotor} failed (limits {v.f_min:g}-{v.f_max:g} N, "
                  f"{v.rate_limit:g} N/s)")
     fig.tight_layout()
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _save(fig, path: Path):
+    """Write ``fig`` as PNG and SVG, close it and return it (its axes stay
+    readable: the tests look at them)."""
     path = Path(path)
     import matplotlib.pyplot as plt
     try:
@@ -333,6 +349,7 @@ def _save(fig, path: Path):
                 fig.savefig(tmp, format=fmt, **kw)
     finally:
         plt.close(fig)
+    return fig
 
 
 def _envelope(t, y, n_max=MAX_PLOT_POINTS):
@@ -391,14 +408,70 @@ def plot_singular_values(design, path: Path, omega=None):
     _save(fig, path)
 
 
+def _handover(result):
+    """When the controller took over in fault-tolerant mode (the detector's
+    or the oracle's declaration), or None."""
+    s = result.summary or {}
+    at = s.get("declared_at", -1.0)
+    return float(at) if s.get("declared_rotor") and at is not None and at >= 0 else None
+
+
+def _failure(result):
+    fail = result.settings.get("failure") or {}
+    return fail.get("t_fail")
+
+
 def _events(ax, result):
     """The failure (red) and the hand-over (grey), when the flight had them."""
-    fail = result.settings.get("failure")
-    if fail and fail.get("t_fail") is not None:
-        ax.axvline(fail["t_fail"], color="r", ls=":", lw=0.8)
-    declared_at = (result.summary or {}).get("declared_at", -1.0)
-    if declared_at is not None and declared_at >= 0 and (result.summary or {}).get("declared_rotor"):
-        ax.axvline(declared_at, color="0.4", ls=":", lw=0.8)
+    if _failure(result) is not None:
+        ax.axvline(_failure(result), color="r", ls=":", lw=0.8)
+    if _handover(result) is not None:
+        ax.axvline(_handover(result), color="0.4", ls=":", lw=0.8)
+
+
+# The zoom panels: the first seconds after the event that matters.
+ZOOM_AFTER_S = 3.0     # shown after the start, or after the hand-over (the failure without one)
+ZOOM_BEFORE_S = 0.25   # shown before a failure
+
+
+def zoom_window(result):
+    """``(t0, t1, what)``: the span of the zoom panels.  A flight with a
+    failure: from ``ZOOM_BEFORE_S`` before it to ``ZOOM_AFTER_S`` after the
+    hand-over (after the failure if none came); any other flight: its first
+    ``ZOOM_AFTER_S``.  Clipped to the flight."""
+    t = result.t
+    fail, hand = _failure(result), _handover(result)
+    if fail is not None and fail <= t[-1]:
+        t0 = max(t[0], fail - ZOOM_BEFORE_S)
+        last = max(fail, hand) if hand is not None else fail
+        t1, what = last + ZOOM_AFTER_S, "failure" + (" and hand-over" if hand is not None else "")
+    else:
+        t0, t1, what = t[0], t[0] + ZOOM_AFTER_S, "start"
+    t1 = min(t1, t[-1])
+    return (t0, t1 if t1 > t0 else t0 + 1e-3, what)
+
+
+def _full_and_zoom(full, zoom, result, draw, note=True):
+    """``draw(ax, t, y)`` (``y(name)``: that column over ``t``) once for the
+    whole flight into ``full`` and once for the zoom window into ``zoom``,
+    whose axes then scale to the data inside the window; ``note``: write the
+    detection delay beside the hand-over line."""
+    t0, t1, what = zoom_window(result)
+    t = result.t
+    sl = slice(np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="right"))
+    draw(full, t, lambda name: result[name])
+    draw(zoom, t[sl], lambda name: result[name][sl])
+    for ax in (full, zoom):
+        _events(ax, result)
+        ax.grid(True, alpha=0.3)
+    zoom.set_xlim(t0, t1)
+    zoom.set_label("zoom")
+    zoom.set_title(f"zoom: {what}", fontsize=9)
+    hand, fail = _handover(result), _failure(result)
+    if note and hand is not None and fail is not None and hand >= fail:
+        zoom.annotate(f"hand-over +{1e3 * (hand - fail):.0f} ms", xy=(hand, 1.0),
+                      xycoords=("data", "axes fraction"), xytext=(4, -10), textcoords="offset points",
+                      fontsize=7, color="0.3")
 
 
 def plot_path_3d(result: SimulationResult, path: Path):
@@ -408,7 +481,7 @@ def plot_path_3d(result: SimulationResult, path: Path):
     ax = fig.add_subplot(projection="3d")
     _path(ax, result)
     fig.tight_layout()
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _path(ax, result):
@@ -425,89 +498,158 @@ def _path(ax, result):
 
 
 def plot_cyclic_references(result: SimulationResult, path: Path, window=None):
-    """Fig. 10: the cyclic roll and pitch references of the outer loop."""
+    """Fig. 10: the cyclic roll and pitch references of the outer loop;
+    left the whole flight, right the first seconds after the event."""
     plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    t = result.t
-    _line(ax[0], t, result["phi_ref"], lw=0.8, label=r"$\phi_d$")
-    _line(ax[0], t, result["phi"], lw=0.6, alpha=0.7, label=r"$\phi$")
-    _line(ax[1], t, result["theta_ref"], lw=0.8, label=r"$\theta_d$")
-    _line(ax[1], t, result["theta"], lw=0.6, alpha=0.7, label=r"$\theta$")
-    for a, name in zip(ax, ("roll", "pitch")):
-        a.set_ylabel(f"{name} (rad)")
-        a.legend(loc="upper right")
-        _events(a, result)
-    ax[1].set_xlabel("time (s)")
+    fig, ax = plt.subplots(2, 2, figsize=(12, 5), sharex="col", gridspec_kw={"width_ratios": (3, 2)})
+    for row, (ref, actual, tex) in enumerate((("phi_ref", "phi", "phi"), ("theta_ref", "theta", "theta"))):
+        def draw(a, t, y, ref=ref, actual=actual, tex=tex):
+            _line(a, t, y(ref), lw=1.8, label=rf"$\{tex}_d$")
+            _line(a, t, y(actual), "--", lw=0.8, label=rf"$\{tex}$")
+            a.set_ylabel(f"{'roll' if tex == 'phi' else 'pitch'} (rad)")
+        _full_and_zoom(ax[row, 0], ax[row, 1], result, draw, note=row == 0)
+        ax[row, 0].legend(loc="upper right")
+    ax[1, 0].set_xlabel("time (s)")
+    ax[1, 1].set_xlabel("time (s)")
     fig.suptitle(f"Cyclic references from the outer loop, rotor {result.rotor} failed")
     fig.tight_layout()
-    _save(fig, path)
+    return _save(fig, path)
+
+
+# The overview's table: (summary key, quantity, unit, format); a value of None
+# reads "never" (a time the flight did not reach), a missing key is left out.
+SUMMARY_ROWS = (
+    ("status", "status", "", "{}"),
+    ("final_position_error_m", "final position error", "m", "{:.4f}"),
+    ("max_position_error_last_10s_m", "max position error, last 10 s", "m", "{:.4f}"),
+    ("max_speed_last_10s_mps", "max speed, last 10 s", "m/s", "{:.4f}"),
+    ("settling_time_0.05m_s", "settled within 0.05 m after", "s", "{:.2f}"),
+    ("largest_distance_from_target_m", "largest distance from the target", "m", "{:.2f}"),
+    ("min_altitude_m", "lowest altitude", "m", "{:.3f}"),
+    ("max_tilt", "max tilt max(|phi|, |theta|)", "rad", "{:.3f}"),
+    ("failure_time_s", "rotor failure at", "s", "{:.3f}"),
+    ("declared_at_s", "hand-over (fault-tolerant mode) at", "s", "{:.3f}"),
+    ("max_tilt_after_failure_rad", "max tilt after the failure", "rad", "{:.3f}"),
+    ("altitude_lost_m", "altitude lost after the failure", "m", "{:.3f}"),
+    ("time_to_spin_up_s", "spun up (|r - r_bar| < 5 %) after the failure", "s", "{:.2f}"),
+    ("time_to_recover_s", "recovered after the failure", "s", "{:.2f}"),
+)
+
+
+def summary_table(summary):
+    """The overview's rows: ``(quantity, value, unit)`` strings, with units,
+    in the order of :data:`SUMMARY_ROWS`."""
+    rows = []
+    for key, label, unit, fmt in SUMMARY_ROWS:
+        if key not in summary:
+            continue
+        value = summary[key]
+        if value is None:
+            if key in ("failure_time_s", "declared_at_s"):
+                continue                      # no failure, or never declared: said elsewhere
+            text = "never"
+        else:
+            text = fmt.format(value)
+        if key == "declared_at_s" and value is not None:
+            text += f"  (rotor {summary.get('declared_rotor')}, {summary.get('declared_by')}"
+            if summary.get("failure_time_s") is not None:
+                text += f", +{1e3 * (value - summary['failure_time_s']):.0f} ms"
+            text += ")"
+        rows.append((label, text, unit))
+    return rows
+
+
+def _tables(ax_flight, ax_limits, summary):
+    """The overview's numbers as two tables: the flight, and each rotor's
+    time on its thrust limits."""
+    for ax in (ax_flight, ax_limits):
+        ax.axis("off")
+    rows = summary_table(summary)
+    t = ax_flight.table(cellText=[[q, v, u] for q, v, u in rows], colLabels=["quantity", "value", "unit"],
+                        cellLoc="left", colLoc="left", colWidths=[0.5, 0.38, 0.12], loc="upper center")
+    t.auto_set_font_size(False)
+    t.set_fontsize(8)
+    t.scale(1.0, 1.15)
+    sat = summary["saturation_s"]
+    limits = [[f"f{j}" + (" (failed)" if sat[f"f{j}"].get("failed_rotor") else ""),
+               f"{sat[f'f{j}']['at_f_min_s']:.2f}", f"{sat[f'f{j}']['at_f_max_s']:.2f}"] for j in range(1, 5)]
+    t2 = ax_limits.table(cellText=limits, colLabels=["rotor", "at f_min (s)", "at f_max (s)"],
+                         cellLoc="left", colLoc="left", loc="upper center")
+    t2.auto_set_font_size(False)
+    t2.set_fontsize(8)
+    t2.scale(1.0, 1.15)
+    ax_limits.set_title("time on the thrust limits", fontsize=9)
+
+
+def _thrust_lines(a, t, y, rotor):
+    # the mirrored pair (f1, f3 or f2, f4) often coincides: wide solid under thin dashed, both seen
+    for j, (ls, lw) in zip(range(1, 5), (("-", 2.2), ("-", 2.2), ("--", 1.0), ("--", 1.0))):
+        _line(a, t, y(f"f{j}"), ls=ls, lw=lw, color=f"C{j - 1}",
+              label=f"f{j}" + (" (failed)" if j == rotor else ""))
 
 
 def plot_overview(result: SimulationResult, summary: dict, path: Path):
-    """One page: path, position, attitude, spin, thrusts and the key numbers."""
+    """One page: the path, position, attitude, spin and thrusts over the
+    flight, the attitude, spin and thrusts again for the first seconds
+    after the event (:func:`zoom_window`), and the key numbers as tables
+    with units."""
     plt = _plt()
-    v, t = result.vehicle, result.t
-    fig = plt.figure(figsize=(14, 9))
-    gs = fig.add_gridspec(3, 3)
+    v = result.vehicle
+    fig = plt.figure(figsize=(15, 13))
+    gs = fig.add_gridspec(4, 3, height_ratios=(1, 1, 1, 1.05))
     ax3 = fig.add_subplot(gs[0:2, 0], projection="3d")
     _path(ax3, result)
-    axp = fig.add_subplot(gs[0, 1])
+    axp = fig.add_subplot(gs[2, 0])
     for k in ("x", "y", "z"):
-        _line(axp, t, result[k], label=k)
-        _line(axp, t, result[f"{k}_ref"], "k:", lw=0.7)
+        _line(axp, result.t, result[k], label=k)
+        _line(axp, result.t, result[f"{k}_ref"], "k:", lw=0.7)
+    _events(axp, result)
     axp.set_ylabel("position (m)")
+    axp.set_xlabel("time (s)")
     axp.legend(loc="upper right")
-    axa = fig.add_subplot(gs[0, 2])
-    _line(axa, t, result["phi"], lw=0.7, label=r"$\phi$")
-    _line(axa, t, result["theta"], lw=0.7, label=r"$\theta$")
-    axa.set_ylabel("attitude (rad)")
-    axa.legend(loc="upper right")
-    axr = fig.add_subplot(gs[1, 1])
-    _line(axr, t, result["r"], label="r")
-    _line(axr, t, result["r_ref"], "k:", lw=0.8, label=r"$r_d$")
-    axr.set_ylabel("spin rate (rad/s)")
-    axr.legend(loc="upper right")
-    axf = fig.add_subplot(gs[1, 2])
-    # the mirrored pair (f1, f3 or f2, f4) often coincides: wide solid under thin dashed, both seen
-    for j, (ls, lw) in zip(range(1, 5), (("-", 2.2), ("-", 2.2), ("--", 1.0), ("--", 1.0))):
-        _line(axf, t, result[f"f{j}"], ls=ls, lw=lw,
-              label=f"f{j}" + (" (failed)" if j == result.rotor else ""))
-    for lim in (v.f_min, v.f_max):
-        axf.axhline(lim, color="r", ls="--", lw=0.7)
-    axf.set_ylabel("thrust (N)")
-    axf.legend(loc="upper right", fontsize=7)
-    for a in (axp, axa, axr, axf):
-        _events(a, result)
+    axp.grid(True, alpha=0.3)
+
+    def attitude(a, t, y):
+        _line(a, t, y("phi"), lw=1.8, label=r"$\phi$")
+        _line(a, t, y("theta"), "--", lw=0.9, label=r"$\theta$")
+        a.set_ylabel("attitude (rad)")
+
+    def spin(a, t, y):
+        _line(a, t, y("r"), lw=1.2, label="r")
+        _line(a, t, y("r_ref"), "k:", lw=0.8, label=r"$r_d$")
+        a.axhline(result.r_bar, color="0.5", ls="--", lw=0.6, label=r"$\bar r$")
+        a.set_ylabel("spin rate (rad/s)")
+
+    def thrusts(a, t, y):
+        _thrust_lines(a, t, y, result.rotor)
+        for lim in (v.f_min, v.f_max):
+            a.axhline(lim, color="r", ls="--", lw=0.7)
+        a.set_ylabel("thrust (N)")
+
+    for i, draw in enumerate((attitude, spin, thrusts)):
+        full = fig.add_subplot(gs[i, 1])
+        zoom = fig.add_subplot(gs[i, 2])
+        _full_and_zoom(full, zoom, result, draw, note=i == 0)
+        full.legend(loc="upper right", fontsize=7)
+    for a in fig.axes[-2:]:
         a.set_xlabel("time (s)")
-    axt = fig.add_subplot(gs[2, :])
-    axt.axis("off")
-    keys = ["status", "final_position_error_m", "max_position_error_last_10s_m",
-            "max_speed_last_10s_mps", "settling_time_0.05m_s", "largest_distance_from_target_m",
-            "max_tilt", "min_altitude_m", "altitude_lost_m", "time_to_spin_up_s", "time_to_recover_s",
-            "max_tilt_after_failure_rad"]
-    lines = [f"{k}: {summary[k]:.4g}" if isinstance(summary.get(k), float) else f"{k}: {summary[k]}"
-             for k in keys if k in summary]
-    sat = summary["saturation_s"]
-    lines.append("time on thrust limits (f_min / f_max, s): " + ", ".join(
-        f"f{j} {sat[f'f{j}']['at_f_min_s']:.1f}/{sat[f'f{j}']['at_f_max_s']:.1f}" for j in range(1, 5)))
-    axt.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9)
+    _tables(fig.add_subplot(gs[3, 0:2]), fig.add_subplot(gs[3, 2]), summary)
     fig.suptitle(f"rotorloss: rotor {result.rotor} failed, r_bar = {result.r_bar:+.3f} rad/s, "
-                 f"vehicle {v.name!r}", fontsize=13)
+                 f"vehicle {v.name!r} ({summary.get('status', result.status)})", fontsize=13)
     fig.tight_layout()
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def plot_comparison(results, path: Path):
     """The four failure cases side by side (one column each): the path seen
-    from above with the target, the tilt, the spin against r_bar, and each
-    rotor's thrust.  Rotors 1/3 and 2/4 mirror each other; the differences
-    are what this page is for."""
+    from above with the target, the tilt, the spin against r_bar, each
+    rotor's thrust, then tilt and thrusts again for the first seconds after
+    the event (:func:`zoom_window`).  Rotors 1/3 and 2/4 mirror each other;
+    the differences are what this page is for."""
     plt = _plt()
     n = len(results)
-    fig, axes = plt.subplots(4, n, figsize=(4.2 * n, 11), squeeze=False, sharex="row")
-    styles = ("-", "--", "-.", ":")
+    fig, axes = plt.subplots(6, n, figsize=(4.2 * n, 16), squeeze=False)
     for col, r in enumerate(results):
-        t = r.t
         ax = axes[0, col]
         ax.plot(r["x"], r["y"], lw=1.0)
         if "x_ref" in r.columns:
@@ -518,28 +660,34 @@ def plot_comparison(results, path: Path):
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.legend(fontsize=7)
-        ax = axes[1, col]
-        _line(ax, t, np.maximum(np.abs(r["phi"]), np.abs(r["theta"])), lw=0.9)
-        _events(ax, r)
-        ax.set_ylabel("max(|φ|, |θ|) (rad)")
-        ax = axes[2, col]
-        _line(ax, t, r["r"], lw=0.9, label="r")
-        ax.axhline(r.r_bar, color="k", ls="--", lw=0.7, label="r̄ (design)")
-        _events(ax, r)
-        ax.set_ylabel("spin r (rad/s)")
-        ax.legend(fontsize=7)
-        ax = axes[3, col]
-        for j in range(4):
-            _line(ax, t, r[f"f{j + 1}"], ls=styles[j], lw=0.9, label=f"f{j + 1}")
-        _events(ax, r)
-        ax.set_ylabel("thrust (N)")
-        ax.set_xlabel("t (s)")
-        ax.legend(fontsize=7, ncol=2)
-    for row in axes[1:]:
-        for ax in row:
-            ax.grid(True, alpha=0.3)
+
+        def tilt(a, t, y):
+            _line(a, t, np.maximum(np.abs(y("phi")), np.abs(y("theta"))), lw=0.9)
+            a.set_ylabel("max(|φ|, |θ|) (rad)")
+
+        def spin(a, t, y, r=r):
+            _line(a, t, y("r"), lw=0.9, label="r")
+            a.axhline(r.r_bar, color="k", ls="--", lw=0.7, label="r̄ (design)")
+            a.set_ylabel("spin r (rad/s)")
+
+        def thrusts(a, t, y, r=r):
+            _thrust_lines(a, t, y, r.rotor)
+            a.set_ylabel("thrust (N)")
+
+        _full_and_zoom(axes[1, col], axes[4, col], r, tilt)
+        _full_and_zoom(axes[3, col], axes[5, col], r, thrusts, note=False)
+        spin(axes[2, col], r.t, lambda name, r=r: r[name])
+        _events(axes[2, col], r)
+        axes[2, col].grid(True, alpha=0.3)
+        axes[2, col].legend(fontsize=7)
+        axes[3, col].legend(fontsize=7, ncol=2)
+        for row in (1, 2, 3, 4, 5):
+            axes[row, col].set_xlabel("t (s)")
+    for row in (1, 2, 3):      # the whole flights share their time axis
+        for ax in axes[row, 1:]:
+            ax.sharex(axes[row, 0])
     fig.tight_layout()
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def animation_frames(t, event=None, fps=10.0, slow=2.0, fast=8.0):
