@@ -42,7 +42,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -56,20 +56,51 @@ TESTS_FOR = {
     "inner_design.py": ["tests/test_designs.py"],
     "outer_design.py": ["tests/test_designs.py", "-k", "outer or nominal"],
     "loopshaping.py": ["tests/test_loopshaping.py", "tests/test_designs.py"],
-    "failure_case.py": ["tests/test_exact_linearization.py", "tests/test_designs.py",
-                        "tests/test_controller.py"],
-    "vehicle.py": ["tests/test_vehicle.py", "tests/test_plant_independent.py"],
+    "failure_case.py": ["tests/test_runtime_contracts.py", "tests/test_exact_linearization.py",
+                        "tests/test_designs.py", "tests/test_controller.py"],
+    "vehicle.py": ["tests/test_vehicle.py", "tests/test_documented_ranges.py", "tests/test_plant_independent.py"],
     "native.py": ["tests/test_runtime.py", "tests/test_plant_independent.py", "tests/test_cache.py"],
-    "design.py": ["tests/test_controller.py", "tests/test_outer_loop.py", "tests/test_detection.py"],
-    "controller.py": ["tests/test_controller.py", "tests/test_outer_loop.py"],
-    "cstruct.py": ["tests/test_controller.py"],
-    "export.py": ["tests/test_export.py"],
-    "cliargs.py": ["tests/test_cli_robustness.py"],
-    "limits.py": ["tests/test_cli_robustness.py"],
+    "design.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py", "tests/test_outer_loop.py",
+                  "tests/test_detection.py", "tests/test_anti_windup.py"],
+    "controller.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py", "tests/test_outer_loop.py"],
+    "cstruct.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py"],
+    "export.py": ["tests/test_export_contracts.py", "tests/test_export.py"],
+    "cliargs.py": ["tests/test_documented_inputs.py", "tests/test_cli_robustness.py"],
+    "limits.py": ["tests/test_documented_inputs.py", "tests/test_cli_robustness.py"],
     "world.c": ["tests/test_plant_independent.py", "tests/test_controller.py"],
     "world_plant.c": ["tests/test_plant_independent.py"],
-    "rotorloss.c": ["tests/test_controller.py", "tests/test_detection.py", "tests/test_outer_loop.py"],
+    "rotorloss.c": ["tests/test_controller.py", "tests/test_detection.py", "tests/test_outer_loop.py",
+                    "tests/test_anti_windup.py"],
 }
+# --sanitize: C mutants first run the flight built with -fsanitize=address,undefined
+# (tests/c/fly_raw.c through tests/test_controller.py), so an out-of-bounds access or
+# undefined behaviour that leaves the numbers unchanged still counts as killed.
+SANITIZED_FLIGHT = "tests/test_controller.py::test_sanitized_flight"
+
+# Survivors that no test can kill because the program's behaviour does not change,
+# keyed by (file name, the mutated line stripped, original, replacement); the
+# reasons are in docs/testing.md.  A declared mutant that gets killed is reported.
+EQUIVALENT = {
+    ("cliargs.py", 'if key == "z" and v < lo:', "<", "<="):
+        "reached only outside the range, and z = lo is inside it",
+    ("cliargs.py", 'if scenario != "inner" and overrides.get("z", 1.0) <= 0:', "1.0", "2.0"):
+        "any positive default passes the check",
+    ("export.py", "umask = os.umask(0)", "0", "1"):
+        "os.umask returns the previous mask whatever it sets; the next line restores it",
+    ("inner_design.py", "factor: float = 1.1", "1.1", "2.1"):
+        "the dataclass default is never used: design_inner_loop always passes factor",
+    ("design.py", "@lru_cache(maxsize=64)", "64", "65"):
+        "cache size only",
+    ("design.py", "I.nks = KA.shape[0] if KA.size else 0", "0", "1"):
+        "A is square (shape[1] = shape[0]), and the else is unreachable: every design's Ks has states",
+    ("design.py", "I.nw1 = WA.shape[0] if WA.size else 0", "0", "1"):
+        "A is square (shape[1] = shape[0]), and the else is unreachable: every W1 has states",
+}
+
+
+def equivalence(m):
+    """The declared reason ``m`` is equivalent, or None."""
+    return EQUIVALENT.get((Path(m.path).name, m.source, m.original, m.replacement))
 DEFAULT_C_TESTS = ["tests/test_plant_independent.py", "tests/test_outer_loop.py"]
 SKIP_PY = {"__init__.py", "cli.py", "outputs.py", "defaults.py"}   # I/O and wiring: CLI tests cover them
 
@@ -88,6 +119,7 @@ class Mutant:
     replacement: str
     line: int
     where: str = ""    # enclosing function (Python) or "" (C)
+    source: str = ""   # the mutated line, stripped (what EQUIVALENT matches)
 
     def apply(self, text):
         assert text[self.start:self.end] == self.original, (self, text[self.start:self.end])
@@ -290,13 +322,17 @@ def run_tests(copy: Path, tests, timeout, cache):
     return "killed", time.monotonic() - t0, failed.group(1) if failed else tail
 
 
-def tests_for(path: str, override):
+def tests_for(path: str, override, sanitize=False):
     if override:
         return override
     name = Path(path).name
     if name in TESTS_FOR:
-        return TESTS_FOR[name]
-    return DEFAULT_C_TESTS if name.endswith(".c") else ["tests/test_runtime.py"]
+        tests = TESTS_FOR[name]
+    else:
+        tests = DEFAULT_C_TESTS if name.endswith(".c") else ["tests/test_runtime.py"]
+    if sanitize and name.endswith(".c"):
+        tests = [SANITIZED_FLIGHT, *tests]
+    return tests
 
 
 def parse_lines(spec):
@@ -316,6 +352,8 @@ def collect(root, files, functions, max_per_file, seed, lines=None):
         ms = c_mutants(rel, text) if rel.endswith(".c") else python_mutants(rel, text, functions)
         if lines:
             ms = [m for m in ms if m.line in lines]
+        src = text.splitlines()
+        ms = [replace(m, source=src[m.line - 1].strip()) for m in ms]
         if max_per_file and len(ms) > max_per_file:
             ms = sorted(rng.sample(ms, max_per_file), key=lambda m: m.start)
         mutants.extend(ms)
@@ -341,7 +379,11 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--git-head", action="store_true", help="mutate the last commit, not the working tree")
     ap.add_argument("--list", action="store_true", help="print the mutants and exit")
+    ap.add_argument("--sanitize", action="store_true",
+                    help="C mutants also fly once built with -fsanitize=address,undefined (a memory "
+                         "error or undefined behaviour kills the mutant)")
     args = ap.parse_args(argv)
+    started = time.monotonic()
 
     try:
         lines = parse_lines(args.lines) if args.lines else None
@@ -373,7 +415,7 @@ def main(argv=None):
             copies.append(c)
         cache = tmp / "cache"
         # baseline: the unmutated copy passes every test set we will use
-        for tests in sorted({tuple(tests_for(m.path, args.tests)) for m in mutants}):
+        for tests in sorted({tuple(tests_for(m.path, args.tests, args.sanitize)) for m in mutants}):
             status, secs, info = run_tests(copies[0], list(tests), args.timeout, cache)
             print(f"baseline {' '.join(tests)}: {status} ({secs:.1f} s) {info}", flush=True)
             if status != "survived":
@@ -390,7 +432,7 @@ def main(argv=None):
             original = target.read_text()
             try:
                 target.write_text(m.apply(original))
-                results[idx] = run_tests(copy, tests_for(m.path, args.tests), args.timeout, cache)
+                results[idx] = run_tests(copy, tests_for(m.path, args.tests, args.sanitize), args.timeout, cache)
             finally:
                 target.write_text(original)
                 free.append(copy)
@@ -403,7 +445,13 @@ def main(argv=None):
 
     killed = sum(r[0] in ("killed", "timeout") for r in results)
     survivors = [m for m, r in zip(mutants, results) if r[0] == "survived"]
+    equivalent = [m for m in survivors if equivalence(m)]
+    stale = [m for m, r in zip(mutants, results) if r[0] != "survived" and equivalence(m)]
     print(f"\nmutation score: {killed}/{len(mutants)} killed = {100.0 * killed / len(mutants):.1f} %")
+    if equivalent:
+        rest = len(mutants) - len(equivalent)
+        print(f"non-equivalent: {killed}/{rest} killed = {100.0 * killed / max(rest, 1):.1f} % "
+              f"({len(equivalent)} survivors declared equivalent in EQUIVALENT)")
     for path in dict.fromkeys(m.path for m in mutants):
         ms = [r for m, r in zip(mutants, results) if m.path == path]
         k = sum(r[0] in ("killed", "timeout") for r in ms)
@@ -411,7 +459,13 @@ def main(argv=None):
     if survivors:
         print("survivors:")
         for m in survivors:
+            why = equivalence(m)
+            print(f"  {m.describe()}" + (f"  [equivalent: {why}]" if why else ""))
+    if stale:
+        print("declared equivalent but killed (the declaration is wrong or out of date):")
+        for m in stale:
             print(f"  {m.describe()}")
+    print(f"elapsed: {time.monotonic() - started:.0f} s")
     return 0
 
 

@@ -385,3 +385,30 @@ def test_discretized_blocks_are_tustin_at_the_sample_time(designs, parked, loop,
     tustin_matches_at_the_prewarp(d.ncf.Ks, ctl.Ks, ctl.Ts, d.crossover)
     Ah, Bh, C, D = ctl.W1h
     tustin_matches_at_the_prewarp(d.ncf.W1, (Ah + Bh @ C, Bh @ D, C, D), ctl.Ts, d.crossover)
+
+
+def test_reported_stability_is_of_this_controller_not_a_scaled_one(designs):
+    """The stability flag of a controller scaled to just inside its stability
+    limit: a report of any other loop gain (2 K, the open loop) would differ."""
+    from dataclasses import replace
+
+    d = designs[30.0]
+    A, B, C = (np.asarray(m) for m in (d.G.A, d.G.B, d.G.C))
+    Ak, Bk, Ck, Dk = (np.asarray(m) for m in (d.K.A, d.K.B, d.K.C, d.K.D))
+
+    def stable(a):          # u = a K y, positive feedback
+        Acl = np.block([[A + a * B @ Dk @ C, a * B @ Ck], [Bk @ C, Ak]])
+        return np.max(np.linalg.eigvals(Acl).real) < 0
+
+    lo, hi = 1.0, 1.0
+    while stable(hi):
+        hi *= 1.5
+    for _ in range(40):                        # the largest stable scaling, by bisection
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    a = 0.7 * lo                               # stable; 2a is beyond the limit
+    assert stable(a) and not stable(2 * a)
+    scaled = replace(d, ncf=replace(d.ncf, K=a * d.K), _report=None)
+    assert scaled.report()["closed_loop_stable"] is True
+    beyond = replace(d, ncf=replace(d.ncf, K=2 * a * d.K), _report=None)
+    assert beyond.report()["closed_loop_stable"] is False

@@ -142,3 +142,15 @@ def test_at_least_one_controller_period():
     with pytest.raises(LimitError, match="shorter than one controller period"):
         flight_budget(0.4e-3, 1000.0, 5e-4)
     assert math.isclose(flight_budget(1e-3, 1000.0, 5e-4).samples, 1)
+
+
+def test_whole_number_of_steps_within_the_simulators_tolerance():
+    """flight_budget applies the simulator's rule (its docstring): a period within
+    1e-6 steps of a whole number is accepted by the simulator (rotorloss.simulator:
+    |Ts/dt - round(Ts/dt)| <= 1e-6), so the budget must accept it too, also for
+    many steps per period; half a step is refused."""
+    for n in (1, 1000, 100_000):
+        step = 0.01 / (n + 0.5e-6)
+        assert flight_budget(1.0, 100.0, step).steps_per_sample == n
+        with pytest.raises(LimitError, match="whole number"):
+            flight_budget(1.0, 100.0, 0.01 / (n + 0.5))
