@@ -526,10 +526,11 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   if (ctl == 0 || ctl->design == 0 || meas == 0 || thrust_cmd == 0) return RL_ERR_ARG;
   d = ctl->design;
   for (i = 0; i < 12; ++i)
-    if (!isfinite(meas[i]) || (i == 2 && !(RL_FABS(meas[2]) < RL_YAW_MAX))) {
-      for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
-      return RL_ERR_NONFINITE;
-    }
+    if (!isfinite(meas[i])) break;
+  if (i < 12 || !(RL_FABS(meas[2]) < RL_YAW_MAX)) {
+    for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+    return RL_ERR_NONFINITE;
+  }
   if (RL_FABS(meas[0]) > d->tilt_max_law || RL_FABS(meas[1]) > d->tilt_max_law) {
     for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
     return RL_ERR_SINGULAR;
