@@ -32,6 +32,7 @@ bench: venv
 	$(PY) bench/bench_inner_law.py
 	$(PY) bench/bench_simulator.py
 	$(PY) bench/bench_campaign.py
+	$(PY) bench/bench_cli.py
 
 bench-embedded: venv   # Cortex-M4 size, RAM and instruction counts under QEMU (a few minutes)
 	$(PY) bench/bench_embedded.py

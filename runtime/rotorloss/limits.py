@@ -45,7 +45,7 @@ MAX_LOG_BYTES = 2 << 30          # in-memory log, 2 GiB
 MAX_RK4_STEPS = 2_000_000_000    # about 40 min of CPU at ~1.2 us a step
 LOG_COLUMNS_BOUND = 40           # columns of the log (31 today), a bound for the estimate
 BYTES_PER_VALUE = 8              # float64
-CSV_BYTES_PER_VALUE = 18         # "%.10g" plus the comma, at most
+CSV_BYTES_PER_VALUE = 25         # fixed point (csvlog): <= 19 with sign, point, comma; the 17-digit fallback 25
 # Hard limit (no option lifts it), the simulator's own: RK4 steps per controller
 # sample.  Beyond the caps above, --allow-large meets the simulator's hard limits
 # (rotorloss.simulator.MAX_LOG_BYTES on the actual log, MAX_RK4_STEPS).
