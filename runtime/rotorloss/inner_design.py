@@ -285,17 +285,50 @@ class ParkedRotorDesign:
             W1h=_hanus(_tustin(self.ncf.W1, Ts, self.crossover)), N=W2, S=self.S)
 
 
+def propeller_gyroscopic_terms(case: FailureCase):
+    """The propellers' gyroscopic moment (Eq. 5) linearized at the spinning
+    hover: the change it makes to A_r (5 x 5, x_hat order phi, theta, p, q, r).
+
+    m_g = I_R (w1 + w3 - w2 - w4) (q, -p, 0) with w_i = sqrt(f_i / b).  At the
+    hover the failed and the partner rotor carry 0 N and the working pair
+    m g / 2 each, so the net rotor speed is -2 sqrt(m g / (2 b)) for rotors 1, 3
+    failed (pair 2, 4 working) and +2 sqrt(m g / (2 b)) for rotors 2, 4.  The
+    control model (Eq. 3) leaves this moment out; the verification plant has
+    it.  It opposes the body's own coupling (I_zz - I_xx) r_bar between p and
+    q (the working pair turns against the body's spin): on the paper's
+    vehicle it takes away 75 % of it (1.90 -> 0.47 rad/s in A_r), and that net
+    coupling is what lets the kept torque steer the lost axis
+    (docs/robustness.md, "The net gyroscopic coupling").
+
+    Returns
+    -------
+    numpy.ndarray (5, 5)
+        Zero except the (p, q) and (q, p) entries.
+    """
+    v = case.vehicle
+    pair = 2.0 * np.sqrt(v.m * v.g / (2.0 * v.b))
+    net = -pair if case.rotor in (1, 3) else pair
+    dA = np.zeros((5, 5))
+    dA[2, 3] = v.IR * net / v.Ixx       # p' += I_R net q / I_xx
+    dA[3, 2] = -v.IR * net / v.Ixx      # q' -= I_R net p / I_yy  (I_yy = I_xx)
+    return dA
+
+
 def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.0, spin_weight=3.0,
-                             integral=0.3, factor=1.1):
+                             integral=0.3, factor=1.1, gyroscopic=False):
     """The parked-rotor inner loop used by the outer and failure scenarios.
 
     W2 = diag(tilt, tilt, rate, rate, spin) weights the measured state x_hat,
     W1 scales the two directions of S and adds integral action (zero at
     ``integral`` rad/s) on the collective, so the spin set point of the
     outer loop is held without offset.  Defaults from the scan in
-    docs/outer_loop.md.
+    docs/outer_loop.md.  ``gyroscopic``: design on A_r plus the propellers'
+    gyroscopic moment (propeller_gyroscopic_terms); off by default, the
+    campaigns of docs/robustness.md measure both.
     """
     A, B, C = case.linearization()
+    if gyroscopic:
+        A = A + propeller_gyroscopic_terms(case)
     S = parked_rotor_directions(case)
     G = control.ss(A, B @ S, np.eye(5), np.zeros((5, 2)))
     # input scaling: each direction in units of the high-frequency gain it drives
