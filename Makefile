@@ -37,7 +37,7 @@ bench: venv
 bench-embedded: venv   # Cortex-M4 size, RAM and instruction counts under QEMU (a few minutes)
 	$(PY) bench/bench_embedded.py
 
-MUTATION_ARGS ?= --max-per-file 15
+MUTATION_ARGS ?= --max-per-file 15 --sanitize
 mutation: venv   # planted bugs the suite must kill (long; not part of CI): docs/testing.md
 	$(PY) bench/mutation.py $(MUTATION_ARGS)
 

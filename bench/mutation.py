@@ -51,10 +51,12 @@ RUNTIME = "runtime/rotorloss"
 # The fast tests that should notice a bug in each file (seconds each, no long flights).
 TESTS_FOR = {
     "metrics.py": ["tests/test_metrics.py"],
-    "scenarios.py": ["tests/test_metrics.py", "tests/test_detection.py"],
-    "simulator.py": ["tests/test_metrics.py", "tests/test_outer_loop.py", "tests/test_controller.py"],
+    "scenarios.py": ["tests/test_metrics.py", "tests/test_scenario_contracts.py", "tests/test_detection.py"],
+    "simulator.py": ["tests/test_metrics.py", "tests/test_scenario_contracts.py", "tests/test_world_summary.py",
+                     "tests/test_outer_loop.py", "tests/test_controller.py"],
     "inner_design.py": ["tests/test_designs.py"],
-    "outer_design.py": ["tests/test_designs.py", "-k", "outer or nominal"],
+    "outer_design.py": ["tests/test_documented_defaults.py", "tests/test_designs.py",
+                        "-k", "outer or nominal or defaults"],
     "loopshaping.py": ["tests/test_loopshaping.py", "tests/test_designs.py"],
     "failure_case.py": ["tests/test_runtime_contracts.py", "tests/test_exact_linearization.py",
                         "tests/test_designs.py", "tests/test_controller.py"],
@@ -67,15 +69,17 @@ TESTS_FOR = {
     "export.py": ["tests/test_export_contracts.py", "tests/test_export.py"],
     "cliargs.py": ["tests/test_documented_inputs.py", "tests/test_cli_robustness.py"],
     "limits.py": ["tests/test_documented_inputs.py", "tests/test_cli_robustness.py"],
-    "world.c": ["tests/test_plant_independent.py", "tests/test_controller.py"],
+    "world.c": ["tests/test_plant_independent.py", "tests/test_world_summary.py",
+                "tests/test_scenario_contracts.py", "tests/test_controller.py"],
     "world_plant.c": ["tests/test_plant_independent.py"],
-    "rotorloss.c": ["tests/test_controller.py", "tests/test_detection.py", "tests/test_outer_loop.py",
-                    "tests/test_anti_windup.py"],
+    "rotorloss.c": ["tests/test_controller.py", "tests/test_runtime_contracts.py", "tests/test_detection.py",
+                    "tests/test_outer_loop.py", "tests/test_anti_windup.py"],
 }
-# --sanitize: C mutants first run the flight built with -fsanitize=address,undefined
-# (tests/c/fly_raw.c through tests/test_controller.py), so an out-of-bounds access or
-# undefined behaviour that leaves the numbers unchanged still counts as killed.
-SANITIZED_FLIGHT = "tests/test_controller.py::test_sanitized_flight"
+# --sanitize: C mutants first run the flights built with -fsanitize=address,undefined
+# (tests/c/fly_raw.c: the failure flight of tests/test_controller.py and the other
+# paths of tests/test_sanitized_paths.py), so an out-of-bounds access or undefined
+# behaviour that leaves the numbers unchanged still counts as killed.
+SANITIZED_FLIGHTS = ["tests/test_sanitized_paths.py", "tests/test_controller.py::test_sanitized_flight"]
 
 # Survivors that no test can kill because the program's behaviour does not change,
 # keyed by (file name, the mutated line stripped, original, replacement); the
@@ -89,6 +93,16 @@ EQUIVALENT = {
         "os.umask returns the previous mask whatever it sets; the next line restores it",
     ("inner_design.py", "factor: float = 1.1", "1.1", "2.1"):
         "the dataclass default is never used: design_inner_loop always passes factor",
+    ("limits.py", 'lo, hi = RANGES[key or option.lstrip("-").replace("-", "_")]', "or", "and"):
+        "check_range is only called with a key, and every key is its option's own name",
+    ("vehicle.py", "raw = fh.read(MAX_FILE_BYTES + 1)", "1", "2"):
+        "any read longer than the cap tells an oversized file",
+    ("simulator.py", "stop.value = 1", "1", "2"):
+        "the C loop stops on any non-zero flag",
+    ("native.py", "warnings.warn(message, RuntimeWarning, stacklevel=3)", "3", "4"):
+        "only the source line a warning is attributed to (the CLI prints the message alone)",
+    ("loopshaping.py", "for _ in range(200):", "200", "199"):
+        "an iteration cap the bisection never reaches (it converges in a few steps)",
     ("design.py", "@lru_cache(maxsize=64)", "64", "65"):
         "cache size only",
     ("design.py", "I.nks = KA.shape[0] if KA.size else 0", "0", "1"):
@@ -331,7 +345,7 @@ def tests_for(path: str, override, sanitize=False):
     else:
         tests = DEFAULT_C_TESTS if name.endswith(".c") else ["tests/test_runtime.py"]
     if sanitize and name.endswith(".c"):
-        tests = [SANITIZED_FLIGHT, *tests]
+        tests = [*SANITIZED_FLIGHTS, *tests]
     return tests
 
 

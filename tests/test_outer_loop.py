@@ -107,3 +107,33 @@ def test_roll_authority_is_one_sided_at_the_spinning_hover(clib):
     assert abs(up["phi"][-1] - 0.02) < 1e-4
     assert abs(down["phi"][-1]) < 0.1 * 0.02   # not reached: f4 >= 0 cannot roll it back
     assert np.all(down["f4"] >= 0.0)
+
+
+@pytest.mark.parametrize("rotor", [1, 2])
+def test_drag_is_compensated_per_axis_with_its_own_velocity(clib, rotor):
+    """Eqs. 30-32 with the drag compensated (outer_design): a = kd (pv e - v) + ki int(e)
+    + (k_t/m) v on each axis with that axis' velocity.  With kd = pv = 1, ki = 0 the
+    references must reproduce a = e - v + (k_t/m) v through Eqs. 28d-e and 29b,
+    at a velocity with three different components and a large k_t."""
+    from rotorloss.vehicle import Vehicle
+    case = FailureCase(rotor, vehicle=Vehicle.paper(kt=0.4), library=clib)
+    v = case.vehicle
+    x = np.zeros(12)
+    x[2], x[5], x[6:9], x[9:12] = 0.7, case.r_bar, (1.0, -2.0, 3.0), (0.3, -0.5, 0.7)
+    e = np.array([0.4, -0.7, 1.1])
+    design = build_design(v)
+    D = design.struct
+    D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
+    D.v_max_xy = D.v_max_z = 0.0
+    D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
+    ctl = OnboardController(design, position=x[6:9], yaw=x[2])
+    ctl.set_target(x[6:9] + e)
+    ctl.report_failure(case.rotor)
+    assert ctl.step(x)[0] == 1
+    phi_d, theta_d, r_d = ctl.references
+    a = e - x[9:12] + v.kt / v.m * x[9:12]
+    psi, ut3 = x[2], abs(r_d) * v.kr / (v.d * v.m)      # Eq. 29b: r_d = ut3 m d / k_r
+    assert ut3 == pytest.approx(a[2] + v.g, rel=1e-12)
+    ax = (theta_d * np.cos(psi) + phi_d * np.sin(psi)) * ut3
+    ay = (theta_d * np.sin(psi) - phi_d * np.cos(psi)) * ut3
+    np.testing.assert_allclose([ax, ay], a[:2], atol=1e-12)

@@ -159,3 +159,28 @@ def test_plant_defaults_to_the_paper_vehicle(rng):
         np.testing.assert_allclose(plant(x, f, heavy),
                                    ne.xdot_reference(x, f, dict(zip(ne.PARAM_ORDER, heavy.params))),
                                    rtol=1e-12, atol=1e-12)
+
+
+def test_detector_prediction_in_the_controller_is_eulers_equation():
+    """One healthy step after another: the change of (p, q) the onboard detector
+    predicts for the sample that ended is Ts times the Newton-Euler (p', q') at the
+    previous rates, the current r and the controller's thrust model (I_R left out),
+    far from the origin so that no state but the rates can stand in."""
+    import newton_euler as ne
+    from rotorloss.vehicle import Vehicle
+    v = Vehicle.paper(Izz=1.7e-2, Ixx=1.1e-2, kr=3e-3)
+    design = build_design(v)
+    ctl = OnboardController(design, position=(5.0, -3.0, 2.0), yaw=0.2)
+    m1 = np.array([0.02, -0.01, 0.2, 0.3, -0.2, 1.1, 5.0, -3.0, 2.0, 0.1, 0.2, -0.1])
+    m2 = m1.copy()
+    m2[3:6] = (0.31, -0.19, 1.5)
+    assert ctl.step(m1)[0] == 0
+    f_model = np.array(ctl.state.f_est[:])
+    assert ctl.step(m2)[0] == 0
+    slot = (ctl.state.det_head - 1) % design.struct.det_window
+    pred = np.array(ctl.state.det_pred[2 * slot:2 * slot + 2])
+    x = np.zeros(12)
+    x[3:6] = (m1[3], m1[4], m2[5])
+    q = dict(zip(ne.PARAM_ORDER, v.params), IR=0.0)
+    np.testing.assert_allclose(pred, ne.xdot_reference(x, f_model, q)[3:5] / design.rate_hz,
+                               rtol=1e-12, atol=1e-15)

@@ -1,0 +1,65 @@
+"""The controller's defaults are the ones the documents state (a documented default is a promise).
+
+Sources, by number: docs/robustness.md ("what changed and why": the current
+outer loop, healthy law and their "before" designs), docs/fault_detection.md
+(the detector's method and thresholds).  A default moved in the code, or in
+the documents alone, fails here; the claims the values serve (poles, flights)
+are tested elsewhere.
+"""
+import pytest
+
+from rotorloss.outer_design import DetectorDesign, NominalDesign, OuterLoopDesign
+
+
+def test_outer_loop_defaults():
+    """robustness.md: horizontal bandwidth 0.25 rad/s, tilt 0.15 rad, vertical speed
+    limit 1 m/s, the spin trim outside the +-30 % band (+-0.6 g), the spin set
+    point slewing at 0.5 rad/s^2; outer_loop.md: the outer loop at 100 Hz."""
+    o = OuterLoopDesign()
+    assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.25, 0.15, 1.0)
+    assert (o.spin_band, o.trim_band, o.spin_slew) == (0.3, 0.6, 0.5)
+    assert o.period == 0.01
+
+
+def test_outer_loop_before_the_campaigns():
+    """robustness.md: 0.4 rad/s and 0.25 rad, no vertical speed limit, the
+    integral inside the spin band (no trim outside it), the spin set point
+    stepping at the hand-over."""
+    o = OuterLoopDesign.legacy()
+    assert (o.w_xy, o.tilt_ref_max, o.v_max_z, o.trim_band, o.spin_slew) == (0.4, 0.25, 0.0, 0.0, 0.0)
+    assert (o.w_z, o.spin_band, o.period) == (OuterLoopDesign().w_z, 0.3, 0.01)
+
+
+def test_healthy_law_defaults():
+    """robustness.md: the healthy law at 15 rad/s, stiffened to 30 rad/s while
+    max(|p|, |q|) > 1 rad/s; position loops PID with 0.3 rad/s integral action."""
+    n = NominalDesign()
+    assert (n.w_att, n.w_att_boost, n.boost_rate, n.w_int) == (15.0, 30.0, 1.0, 0.3)
+
+
+def test_healthy_law_before_the_campaigns():
+    """robustness.md: 30 rad/s attitude, PD position loops, no stiffening."""
+    n = NominalDesign.legacy()
+    assert (n.w_att, n.w_int, n.boost_rate) == (30.0, 0.0, 0.0)
+
+
+def test_stiffened_attitude_loop_is_critically_damped_at_its_bandwidth():
+    """The stiffened loop's gains place both poles at -w_att_boost: s^2 + kd s + kp = (s + w)^2."""
+    for n in (NominalDesign(), NominalDesign(w_att_boost=41.0)):
+        g = n.gains()
+        w = n.w_att_boost
+        assert g["kp_att_boost"] == pytest.approx(w * w, rel=1e-15)
+        assert g["kd_att_boost"] == pytest.approx(2 * w, rel=1e-15)
+        assert g["att_boost_rate"] == n.boost_rate
+
+
+def test_detector_defaults():
+    """fault_detection.md: N = 10 samples, 2 consecutive samples, score >= 0.4,
+    margin 0.6 |predicted change| + 0.05 rad/s, rotors with a mean modelled
+    thrust of at least 0.3 N."""
+    d = DetectorDesign()
+    assert (d.enable, d.window, d.persist, d.ratio) == (True, 10, 2, 0.4)
+    assert (d.model_error, d.noise, d.min_thrust) == (0.6, 0.05, 0.3)
+    f = d.fields()
+    assert (f["det_window"], f["det_persist"], f["det_ratio"], f["det_model_error"], f["det_noise"],
+            f["det_min_thrust"], f["det_enable"]) == (10, 2, 0.4, 0.6, 0.05, 0.3, 1)
