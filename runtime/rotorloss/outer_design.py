@@ -22,7 +22,11 @@ an over-fast spin costs altitude that must be won back quickly (a slower z
 loop crashes from Table 3, docs/outer_loop.md).  Set points are bounded:
 |phi_d|, |theta_d| <= 0.25 rad (small-angle Eq. 28 still within 1%),
 u~3 within +-30% of g (the spin within 30% of r_bar) and below 2 f_max / m;
-the integrators stop while a set point saturates (conditional integration).
+the integrators stop while a set point saturates (conditional integration),
+and the horizontal ones also farther than int_zone_xy from the target (2 m:
+the integral trims model errors near the set point; integrated over a
+failure's tens of metres of sideways excursion it overshoots the return,
+docs/robustness.md).
 
 The rotation of Eq. (31) uses the measured yaw without phase advance: an
 Earth-fixed tilt is an exact zero-input motion of the spinning vehicle
@@ -44,6 +48,7 @@ class OuterLoopDesign:
     spin_slew: float = 0.5     # rad/s^2: braking an over-fast spin at the hand-over (0: a step)
     v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
     v_max_z: float = 1.0       # m/s: vertical speed limit (0: none)
+    int_zone_xy: float = 2.0   # m: horizontal integrators run only this close to the target (0: always)
 
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
@@ -52,7 +57,8 @@ class OuterLoopDesign:
                 "kp_z": 3 * wz ** 2, "kd_z": 3 * wz, "ki_z": wz ** 3,
                 "tilt_ref_max": self.tilt_ref_max, "outer_period": self.period,
                 "spin_band": self.spin_band, "trim_band": self.trim_band, "spin_slew": self.spin_slew,
-                "pv_xy": wx, "pv_z": wz, "v_max_xy": self.v_max_xy, "v_max_z": self.v_max_z}
+                "pv_xy": wx, "pv_z": wz, "v_max_xy": self.v_max_xy, "v_max_z": self.v_max_z,
+                "int_zone_xy": self.int_zone_xy}
 
     def as_dict(self):
         return asdict(self)
@@ -61,8 +67,10 @@ class OuterLoopDesign:
     def legacy(cls):
         """The outer loop before the robustness campaigns (docs/robustness.md):
         w_xy 0.4 rad/s, tilt 0.25 rad, no speed limit, the integral inside the
-        spin band, the spin set point stepping at the hand-over."""
-        return cls(w_xy=0.4, tilt_ref_max=0.25, trim_band=0.0, spin_slew=0.0, v_max_z=0.0)
+        spin band, the spin set point stepping at the hand-over, the
+        horizontal integrators running everywhere."""
+        return cls(w_xy=0.4, tilt_ref_max=0.25, trim_band=0.0, spin_slew=0.0, v_max_z=0.0,
+                   int_zone_xy=0.0)
 
 
 @dataclass(frozen=True)

@@ -326,8 +326,15 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
       ctl->ref[2] = ctl->r_cmd;
     }
   }
-  /* conditional integration: no windup while a set point saturates */
+  /* conditional integration: no windup while a set point saturates, nor
+   * (int_zone_xy) while far from the target: the integral trims what the
+   * model misses near the set point; integrated over the tens of metres of
+   * a failure's sideways excursion it overshoots the return and leaves a
+   * slow tail */
   sat_xy = RL_FABS(u1) >= lim || RL_FABS(u2) >= lim;
+  if (d->int_zone_xy > RL_C(0.0) &&
+      (RL_FABS(e[0]) > d->int_zone_xy || RL_FABS(e[1]) > d->int_zone_xy))
+    sat_xy = 1;
   if (!sat_xy) {
     ctl->oi[0] += h * sx;
     ctl->oi[1] += h * sy;

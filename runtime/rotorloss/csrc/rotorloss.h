@@ -160,6 +160,7 @@ typedef struct {
   rl_real spin_band;    /* transient part of u~3: within +-spin_band g */
   rl_real trim_band;    /* hover trim (the integral) of u~3: within +-trim_band g */
   rl_real spin_slew;    /* the spin set point moves at most this fast (rad/s^2); 0: a step */
+  rl_real int_zone_xy;  /* m: the horizontal integrators run only within this of the target, per axis (0: always) */
   int outer_every;      /* the outer loop runs every outer_every samples */
   /* onboard failure detection (healthy mode): the body-rate change over the
    * last det_window samples against the change the model predicts from the
