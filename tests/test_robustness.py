@@ -69,3 +69,54 @@ def test_gyroscopic_design_option_is_off_by_default():
     assert np.allclose(plain.G.A, case.linearization()[0])
     assert np.allclose(with_gyro.G.A, case.linearization()[0] + propeller_gyroscopic_terms(case))
     assert with_gyro.report()["closed_loop_stable"]
+
+
+# -- the horizontal integrators' zone (OuterLoopDesign.int_zone_xy) --------------
+
+from rotorloss.controller import OnboardController  # noqa: E402
+from rotorloss.design import build_design  # noqa: E402
+from rotorloss.outer_design import OuterLoopDesign  # noqa: E402
+
+
+def commanded_ax(zone, error, outer_updates):
+    """x acceleration the outer loop commands after ``outer_updates`` outer
+    periods at rest with a constant x position error (gains kd = pv = ki = 1,
+    so a = e + int(e)), read back through Eqs. 28d, 29b at psi = 0."""
+    case = FailureCase(2)
+    design = build_design(case.vehicle)
+    D = design.struct
+    D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 1.0, 1.0, 1.0, 0.0
+    D.v_max_xy = D.v_max_z = 0.0
+    D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
+    D.int_zone_xy = zone
+    x = np.zeros(12)
+    x[5], x[6:9] = case.r_bar, (0.0, 0.0, 2.0)
+    ctl = OnboardController(design, position=x[6:9], yaw=0.0)
+    ctl.set_target(x[6:9] + np.array([error, 0.0, 0.0]))
+    ctl.report_failure(case.rotor)
+    for _ in range(outer_updates * D.outer_every):
+        code, _f = ctl.step(x)
+        assert code == 1
+    phi_d, theta_d, _r = ctl.references
+    return theta_d * case.vehicle.g, D.Ts * D.outer_every     # u~3 = g (no altitude error)
+
+
+@pytest.mark.parametrize("zone", [0.0, 2.0])
+def test_integrators_run_inside_the_zone(zone):
+    e, k = 0.5, 5
+    ax, h = commanded_ax(zone, e, k)
+    # a = e + ki h e (k - 1): the references of update k use the first k - 1 integrations
+    assert ax == pytest.approx(e + h * e * (k - 1), rel=1e-9)
+
+
+def test_integrators_stop_outside_the_zone():
+    e = 0.9     # beyond a 0.5 m zone, and a = e stays inside the tilt bound
+    ax, _h = commanded_ax(0.5, e, 5)
+    assert ax == pytest.approx(e, rel=1e-9)
+    ax_everywhere, h = commanded_ax(0.0, e, 5)
+    assert ax_everywhere == pytest.approx(e + 4 * h * e, rel=1e-9)
+
+
+def test_zone_defaults():
+    assert OuterLoopDesign().gains()["int_zone_xy"] == 2.0
+    assert OuterLoopDesign.legacy().gains()["int_zone_xy"] == 0.0
