@@ -154,3 +154,10 @@ def test_whole_number_of_steps_within_the_simulators_tolerance():
         assert flight_budget(1.0, 100.0, step).steps_per_sample == n
         with pytest.raises(LimitError, match="whole number"):
             flight_budget(1.0, 100.0, 0.01 / (n + 0.5))
+
+
+def test_sizes_are_named_in_binary_units():
+    """Refusals name sizes in IEC units (1 KiB = 1024 B): the 2 GiB cap reads "2 GiB"."""
+    from rotorloss.limits import _size
+    assert _size(1023) == "1023 B" and _size(1024) == "1 KiB" and _size(1536) == "1.5 KiB"
+    assert _size(1 << 20) == "1 MiB" and _size(2 << 30) == "2 GiB"
