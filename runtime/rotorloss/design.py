@@ -149,7 +149,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         setattr(D, k, v)
     og = outer.gains()
     for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
-              "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z"):
+              "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "int_zone_xy"):
         setattr(D, k, og[k])
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
     for k in ("pos", "alt", "xy", "z"):
