@@ -206,6 +206,15 @@ def _fill_inner(I, case, ctl):
     _put_sparse(I, "w1", WA, WB, WC, WD, n_in=I.nw, n_out=I.nw)  # small: exact zeros only
 
 
+def _response(A, B, C, D, Ts, n_freq=60):
+    """Frequency response D + C (zI - A)^-1 B of a discrete block at n_freq
+    points z = e^{j w Ts}, w from 0.01 rad/s to Nyquist (one batched solve)."""
+    z = np.exp(1j * np.logspace(-2, np.log10(np.pi / Ts), n_freq) * Ts)
+    n = A.shape[0]
+    X = np.linalg.solve(z[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (n_freq, *B.shape)))
+    return D + C @ X
+
+
 ROUNDING_ZERO = 1e-12  # entries below this times the block's largest are rounding residue
 MODAL_COND_MAX = 1e4   # a worse-conditioned eigenvector basis keeps the realization it came in
 
@@ -249,12 +258,8 @@ def modal_form(A, B, C, D, Ts, check=1e-9):
         r += len(b)
     Bm, Cm = np.linalg.solve(T, B), C @ T
     # the same transfer function (z = e^{j w Ts} up to Nyquist)
-    w = np.logspace(-2, np.log10(np.pi / Ts), 60)
-    err = gain = 0.0
-    for z in np.exp(1j * w * Ts):
-        H0 = D + C @ np.linalg.solve(z * np.eye(n) - A, B)
-        H1 = D + Cm @ np.linalg.solve(z * np.eye(n) - Am, Bm)
-        err, gain = max(err, np.abs(H1 - H0).max()), max(gain, np.abs(H0).max())
+    H0, H1 = _response(A, B, C, D, Ts), _response(Am, Bm, Cm, D, Ts)
+    err, gain = np.abs(H1 - H0).max(), np.abs(H0).max()
     if err > check * gain:
         return A, B, C, D  # not faithful enough in floating point: keep the realization
     return Am, Bm, Cm, D
@@ -278,12 +283,8 @@ def rounding_zeros(A, B, C, D, Ts, rel=ROUNDING_ZERO, check=1e-9):
     out = [np.where(np.abs(M) < rel * scale, 0.0, M) for M in mats]
     n = mats[0].shape[0] if mats[0].size else 0
     if n:
-        w = np.logspace(-2, np.log10(np.pi / Ts), 60)
-        err = gain = 0.0
-        for z in np.exp(1j * w * Ts):
-            H0 = mats[3] + mats[2] @ np.linalg.solve(z * np.eye(n) - mats[0], mats[1])
-            H1 = out[3] + out[2] @ np.linalg.solve(z * np.eye(n) - out[0], out[1])
-            err, gain = max(err, np.abs(H1 - H0).max()), max(gain, np.abs(H0).max())
+        H0, H1 = _response(*mats, Ts), _response(*out, Ts)
+        err, gain = np.abs(H1 - H0).max(), np.abs(H0).max()
         if err > check * gain:
             return mats  # a genuinely small entry was hit: keep them all
     return out
