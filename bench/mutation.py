@@ -54,7 +54,7 @@ TESTS_FOR = {
     "scenarios.py": ["tests/test_metrics.py", "tests/test_scenario_contracts.py", "tests/test_detection.py"],
     "simulator.py": ["tests/test_metrics.py", "tests/test_scenario_contracts.py", "tests/test_world_summary.py",
                      "tests/test_outer_loop.py", "tests/test_controller.py"],
-    "inner_design.py": ["tests/test_designs.py"],
+    "inner_design.py": ["tests/test_designs.py", "tests/test_robustness.py"],
     "outer_design.py": ["tests/test_documented_defaults.py", "tests/test_designs.py",
                         "-k", "outer or nominal or defaults"],
     "loopshaping.py": ["tests/test_loopshaping.py", "tests/test_hinfnorm.py", "tests/test_designs.py"],
@@ -62,8 +62,8 @@ TESTS_FOR = {
                         "tests/test_designs.py", "tests/test_controller.py"],
     "vehicle.py": ["tests/test_vehicle.py", "tests/test_documented_ranges.py", "tests/test_plant_independent.py"],
     "native.py": ["tests/test_runtime.py", "tests/test_plant_independent.py", "tests/test_cache.py"],
-    "design.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py", "tests/test_outer_loop.py",
-                  "tests/test_detection.py", "tests/test_anti_windup.py"],
+    "design.py": ["tests/test_runtime_contracts.py", "tests/test_sparse_realization.py", "tests/test_controller.py",
+                  "tests/test_outer_loop.py", "tests/test_detection.py", "tests/test_anti_windup.py"],
     "controller.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py", "tests/test_outer_loop.py"],
     "cstruct.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py"],
     "export.py": ["tests/test_export_contracts.py", "tests/test_export.py"],
@@ -109,6 +109,27 @@ EQUIVALENT = {
         "the pattern fails only when the size has parentheses; differs only for an unbalanced ')'",
     ("loopshaping.py", "for _ in range(200):", "200", "199"):
         "an iteration cap the bisection never reaches (it converges in a few steps)",
+    ("design.py", 'return {"RL_NK_MAX": max(1, max(i.nks for i in ins)),', "1", "2"):
+        "a floor below every design's Ks order (7 and more)",
+    ("design.py", '"RL_W1_NNZ_MAX": max(1, max(i.w1_row[i.nw1 + i.nw] for i in ins))}', "1", "2"):
+        "a floor below every design's W1 entry count",
+    ("design.py", "I.nw2 = W2A.shape[0] if W2A.size else 0", "0", "1"):
+        "a W2 state with zero dynamics and no output weight: the same z, unfolded (rounding only)",
+    ("design.py", "I.w2_folded = 1", "1", "0"):
+        "W2 is already folded into Ks and N = I: the unfolded path forms the same z (rounding only)",
+    ("loopshaping.py", "np.zeros((D.shape[0], 0)), D)", "0", "1"):
+        "with no states python-control takes the output count from D (C has no columns)",
+    ("loopshaping.py", "L = (1 - gamma ** 2) * np.eye(A.shape[0]) + X @ Z", "0", "1"):
+        "A is square",
+    ("native.py", "key = h.hexdigest()[:20]", "20", "19"):
+        "a cache key one hex digit shorter (80 bits: collisions stay negligible)",
+    ("native.py", "if proc.returncode != 0 or not tmp_out.is_file():", "or", "and"):
+        "a failed compile leaves no output; a missing output then fails as OSError (exit 2) a line later",
+    ("native.py", "RuntimeWarning, stacklevel=2)", "2", "3"):
+        "only the source line a warning is attributed to (the CLI prints the message alone)",
+    ("export.py", '(stage / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\\n")',
+     "2", "3"):
+        "JSON indentation",
     ("design.py", "@lru_cache(maxsize=64)", "64", "65"):
         "cache size only",
     ("design.py", "I.nks = KA.shape[0] if KA.size else 0", "0", "1"):

@@ -412,3 +412,24 @@ def test_reported_stability_is_of_this_controller_not_a_scaled_one(designs):
     assert scaled.report()["closed_loop_stable"] is True
     beyond = replace(d, ncf=replace(d.ncf, K=2 * a * d.K), _report=None)
     assert beyond.report()["closed_loop_stable"] is False
+
+
+def rate_at_exactly_ten_times(wc):
+    """A float rate r with 2 pi r == 10 wc exactly in floating point (searched
+    among the neighbours of 10 wc / (2 pi)), or None."""
+    r = 10.0 * wc / (2.0 * np.pi)
+    for _ in range(64):
+        if 2 * np.pi * r == 10 * wc:
+            return r
+        r = np.nextafter(r, np.inf if 2 * np.pi * r < 10 * wc else -np.inf)
+    return None
+
+
+@pytest.mark.parametrize("loop", ["full", "parked"])
+def test_rate_of_exactly_ten_times_the_crossover_is_accepted(designs, parked, loop):
+    """docs/guarantees.md: "at least 10x the crossover": the bound itself is allowed."""
+    d = designs[30.0] if loop == "full" else parked
+    r = rate_at_exactly_ten_times(d.crossover)
+    if r is None:
+        pytest.skip("no float rate hits 10 wc exactly for this crossover")
+    assert d.discretize(r).Ts == 1.0 / r

@@ -161,3 +161,22 @@ def test_sizes_are_named_in_binary_units():
     from rotorloss.limits import _size
     assert _size(1023) == "1023 B" and _size(1024) == "1 KiB" and _size(1536) == "1.5 KiB"
     assert _size(1 << 20) == "1 MiB" and _size(2 << 30) == "2 GiB"
+
+
+def test_a_value_option_at_the_end_is_left_for_argparse_to_refuse():
+    """`simulate --target` (no value): one line, exit 2 - the negative-value joining
+    must not look past the last argument."""
+    from rotorloss.cliargs import join_negative_values
+    assert join_negative_values(["simulate", "--target"], {"--target"}) == ["simulate", "--target"]
+    assert join_negative_values(["--target", "-1,0,1"], {"--target"}) == ["--target=-1,0,1"]
+    with pytest.raises(UsageError, match="expected one argument"):
+        build_parser().parse_args(["simulate", "--failed-rotor", "2", "--target"])
+
+
+def test_a_log_over_half_of_the_memory_is_refused_even_with_allow_large():
+    """docs/guarantees.md: with --allow-large, a log larger than half of the machine's
+    memory is refused; half of it exactly is not."""
+    b = flight_budget(100.0, 1000.0, 5e-4)
+    b.check(allow_large=True, physical_memory=2 * b.log_bytes)
+    with pytest.raises(LimitError, match="half of this machine's memory"):
+        b.check(allow_large=True, physical_memory=int(1.5 * b.log_bytes))

@@ -47,3 +47,21 @@ def test_a_rate_too_slow_for_the_design_is_refused_for_that_reason(tmp_path):
 def test_default_rate_of_the_python_api_is_1_khz(tmp_path):
     out = export_bundle(tmp_path / "bundle", precision="double")
     assert json.loads((out / MANIFEST).read_text())["rate_hz"] == 1000.0
+
+
+@pytest.mark.parametrize("precision,fmt", [("double", "%.17g"), ("float", "%.9g")])
+def test_bundle_directory_and_real_format(tmp_path, precision, fmt):
+    """The bundle directory gets the permissions of a directory made with mkdir
+    (not mkdtemp's 0700), and rl_design.c names the format its reals are printed
+    in: 17 significant digits round-trip a double, 9 a float."""
+    import os
+    import re
+    out = export_bundle(tmp_path / "bundle", precision=precision)
+    ref = tmp_path / "made_by_mkdir"
+    os.mkdir(ref)
+    assert (out.stat().st_mode & 0o7777) == (ref.stat().st_mode & 0o7777)
+    text = (out / "rl_design.c").read_text()
+    assert f"read back exactly ({fmt}" in text
+    literals = re.findall(r"=\s*(-?\d[\d.eE+-]*f?)\s*[,}]", text)
+    assert literals and all(lit.endswith("f") for lit in literals if "." in lit or "e" in lit) \
+        == (precision == "float")

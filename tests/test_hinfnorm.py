@@ -71,3 +71,21 @@ def test_a_static_gain_keeps_its_shape(shape):
     np.testing.assert_array_equal(np.asarray(s.D), D)
     norm, _ = hinfnorm(s)
     assert norm == pytest.approx(np.linalg.svd(D, compute_uv=False)[0], rel=1e-14)
+
+
+def test_a_peak_at_dc_is_found():
+    """1/(s + 1) and a MIMO low-pass: the largest gain is at w = 0."""
+    norm, w = hinfnorm(control.ss(control.tf([1.0], [1.0, 1.0])))
+    assert norm == pytest.approx(1.0, rel=1e-12) and w == 0.0
+    G = control.ss(np.diag([-1.0, -4.0]), np.eye(2), np.array([[1.0, 0.5], [0.0, 2.0]]), np.zeros((2, 2)))
+    H0 = np.asarray(G.C) @ np.linalg.solve(-np.asarray(G.A), np.asarray(G.B))
+    assert hinfnorm(G)[0] == pytest.approx(np.linalg.svd(H0, compute_uv=False)[0], rel=1e-12)
+
+
+def test_an_integrator_has_no_finite_norm():
+    """A pole at s = 0 exactly: not stable, infinite norm."""
+    from rotorloss.loopshaping import is_stable
+    G = control.ss(control.tf([1.0], [1.0, 0.0]))
+    assert not is_stable(G, tol=0.0)
+    norm, w = hinfnorm(G)
+    assert norm == np.inf and np.isnan(w)

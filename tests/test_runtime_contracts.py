@@ -184,3 +184,20 @@ def test_detector_prediction_in_the_controller_is_eulers_equation():
     q = dict(zip(ne.PARAM_ORDER, v.params), IR=0.0)
     np.testing.assert_allclose(pred, ne.xdot_reference(x, f_model, q)[3:5] / design.rate_hz,
                                rtol=1e-12, atol=1e-15)
+
+
+def test_failed_rotor_must_be_an_integer_1_to_4():
+    for bad in (True, False, 2.0, "2", 0, 5, None):
+        with pytest.raises(ValueError, match="1, 2, 3 or 4"):
+            FailureCase(bad)
+    assert FailureCase(np.int64(3)).rotor == 3
+
+
+def test_inner_state_space_is_named_as_documented():
+    """(A_r, B_r, C_r) of Eq. 26 with inputs v1..v3 (the virtual inputs of the log),
+    states (phi, theta, p, q, r - r_bar), outputs (phi, theta, r - r_bar), no feedthrough."""
+    G = FailureCase(2).state_space()
+    assert list(G.input_labels) == ["v1", "v2", "v3"]
+    assert list(G.state_labels) == ["phi", "theta", "p", "q", "r - r_bar"]
+    assert list(G.output_labels) == ["phi", "theta", "r - r_bar"]
+    np.testing.assert_array_equal(np.asarray(G.D), np.zeros((3, 3)))
