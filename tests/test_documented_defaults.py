@@ -32,9 +32,11 @@ def test_outer_loop_before_the_campaigns():
 
 def test_healthy_law_defaults():
     """robustness.md: the healthy law at 15 rad/s, stiffened to 30 rad/s while
-    max(|p|, |q|) > 1 rad/s; position loops PID with 0.3 rad/s integral action."""
+    max(|p|, |q|) > 1 rad/s; position loops PID with 0.3 rad/s integral action;
+    outer_loop.md: yaw 2 rad/s, position 1 rad/s."""
     n = NominalDesign()
     assert (n.w_att, n.w_att_boost, n.boost_rate, n.w_int) == (15.0, 30.0, 1.0, 0.3)
+    assert (n.w_yaw, n.w_pos) == (2.0, 1.0)
 
 
 def test_healthy_law_before_the_campaigns():

@@ -89,3 +89,10 @@ def test_an_integrator_has_no_finite_norm():
     assert not is_stable(G, tol=0.0)
     norm, w = hinfnorm(G)
     assert norm == np.inf and np.isnan(w)
+
+
+def test_a_band_pass_with_real_poles_below_1_rad_s():
+    """s / (s + 0.5)^2 peaks at w = 0.5 rad/s with gain 1 (|j w| / (w^2 + 0.25) at w = 0.5)."""
+    G = control.ss(control.tf([1.0, 0.0], [1.0, 1.0, 0.25]))
+    norm, w = hinfnorm(G)
+    assert norm == pytest.approx(1.0, rel=2.5e-9) and w == pytest.approx(0.5, rel=1e-4)

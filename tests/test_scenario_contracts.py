@@ -145,3 +145,35 @@ def test_sensor_noise_is_zero_mean_with_the_documented_deviation(case):
         np.testing.assert_allclose(e.std(axis=0), s, rtol=0.05)
         c = np.corrcoef(e.T)
         assert np.all(np.abs(c[np.triu_indices(3, 1)]) < 0.1)
+
+
+def test_scenarios_use_the_simulator_they_are_given_or_build_one(case):
+    """With sim=None each scenario builds its own simulator; a given one is flown
+    (here: its true vehicle is named in the result)."""
+    from rotorloss.vehicle import Vehicle
+    mine = sc.outer_simulator(case, true_vehicle=Vehicle.paper(m=0.51, name="mine"))
+    for run in (sc.run_outer, sc.run_failure, sc.run_healthy):
+        assert run(case, duration=0.1)[0].settings["true_vehicle"] == "paper"
+        assert run(case, duration=0.1, sim=mine)[0].settings["true_vehicle"] == "mine"
+    inner = Simulator(case, true_vehicle=Vehicle.paper(m=0.51, name="mine"))
+    assert sc.run_inner(case, duration=0.1)[0].settings["true_vehicle"] == "paper"
+    assert sc.run_inner(case, duration=0.1, sim=inner)[0].settings["true_vehicle"] == "mine"
+
+
+def test_default_flights_last_60_s(case, sim):
+    """README: inner (Sec. IV.A) 60 s; healthy, a 60 s flight with position steps;
+    outer and failure, --duration's default 60 s."""
+    for run, s in ((sc.run_outer, sim), (sc.run_failure, sim), (sc.run_healthy, sim), (sc.run_inner, None)):
+        r = run(case, sim=s)[0] if s is not None else run(case)[0]
+        assert r.t[-1] == pytest.approx(60.0), run.__name__
+
+
+def test_layout_sizes_answer_minus_one_for_an_unknown_struct():
+    """world.h: rl_layout_sizeof(0..4) the shared structs' sizes, -1 otherwise."""
+    import ctypes
+    from rotorloss.native import flight_library
+    fl = flight_library("double")
+    fn = fl.lib.rl_layout_sizeof
+    fn.restype, fn.argtypes = ctypes.c_long, [ctypes.c_int]
+    assert [fn(k) > 0 for k in range(5)] == [True] * 5
+    assert fn(5) == -1 and fn(-1) == -1

@@ -171,3 +171,15 @@ def test_property_toml_loads_a_flyable_vehicle_or_refuses_in_one_line(tmp_path, 
         x = getattr(v, k)
         assert isinstance(x, float) and math.isfinite(x) and lo <= x <= hi
     assert v.f_min < v.f_max and 2 * v.f_max >= v.m * v.g and v.spin_rate <= MAX_SPIN_RATE
+
+
+def test_name_of_80_printable_characters_and_the_rigid_body_bound_itself():
+    """docs/guarantees.md: `name` is 1-80 printable characters; Izz <= Ixx + Iyy = 2 Ixx,
+    the equality included (a flat body)."""
+    Vehicle.paper(name="n" * 80)
+    with pytest.raises(VehicleError, match="1 to 80 printable"):
+        Vehicle.paper(name="n" * 81)
+    v = Vehicle.paper()
+    Vehicle.paper(Izz=2 * v.Ixx)
+    with pytest.raises(VehicleError, match="no rigid body"):
+        Vehicle.paper(Izz=2 * v.Ixx * (1 + 1e-6))

@@ -1,0 +1,143 @@
+"""The onboard controller's (csrc/rotorloss.c) documented rules, one call at a time.
+
+Expected behaviour from the header and the documents: rl_init_design refuses a
+design whose inner loop of any failure case is out of range; the attitude
+reference must be finite in all three components; the law is refused
+*beyond* |phi|, |theta| = tilt_max_law (the bound itself is evaluated); the
+detector isolates a rotor only when "the residual on the other axis is
+smaller than the one along its signature" (docs/fault_detection.md) and has
+no score before its window is full; the healthy position loop works at any
+yaw; the spin trim holds a lighter or heavier vehicle (docs/robustness.md:
+the trim outside the +-30 % band, +-0.6 g); and the world seeds the
+controller's thrust model with the thrusts it starts from.
+"""
+import numpy as np
+import pytest
+
+from rotorloss import FailureCase
+from rotorloss import scenarios as sc
+from rotorloss.controller import ControllerError, OnboardController
+from rotorloss.design import build_design
+from rotorloss.failure_case import TILT_MAX_LAW
+from rotorloss.simulator import Simulator
+from rotorloss.vehicle import Vehicle
+
+
+@pytest.fixture(scope="module")
+def design():
+    return build_design()
+
+
+@pytest.mark.parametrize("slot", [0, 1, 2, 3])
+def test_a_bad_inner_design_of_any_rotor_is_refused(slot):
+    d = build_design()
+    d.struct.inner[slot].ny = 4                 # neither 3 (outputs) nor 5 (state feedback)
+    with pytest.raises(ControllerError, match="rl_init_design"):
+        OnboardController(d)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_attitude_reference_must_be_finite_in_every_component(design, k):
+    ctl = OnboardController(design)
+    ref = [0.0, 0.0, 1.0]
+    ref[k] = np.nan
+    with pytest.raises(ControllerError, match="rl_set_attitude_reference"):
+        ctl.set_attitude_reference(ref)
+
+
+def test_the_tilt_bound_itself_is_evaluated(design):
+    """Refused beyond tilt_max_law (error -2), evaluated at it."""
+    assert design.struct.tilt_max_law == TILT_MAX_LAW
+    for k in (0, 1):
+        x = np.zeros(12)
+        x[8] = 2.0
+        x[k] = TILT_MAX_LAW
+        assert OnboardController(design, position=(0, 0, 2)).step(x)[0] == 0
+        x[k] = np.nextafter(TILT_MAX_LAW, 2.0)
+        assert OnboardController(design, position=(0, 0, 2)).step(x)[0] == -2
+
+
+def test_detector_isolates_only_along_the_signature(design):
+    """A residual with Rq > Rp > 0: rotor 1 (+q) has the larger residual along its
+    signature and a smaller one across it; rotor 2 (+p) scores higher (its thrust is
+    lower, so its complete loss is smaller) but its across component exceeds its
+    along one.  The candidate must be rotor 1, with rotor 1's score."""
+    D = design.struct
+    n = D.det_window
+    ctl = OnboardController(design, position=(0, 0, 2))
+    f = np.array([3.0, 0.5, 3.0, 0.5])          # f4 - f2 = f3 - f1 = 0: no predicted change
+    ctl.set_thrust_estimate(f)
+    st = ctl.state
+    st.det_filled, st.det_head, st.det_candidate, st.det_count = 10 * n, 0, 0, 0
+    st.det_rate[:2 * n] = [0.0] * (2 * n)
+    st.det_pred[:2 * n] = [0.0] * (2 * n)
+    st.det_thrust[:4 * n] = list(np.tile(f, n))
+    k = (n - 1) * D.Ts * D.l_over_Ixx           # residual of a complete loss per newton
+    Rq = D.det_noise + 0.6 * k * f[0]           # rotor 1's score 0.6
+    Rp = D.det_noise + 0.9 * k * f[1]           # rotor 2's score 0.9, but |Rq| > Rp
+    assert Rq > Rp > 0
+    x = np.zeros(12)
+    x[3], x[4], x[8] = Rp, Rq, 2.0
+    assert ctl.step(x)[0] == 0
+    assert st.det_candidate == 1
+    assert st.det_score == pytest.approx(0.6, rel=1e-9)
+
+
+def test_detector_has_no_score_before_its_window_is_full(design):
+    ctl = OnboardController(design, position=(0, 0, 2))
+    x = np.zeros(12)
+    x[8] = 2.0
+    for _ in range(design.struct.det_window):
+        ctl.step(x)
+        assert ctl.state.det_score == 0.0 and ctl.state.det_candidate == 0
+
+
+@pytest.mark.parametrize("psi", [1.0, 2.5, -2.0])
+def test_healthy_position_loop_at_any_yaw(psi):
+    """Hold (1, -1, 2.5) m from (0, 0, 2) m with the vehicle yawed: the position
+    errors are rotated into the body by the measured yaw."""
+    case = FailureCase(2)
+    sim = sc.outer_simulator(case)
+    x0 = np.zeros(12)
+    x0[2], x0[8] = psi, 2.0
+    r = sim.run(25.0, x0=x0, outer={"target": (1.0, -1.0, 2.5)}, failure={"t_fail": None})
+    assert r.status == "ok" and np.all(r["mode"] == 0)
+    np.testing.assert_allclose([r["x"][-1], r["y"][-1], r["z"][-1]], (1.0, -1.0, 2.5), atol=0.02)
+
+
+@pytest.mark.parametrize("mass", [0.45, 0.55])
+def test_spin_trim_holds_a_lighter_and_a_heavier_vehicle(mass):
+    """The controller believes 0.5 kg; the true vehicle is 10 % lighter or heavier.
+    The hover needs u~3 = 0.9 g or 1.1 g: the trim (within +-0.6 g) must take up
+    the 0.1 g either way, so the hover ends at the target."""
+    case = FailureCase(2)
+    sim = sc.outer_simulator(case, true_vehicle=Vehicle.paper(m=mass, name="off"))
+    r, _ = sc.run_outer(case, sim=sim, duration=60.0)
+    assert r.status == "ok"
+    assert abs(r["z"][-1] - 1.0) < 0.02 and abs(r["x"][-1]) < 0.05 and abs(r["y"][-1]) < 0.05
+
+
+def test_world_seeds_the_thrust_model_with_its_initial_thrusts():
+    """The inner flight (failed from the start) replayed call by call into a fresh
+    controller seeded with the world's initial thrusts reproduces every command."""
+    case = FailureCase(2)
+    sim = Simulator(case)
+    x0 = sc.inner_initial_state(case)
+    r = sim.run(0.5, x0=x0, check_ground=False, measurements=True)
+    f0 = case.allocation(case.u_eq)
+    f0[case.rotor - 1] = 0.0
+    ctl = OnboardController(sim.onboard, position=x0[6:9], yaw=x0[2])
+    ctl.set_attitude_reference((0.0, 0.0, case.r_bar))
+    ctl.set_thrust_estimate(np.clip(f0, case.vehicle.f_min, case.vehicle.f_max))
+    ctl.report_failure(case.rotor)
+    cmds = np.c_[r["f1_cmd"], r["f2_cmd"], r["f3_cmd"], r["f4_cmd"]]
+    for k in range(len(r.t)):
+        code, f = ctl.step(r.measurements[k])
+        assert code == 1
+        np.testing.assert_array_equal(f, cmds[k])
+
+
+def test_a_metrics_only_flight_has_an_empty_log():
+    case = FailureCase(2)
+    r, _ = sc.run_failure(case, duration=3.0, sim=sc.outer_simulator(case), log=False)
+    assert r.log.shape == (0, r.log.shape[1]) and r.summary["rows"] == 3001
