@@ -28,7 +28,7 @@ import numpy as np
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 CSRC_DIR = PACKAGE_DIR / "csrc"
-CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared")
+CFLAGS = ("-O3", "-std=c99", "-fPIC", "-shared")
 _WARNED = set()
 
 

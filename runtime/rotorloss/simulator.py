@@ -236,6 +236,9 @@ class Simulator:
 
         refs : (phi_d, theta_d, r_d) of the inner-loop-only flight; r_d None means r_bar.
         outer : dict with ``target`` (position set point, m): fly both loops.
+            Optional ``waypoints`` [(t, position)], and ``ramp`` (start, rate,
+            until): the set point moves from ``start`` (m) at ``rate`` (m/s)
+            until ``until`` (s), then becomes ``target``.
         failure : dict with ``t_fail`` and ``detect_delay`` (s): the healthy
             vehicle flies on four rotors until t_fail; the world reports the
             failure to the controller detect_delay later (needs ``outer``).
@@ -299,6 +302,13 @@ class Simulator:
             for i, (t_wp, pos) in enumerate(steps):
                 W.waypoint_t[i] = _finite("waypoint time", t_wp, 0.0)
                 W.waypoint[3 * i:3 * i + 3] = list(_vector("waypoint", pos, 3))
+            if outer.get("ramp") is not None:
+                # a commanded climb or cruise: the set point moves from `start`
+                # (m) at `rate` (m/s) until `until` (s), then becomes the target
+                start, rate, until = outer["ramp"]
+                W.ramp_from[:] = list(_vector("ramp start", start, 3))
+                W.ramp_rate[:] = list(_vector("ramp rate", rate, 3))
+                W.ramp_until = _finite("ramp end", until, 0.0)
         else:
             r_d = case.r_bar if refs[2] is None else refs[2]
             W.attitude_only = 1

@@ -67,6 +67,9 @@ SCENARIO_KEYS = {
                                      "(detect_delay is then not used); 0: the report after detect_delay"),
     "speed": (0.0, "m/s", ("failure",),
               "horizontal speed at the failure, heading drawn uniformly in [0, 2 pi)"),
+    "climb": (0.0, "m/s", ("failure",),
+              "vertical speed at the failure (+ climbing, - descending): the healthy phase "
+              "flies a commanded climb (its set point moves at this rate) up to the failure point"),
     **{k: (0.0, "rad" if k in ("dphi", "dtheta", "dpsi") else "rad/s" if k in ("dp", "dq", "dr") else "m",
            ("failure", "outer", "inner", "healthy") if k not in ("dx", "dy", "dz")
            else ("failure", "outer", "healthy"),
@@ -195,7 +198,13 @@ def parse(data, source="dispersions"):
 
 
 def load(name_or_path):
-    """A preset name (``tolerance10``, ``tolerance20``, ``ideal``) or a TOML file."""
+    """A preset name (``tolerance10``, ``tolerance20``, ``climb10``, ``ideal``) or a
+    TOML file.  A top-level ``extends = "<preset or file>"`` starts from that
+    file's tables; the file's own keys are added to them or replace them."""
+    return parse(_load_tables(name_or_path, ()), source=str(name_or_path))
+
+
+def _load_tables(name_or_path, seen):
     text = str(name_or_path)
     path = Path(text)
     if not path.suffix and (PRESET_DIR / f"{text}.toml").is_file():
@@ -207,7 +216,22 @@ def load(name_or_path):
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise DispersionError(f"dispersions {path} is not valid TOML: {e}") from None
-    return parse(data, source=str(path))
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or not base:
+        raise DispersionError(f"dispersions {path}: extends must name a preset or a file, got {base!r}")
+    if path.resolve() in seen:
+        raise DispersionError(f"dispersions {path}: extends itself (through {base!r})")
+    if not Path(base).is_absolute() and Path(base).suffix:
+        base = str(path.parent / base)
+    merged = _load_tables(base, (*seen, path.resolve()))
+    for table, entries in data.items():
+        if isinstance(entries, dict) and isinstance(merged.get(table), dict):
+            merged[table] = {**merged[table], **entries}
+        else:
+            merged[table] = entries
+    return merged
 
 
 def to_json(dispersions):

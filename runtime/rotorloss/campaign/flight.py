@@ -124,7 +124,8 @@ def _case_and_sim(spec):
 def initial_state(spec, case):
     """x0 of the flight: the scenario's default state plus the drawn offsets; for a
     coasting failure flight, the start that reaches the failure point (the default
-    start plus dx, dy) at t_fail with the drawn horizontal velocity."""
+    start plus dx, dy) at t_fail with the drawn horizontal velocity; with a drawn
+    climb, the start below (or above) it by climb * t_fail, climbing at it."""
     from .. import scenarios as sc
     scen = spec["scenario_values"]
     if spec["scenario"] in ("failure", "healthy"):
@@ -142,6 +143,10 @@ def initial_state(spec, case):
         travel = v0 * (-math.expm1(-c * T) / c if c > 0 else T)
         x0[6:8] -= travel
         x0[9:11] = v0
+    if spec["scenario"] == "failure" and scen.get("climb"):
+        # a commanded climb (or descent) that passes the failure point at t_fail
+        x0[8] -= scen["climb"] * scen["t_fail"]
+        x0[11] = scen["climb"]
     return x0
 
 
@@ -156,6 +161,14 @@ def simulate(spec, log=True):
     if spec["scenario"] == "failure" and not world_support() and scen.get("coast"):
         run_kw["nominal_design"] = _CoastingNominal()
     delay = None if scen.get("detector") else scen.get("detect_delay")
+    if spec["scenario"] == "failure" and scen.get("climb"):
+        # the set point leads the vehicle by climb / pv_alt, where the healthy
+        # altitude loop's speed command (pv_alt e) equals the climb rate
+        from ..outer_design import NominalDesign
+        nominal = NominalDesign.legacy() if spec.get("controller") == "legacy" else NominalDesign()
+        start = np.array(x0[6:9], float)
+        start[2] += scen["climb"] / nominal.gains()["pv_alt"]
+        run_kw["ramp"] = (tuple(start), (0.0, 0.0, scen["climb"]), scen["t_fail"])
     return sc.run_scenario(spec["scenario"], case, sim, duration=duration, x0=x0,
                            fail_at=scen.get("t_fail"), detect_delay=delay, **run_kw)
 
@@ -177,6 +190,7 @@ def _world_metrics(spec, s):
         t_fail = spec["scenario_values"]["t_fail"]
         m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"])
         m["drop_below_failure_altitude_m"] = max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
+        m["vertical_speed_at_failure_mps"] = float(s["vz_at_fail"])
         reported["declared_rotor"] = int(s["declared_rotor"]) or None
         reported["detection_time_s"] = (None if s["declared_at"] < 0
                                         else float(s["declared_at"]) - t_fail)

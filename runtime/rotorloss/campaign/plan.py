@@ -24,6 +24,7 @@ ROTORS = (1, 2, 3, 4)
 # initial altitude of each scenario's default initial state (m): scenarios.py
 # FAILURE_START and Table 3
 _START_Z = {"failure": 2.0, "outer": 5.0, "healthy": 2.0}
+CLIMB_START_MIN_Z = 0.5  # m: the lowest start of a commanded climb to its failure point
 
 
 class CampaignError(ValueError):
@@ -75,6 +76,23 @@ class Plan:
             if t_fail + delay >= self.duration:
                 raise CampaignError(f"failure scenario: t_fail up to {t_fail:g} s + detect_delay up to "
                                     f"{delay:g} s is not before the end of the flight ({self.duration:g} s)")
+        if "failure" in self.scenarios and "climb" in hi:
+            from ..outer_design import OuterLoopDesign
+            v_max = (OuterLoopDesign.legacy() if self.controller == "legacy"
+                     else OuterLoopDesign()).v_max_z
+            fastest = max(abs(lo["climb"]), abs(hi["climb"]))
+            if v_max > 0 and fastest > v_max:
+                raise CampaignError(f"failure scenario: climb up to {fastest:g} m/s is faster than "
+                                    f"the healthy law's vertical speed limit ({v_max:g} m/s)")
+            # a climb to the failure point starts below it by climb * t_fail
+            z_fail = _START_Z["failure"] + lo.get("dz", 0.0)
+            t_fail = hi.get("t_fail", dsp.SCENARIO_KEYS["t_fail"][0])
+            if hi["climb"] > 0 and z_fail - hi["climb"] * t_fail < CLIMB_START_MIN_Z:
+                raise CampaignError(
+                    f"failure scenario: climbing at up to {hi['climb']:g} m/s until t_fail up to "
+                    f"{t_fail:g} s starts below {CLIMB_START_MIN_Z:g} m (failure at {z_fail:g} m): "
+                    f"dz must be at least "
+                    f"{CLIMB_START_MIN_Z + hi['climb'] * t_fail - _START_Z['failure']:g} m")
         for s, z in _START_Z.items():
             if s in self.scenarios and "dz" in lo and z + lo["dz"] < 0:
                 raise CampaignError(f"{s} scenario: dz down to {lo['dz']:g} m starts below ground "

@@ -106,6 +106,9 @@ static int config_ok(const rl_world_config* w) {
     return 0;
   for (i = 0; i < 10; ++i)
     if (!isfinite(w->params[i])) return 0;
+  if (!(w->ramp_until >= 0.0) || !isfinite(w->ramp_until)) return 0;
+  for (i = 0; i < 3; ++i)
+    if (!isfinite(w->ramp_rate[i]) || !isfinite(w->ramp_from[i])) return 0;
   if (!(w->noise_attitude >= 0.0 && w->noise_rate >= 0.0 && w->noise_position >= 0.0 &&
         w->noise_velocity >= 0.0))
     return 0;
@@ -124,6 +127,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   rl_real pos[3], meas[12], cmd_r[4], tmp[4];
   long k, rows = 0;
   int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
+  int ramping = w->ramp_until > 0.0 && w->has_target;
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
@@ -156,6 +160,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   sm->max_error = 0.0;
   sm->min_z = x[8];
   sm->z_at_fail = x[8];
+  sm->vz_at_fail = x[11];
   if (!flying(w, x, &status)) {
     sm->status = status;
     memcpy(sm->x_end, x, sizeof x);
@@ -171,6 +176,16 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     if (w->fail_rotor && !failed && t + 1e-12 >= w->t_fail) {
       failed = 1;
       sm->z_at_fail = x[8];
+      sm->vz_at_fail = x[11];
+    }
+    if (ramping) {
+      if (t + 1e-12 < w->ramp_until) {
+        for (i = 0; i < 3; ++i) pos[i] = (rl_real)(w->ramp_from[i] + w->ramp_rate[i] * t);
+      } else {
+        for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->target[i];
+        ramping = 0;
+      }
+      rl_set_target(&ctl, pos);
     }
     while (next_wp < w->n_waypoints && t + 1e-12 >= w->waypoint_t[next_wp]) {
       for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->waypoint[3 * next_wp + i];

@@ -65,6 +65,10 @@ typedef struct {
   double att_ref[3];
   int seed_thrusts;      /* 1: rl_set_thrust_estimate(f0) after rl_init */
   double window;         /* summary: the last `window` seconds (s) */
+  double ramp_until;     /* > 0: until then the set point moves from ramp_from at ramp_rate
+                          * (a commanded climb or cruise), then rl_set_target(target) */
+  double ramp_from[3];   /* m */
+  double ramp_rate[3];   /* m/s */
   int n_waypoints;       /* position steps: rl_set_target(waypoint[i]) at waypoint_t[i] */
   double waypoint_t[RL_WORLD_MAX_WAYPOINTS];
   double waypoint[RL_WORLD_MAX_WAYPOINTS * 3];
@@ -82,6 +86,7 @@ typedef struct {
   double max_tilt_after_fail; /* from t_fail on (rad) */
   double min_z;          /* m */
   double z_at_fail;      /* m */
+  double vz_at_fail;     /* m/s: vertical speed when the rotor fails */
   double max_error;      /* largest distance from the controller's position set point (m) */
   double max_error_last; /* ... over the last `window` seconds (m) */
   double max_speed_last; /* largest speed over the last `window` seconds (m/s) */
