@@ -67,8 +67,8 @@ TESTS_FOR = {
     "controller.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py", "tests/test_outer_loop.py"],
     "cstruct.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py"],
     "export.py": ["tests/test_export_contracts.py", "tests/test_export.py"],
-    "csvlog.py": ["tests/test_outputs.py", "-k", "values or tables or blocks or large or finite or decimals "
-                  "or reads_back"],
+    "csvlog.py": ["tests/test_csvlog_edges.py", "tests/test_outputs.py", "-k",
+                  "edges or values or tables or blocks or large or finite or decimals or reads_back"],
     "cliargs.py": ["tests/test_documented_inputs.py", "tests/test_cli_robustness.py"],
     "limits.py": ["tests/test_documented_inputs.py", "tests/test_cli_robustness.py"],
     "world.c": ["tests/test_plant_independent.py", "tests/test_world_summary.py",
@@ -107,6 +107,8 @@ EQUIVALENT = {
         "with no states python-control takes the input count from D (B has no rows)",
     ("cstruct.py", 'if "(" in expr and not re.fullmatch(r"\\s*\\(?[^()]*\\)?\\s*", expr):', "and", "or"):
         "the pattern fails only when the size has parentheses; differs only for an unbalanced ')'",
+    ("loopshaping.py", "return sv_max(0.0), 0.0", "0.0", "1.0"):
+        "a static gain: the same singular value at every frequency, any of them its peak",
     ("loopshaping.py", "for _ in range(200):", "200", "199"):
         "an iteration cap the bisection never reaches (it converges in a few steps)",
     ("design.py", 'return {"RL_NK_MAX": max(1, max(i.nks for i in ins)),', "1", "2"):
@@ -138,6 +140,21 @@ EQUIVALENT = {
         "a flag read as true or false",
     ("world.c", "if (w->fail_rotor && !(w->t_fail > 0.0)) failed = 1; /* failed from the start */", ">", ">="):
         "at t_fail = 0 the loop marks the failure at its first sample, before any plant step",
+    ("design.py", "z = np.exp(1j * np.logspace(-2, np.log10(np.pi / Ts), n_freq) * Ts)", "2", "1"):
+        "where a consistency check's frequency grid starts (0.1 instead of 0.01 rad/s)",
+    ("design.py", "z = np.exp(1j * np.logspace(-2, np.log10(np.pi / Ts), n_freq) * Ts)", "2", "3"):
+        "where a consistency check's frequency grid starts (0.001 instead of 0.01 rad/s)",
+    ("design.py", "n = A.shape[0]", "0", "1"):
+        "A is square",
+    ("design.py", "n = A.shape[0] if A.size else 0", "0", "1"):
+        "A is square, and no Ks is static (the else is unreachable)",
+    ("design.py", "if abs(lam[i].imag) <= 1e-14 * max(1.0, abs(lam[i])):", "<=", "<"):
+        "a real eigenvalue's imaginary part is exactly 0, below the positive threshold either way",
+    ("design.py", "li, vi = (lam[i], V[:, i]) if lam[i].imag > 0 else (lam[k], V[:, k])", ">", ">="):
+        "a complex eigenvalue's imaginary part is never 0",
+    ("world.c", "if (w->fail_rotor && !(w->t_fail > 0.0)) failed = 1; /* failed from the start */", "1", "0"):
+        "the loop marks the failure at its first sample anyway, and a flight failed from the start "
+        "starts with that rotor at 0 N",
     ("design.py", "@lru_cache(maxsize=64)", "64", "65"):
         "cache size only",
     ("design.py", "I.nks = KA.shape[0] if KA.size else 0", "0", "1"):
@@ -145,6 +162,19 @@ EQUIVALENT = {
     ("design.py", "I.nw1 = WA.shape[0] if WA.size else 0", "0", "1"):
         "A is square (shape[1] = shape[0]), and the else is unreachable: every W1 has states",
 }
+
+
+def survivors_in(log_text):
+    """The mutants (as Mutant.describe() prints them) listed as survivors in a run's output."""
+    out, inside = set(), False
+    for line in log_text.splitlines():
+        if line.startswith("survivors:"):
+            inside = True
+        elif inside and line.startswith("  "):
+            out.add(line.strip().split("  [equivalent:")[0])
+        elif inside:
+            inside = False
+    return out
 
 
 def equivalence(m):
@@ -428,6 +458,9 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--git-head", action="store_true", help="mutate the last commit, not the working tree")
     ap.add_argument("--list", action="store_true", help="print the mutants and exit")
+    ap.add_argument("--rerun", metavar="LOG",
+                    help="run only the mutants listed as survivors in LOG (an earlier run's output), "
+                         "e.g. after adding tests; combine with the same sampling options")
     ap.add_argument("--sanitize", action="store_true",
                     help="C mutants also fly once built with -fsanitize=address,undefined (a memory "
                          "error or undefined behaviour kills the mutant)")
@@ -450,6 +483,14 @@ def main(argv=None):
                 print(f"mutation: no such file {f}", file=sys.stderr)
                 return 2
         mutants = collect(root, files, set(args.functions or ()), args.max_per_file, args.seed, lines)
+        if args.rerun:
+            try:
+                wanted = survivors_in(Path(args.rerun).read_text())
+            except OSError as e:
+                print(f"mutation: cannot read --rerun {args.rerun}: {e.strerror}", file=sys.stderr)
+                return 2
+            mutants = [m for m in mutants if m.describe() in wanted]
+            print(f"rerun: {len(mutants)} of the {len(wanted)} survivors in {args.rerun}", flush=True)
         if args.list:
             for m in mutants:
                 print(m.describe())

@@ -141,3 +141,84 @@ def test_a_metrics_only_flight_has_an_empty_log():
     case = FailureCase(2)
     r, _ = sc.run_failure(case, duration=3.0, sim=sc.outer_simulator(case), log=False)
     assert r.log.shape == (0, r.log.shape[1]) and r.summary["rows"] == 3001
+
+
+def test_a_fresh_controller_models_the_hover_thrust(design):
+    """Before any estimate is given, the thrust model is the healthy hover, m g / 4 per rotor."""
+    v = design.vehicle
+    np.testing.assert_allclose(OnboardController(design).state.f_est[:], [v.m * v.g / 4] * 4, rtol=1e-15)
+
+
+def test_a_score_of_exactly_the_ratio_is_a_candidate(design):
+    """fault_detection.md: a candidate when its score "is at least 0.4": the ratio itself counts."""
+    def one_step(ratio):
+        d = build_design()
+        d.struct.det_ratio = ratio
+        ctl = OnboardController(d, position=(0, 0, 2))
+        f = np.array([2.0, 2.0, 2.0, 2.0])
+        ctl.set_thrust_estimate(f)
+        st, n = ctl.state, d.struct.det_window
+        st.det_filled, st.det_head, st.det_candidate, st.det_count = 10 * n, 0, 0, 0
+        st.det_rate[:2 * n] = [0.0] * (2 * n)
+        st.det_pred[:2 * n] = [0.0] * (2 * n)
+        st.det_thrust[:4 * n] = list(np.tile(f, n))
+        k = (n - 1) * d.struct.Ts * d.struct.l_over_Ixx
+        x = np.zeros(12)
+        x[4], x[8] = d.struct.det_noise + 0.5 * k * f[0], 2.0      # rotor 1's score about 0.5
+        ctl.step(x)
+        return st.det_candidate, st.det_score
+    _, score = one_step(0.4)
+    assert score == pytest.approx(0.5, rel=1e-9)
+    assert one_step(score) == (1, score)                          # exactly at the ratio
+    assert one_step(np.nextafter(score, 1.0))[0] == 0             # just above it: none
+
+
+def outer_step(case, x, e, **fields):
+    """One fault-tolerant rl_step right after the hand-over, with a pure PD(+I)
+    outer loop (kd = pv = 1) and the given design fields; returns the references
+    and the design vehicle."""
+    design = build_design(case.vehicle)
+    D = design.struct
+    D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
+    D.v_max_xy = D.v_max_z = 0.0
+    D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
+    oi = fields.pop("oi", None)
+    for k, v in fields.items():
+        setattr(D, k, v)
+    ctl = OnboardController(design, position=x[6:9], yaw=x[2])
+    ctl.set_target(x[6:9] + e)
+    ctl.report_failure(case.rotor)
+    if oi is not None:
+        ctl.state.oi[:3] = list(oi)
+    assert ctl.step(x)[0] == 1
+    return ctl.references, case.vehicle
+
+
+def earth_accel(refs, psi, v):
+    phi_d, theta_d, r_d = refs
+    ut3 = abs(r_d) * v.kr / (v.d * v.m)                     # Eq. 29b
+    return np.array([(theta_d * np.cos(psi) + phi_d * np.sin(psi)) * ut3,
+                     (theta_d * np.sin(psi) - phi_d * np.cos(psi)) * ut3, ut3 - v.g])
+
+
+def test_each_horizontal_axis_integrates_its_own_error():
+    """a = kd (pv e - v) + ki int(e): x with the x integral, y with the y integral."""
+    case = FailureCase(2)
+    x = np.zeros(12)
+    x[2], x[5], x[6:9] = 0.4, case.r_bar, (1.0, -2.0, 3.0)
+    e = np.array([0.3, -0.5, 0.2])
+    oi = (0.4, -0.9, 0.0)
+    refs, v = outer_step(case, x, e, ki_xy=0.5, oi=oi)
+    expect = e + 0.5 * np.array([oi[0], oi[1], 0.0])
+    np.testing.assert_allclose(earth_accel(refs, x[2], v), expect, atol=1e-12)
+
+
+def test_without_slew_the_spin_set_point_steps_to_the_outer_loops():
+    """The design before the campaigns (spin_slew = 0): at the hand-over the spin set
+    point is Eq. 29b's at once, whatever the measured spin (here 1.5 r_bar)."""
+    case = FailureCase(2)
+    x = np.zeros(12)
+    x[5], x[6:9] = 1.5 * case.r_bar, (0.0, 0.0, 3.0)
+    e = np.array([0.0, 0.0, 0.3])
+    refs, v = outer_step(case, x, e)
+    assert refs[2] == pytest.approx((e[2] + v.g) * v.m * v.d / v.kr, rel=1e-12)

@@ -68,3 +68,16 @@ def test_the_last_window_is_the_configured_one():
     world uses the window it is given."""
     short, long_ = fly(3.0, duration=25.0), fly(10.0, duration=25.0)
     assert short.summary["max_error_last"] < long_.summary["max_error_last"]
+
+
+def test_summary_of_a_flight_that_stays_close():
+    """A healthy hover 5 cm from its target: every error below 1 m, the maxima still the log's."""
+    case = FailureCase(2)
+    sim = sc.outer_simulator(case)
+    x0 = np.zeros(12)
+    x0[6:9] = (0.03, -0.04, 2.0)
+    r = sim.run(3.0, x0=x0, outer={"target": (0.0, 0.0, 2.0)}, failure={"t_fail": None})
+    err = np.linalg.norm(np.c_[r["x"], r["y"], r["z"] - 2.0], axis=1)
+    assert err.max() < 0.1
+    assert r.summary["max_error"] == pytest.approx(err.max(), rel=1e-15)
+    assert r.summary["max_tilt"] == np.maximum(np.abs(r["phi"]), np.abs(r["theta"])).max()
