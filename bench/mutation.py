@@ -155,6 +155,8 @@ EQUIVALENT = {
     ("world.c", "if (w->fail_rotor && !(w->t_fail > 0.0)) failed = 1; /* failed from the start */", "1", "0"):
         "the loop marks the failure at its first sample anyway, and a flight failed from the start "
         "starts with that rotor at 0 N",
+    ("design.py", "if n == 0:", "0", "1"):
+        "every Ks has six or more states: neither 0 nor 1",
     ("design.py", "@lru_cache(maxsize=64)", "64", "65"):
         "cache size only",
     ("design.py", "I.nks = KA.shape[0] if KA.size else 0", "0", "1"):

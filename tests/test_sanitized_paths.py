@@ -92,3 +92,13 @@ def test_failure_found_by_the_onboard_detector(fly_raw, tmp_path, rotor):
     W = world_config(sim, 3000, fail_rotor=rotor, t_fail=1.0, report=0, has_target=1, target=[0, 0, 2],
                      hold=[0, 0, 2], check_ground=1, seed_thrusts=1)
     assert run(fly_raw, tmp_path, sim, W) == (3001, 0, rotor)
+
+
+def test_healthy_flight_with_a_ramp(fly_raw, tmp_path):
+    case = FailureCase(4)
+    sim = sc.outer_simulator(case)
+    sim.onboard.struct.det_enable = 1
+    W = world_config(sim, 2000, fail_rotor=0, report=0, has_target=1, target=[1, 0, 3], hold=[0, 0, 2],
+                     check_ground=1, ramp_from=[0, 0, 2], ramp_rate=[0.5, 0, 0.5], ramp_until=1.5,
+                     seed_thrusts=1)
+    assert run(fly_raw, tmp_path, sim, W) == (2001, 0, 0)

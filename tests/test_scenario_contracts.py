@@ -177,3 +177,30 @@ def test_layout_sizes_answer_minus_one_for_an_unknown_struct():
     fn.restype, fn.argtypes = ctypes.c_long, [ctypes.c_int]
     assert [fn(k) > 0 for k in range(5)] == [True] * 5
     assert fn(5) == -1 and fn(-1) == -1
+
+
+def test_a_ramp_moves_every_component_of_the_set_point(case, sim):
+    """outer["ramp"] = (start, rate, until): the set point is start + rate t until
+    `until`, then the target (all three components)."""
+    start, rate, until = (0.0, 0.0, 2.0), (0.5, -0.25, 0.2), 1.0
+    r = sim.run(1.5, x0=sc.failure_initial_state(), failure={"t_fail": None},
+                outer={"target": (0.5, -0.25, 2.2), "ramp": (start, rate, until)})
+    t, ref = r.t, refs(r)
+    during = t < until - 1e-9
+    np.testing.assert_allclose(ref[during], np.array(start) + np.outer(t[during], rate), atol=1e-12)
+    np.testing.assert_array_equal(ref[t >= until + 1e-9], np.tile((0.5, -0.25, 2.2), ((t >= until + 1e-9).sum(), 1)))
+
+
+@pytest.mark.parametrize("k", range(10))
+def test_the_world_refuses_a_non_finite_parameter(case, k):
+    """config_ok: every one of the 10 plant parameters must be finite."""
+    s = sc.outer_simulator(case)
+    call = s._call
+
+    def poisoned(W, *args):
+        W.params[k] = float("nan")
+        return call(W, *args)
+
+    s._call = poisoned
+    with pytest.raises(ConfigError, match="rejected the configuration"):
+        s.run(0.1, outer={"target": (0, 0, 2)}, x0=sc.failure_initial_state())
