@@ -97,9 +97,9 @@ def flight_budget(duration, rate_hz, step):
     if ratio < 1 - 1e-9:
         raise LimitError(f"--step {step:g} s is longer than the controller period {period:g} s (--rate)")
     steps_per_sample = round(ratio)
-    if abs(ratio - steps_per_sample) > 1e-6 * max(1.0, ratio):
+    if abs(ratio - steps_per_sample) > 1e-6:  # the simulator's rule, in steps
         raise LimitError(f"the controller period {period:g} s (--rate) is not a whole number of "
-                         f"--step {step:g} s steps")
+                         f"--step {step:.12g} s steps ({ratio:.12g} per period)")
     samples = round(duration * rate_hz)
     if samples < 1:
         raise LimitError(f"--duration {duration:g} s is shorter than one controller period "

@@ -59,6 +59,8 @@ def hinfnorm(sys, rtol=1e-9):
     Returns
     -------
     (norm, peak_frequency)
+        ``norm`` is a lower bound within a relative 2 * rtol of the true norm
+        (the bisection stops once no frequency exceeds (1 + 2 rtol) norm).
     """
     A, B, C, D = _mats(sys)
     if A.size and not is_stable(sys, tol=0.0):

@@ -20,7 +20,7 @@ w_xy = 0.4 rad/s; the altitude loop is faster, w_z = 1.0 rad/s, because the
 spin and the thrust are one input (u_f = tau_r / d at the hover) and braking
 an over-fast spin costs altitude that must be won back quickly (a slower z
 loop crashes from Table 3, docs/outer_loop.md).  Set points are bounded:
-|phi_d|, |theta_d| <= 0.25 rad (small-angle Eq. 28 still within 1%),
+|phi_d|, |theta_d| <= 0.15 rad (0.25 before the robustness campaigns; small-angle Eq. 28 within 1%),
 u~3 within +-30% of g (the spin within 30% of r_bar) and below 2 f_max / m;
 the integrators stop while a set point saturates (conditional integration),
 and the horizontal ones also farther than int_zone_xy from the target (2 m:
