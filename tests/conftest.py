@@ -23,6 +23,13 @@ def cc():
 
 
 @pytest.fixture(scope="session")
+def fly_raw(cc, tmp_path_factory):
+    """tests/c/fly_raw.c with the world and the controller under ASan/UBSan (built once)."""
+    from sanitized_world import build_fly_raw
+    return build_fly_raw(cc, tmp_path_factory.mktemp("asan") / "fly")
+
+
+@pytest.fixture(scope="session")
 def registry():
     """All generated functions with their SymPy expressions (derive/)."""
     from derive.functions import all_functions

@@ -20,6 +20,7 @@ from rotorloss.design import build_design
 from rotorloss.native import CSRC_DIR, generated_dir
 from rotorloss.simulator import Simulator
 from rotorloss.vehicle import Vehicle
+from sanitized_world import fly, world_config
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wno-unused-parameter"]
 GEN = generated_dir()
@@ -177,38 +178,15 @@ def test_float_and_double_controllers_agree_closely():
     assert np.abs(pos(rd) - pos(rf)).max() < 1e-2   # measured ~1e-4 m
 
 
-def test_sanitized_flight(tmp_path):
+def test_sanitized_flight(fly_raw, tmp_path):
     """The world and the controller built with -fsanitize=address,undefined and
     flown once (healthy, failure, hand-over) from raw structs written by Python."""
-    cc = _cc()
     case = FailureCase(1)
     sim = sc.outer_simulator(case)
-    W = sim._flight.structs["rl_world_config"]()
-    W.params[:] = list(sim.true_vehicle.params)
-    v = sim.true_vehicle
-    W.f_min, W.f_max, W.rate_limit, W.dt, W.steps_per_sample = v.f_min, v.f_max, v.rate_limit, 5e-4, 2
-    W.n_samples, W.tilt_limit, W.check_ground, W.fail_rotor, W.t_fail = 3000, 1.2, 1, 1, 1.0
-    W.report, W.t_report, W.hold[:], W.has_target, W.target[:] = 1, 1.05, [0, 0, 2], 1, [0, 0, 2]
-    W.noise_attitude, W.noise_rate, W.latency_samples, W.seed, W.seed_thrusts = 1e-3, 1e-3, 2, 3, 1
-    W.window = 1.0
-    (tmp_path / "design.bin").write_bytes(bytes(sim.onboard.struct))
-    (tmp_path / "world.bin").write_bytes(bytes(W))
-    exe = tmp_path / "fly"
-    harness = CSRC_DIR.parent.parent.parent / "tests" / "c" / "fly_raw.c"
-    proc = subprocess.run([cc, "-std=c99", "-g", "-O1", "-fsanitize=address,undefined",
-                           "-fno-sanitize-recover=all", f"-I{GEN / 'onboard' / 'double'}", f"-I{GEN}",
-                           f"-I{CSRC_DIR}", str(harness), str(CSRC_DIR / "rotorloss.c"),
-                           str(CSRC_DIR / "world.c"), str(CSRC_DIR / "world_plant.c"), str(GEN / "plant.c"),
-                           str(GEN / "onboard" / "double" / "rl_laws.c"), "-o", str(exe), "-lm"],
-                          capture_output=True, text=True)
-    if proc.returncode != 0 and "asan" in proc.stderr.lower():
-        pytest.skip("no sanitizer runtime: " + proc.stderr.splitlines()[0])
-    assert proc.returncode == 0, proc.stderr
-    run = subprocess.run([str(exe), str(tmp_path / "design.bin"), str(tmp_path / "world.bin")],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
-    rows, status, declared = (int(v) for v in run.stdout.split()[:3])
-    assert (rows, status, declared) == (3001, 0, 1)
+    W = world_config(sim, 3000, check_ground=1, fail_rotor=1, t_fail=1.0, report=1, t_report=1.05,
+                     hold=[0, 0, 2], has_target=1, target=[0, 0, 2], noise_attitude=1e-3,
+                     noise_rate=1e-3, latency_samples=2, seed=3, seed_thrusts=1)
+    assert fly(fly_raw, tmp_path, sim, W) == (3001, 0, 1)
 
 
 def test_python_law_refuses_bad_shapes_and_the_singular_attitude():
