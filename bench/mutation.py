@@ -105,8 +105,6 @@ EQUIVALENT = {
         "only the source line a warning is attributed to (the CLI prints the message alone)",
     ("loopshaping.py", "return control.ss(np.zeros((0, 0)), np.zeros((0, D.shape[1])),", "1", "0"):
         "with no states python-control takes the input count from D (B has no rows)",
-    ("cstruct.py", 'if "(" in expr and not re.fullmatch(r"\\s*\\(?[^()]*\\)?\\s*", expr):', "and", "or"):
-        "the pattern fails only when the size has parentheses; differs only for an unbalanced ')'",
     ("loopshaping.py", "return sv_max(0.0), 0.0", "0.0", "1.0"):
         "a static gain: the same singular value at every frequency, any of them its peak",
     ("loopshaping.py", "for _ in range(200):", "200", "199"):

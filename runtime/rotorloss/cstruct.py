@@ -36,11 +36,10 @@ def defines(text, overrides=None):
 
 def _dim(expr, consts):
     """Value of an array size: integers and RL_* constants joined by * and +
-    (products first), optionally in parentheses."""
-    tokens = re.findall(r"\w+|\S", expr)
+    (products first)."""
     total, term = 0, 1
-    for tok in tokens:
-        if tok in "()*":
+    for tok in re.findall(r"\w+|\S", expr):
+        if tok == "*":
             continue
         if tok == "+":
             total, term = total + term, 1
@@ -50,8 +49,6 @@ def _dim(expr, consts):
             term *= consts[tok]
         else:
             raise LayoutError(f"array size {expr!r}: unknown constant {tok!r}")
-    if "(" in expr and not re.fullmatch(r"\s*\(?[^()]*\)?\s*", expr):
-        raise LayoutError(f"array size {expr!r}: nested parentheses are not read")
     return total + term
 
 
