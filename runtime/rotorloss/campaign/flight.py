@@ -163,11 +163,9 @@ def simulate(spec, log=True):
     delay = None if scen.get("detector") else scen.get("detect_delay")
     if spec["scenario"] == "failure" and scen.get("climb"):
         # the set point leads the vehicle by climb / pv_alt, where the healthy
-        # altitude loop's speed command (pv_alt e) equals the climb rate
-        from ..outer_design import NominalDesign
-        nominal = NominalDesign.legacy() if spec.get("controller") == "legacy" else NominalDesign()
+        # altitude loop's speed command (pv_alt e) of the design flown equals the climb rate
         start = np.array(x0[6:9], float)
-        start[2] += scen["climb"] / nominal.gains()["pv_alt"]
+        start[2] += scen["climb"] / sim.onboard.struct.pv_alt
         run_kw["ramp"] = (tuple(start), (0.0, 0.0, scen["climb"]), scen["t_fail"])
     return sc.run_scenario(spec["scenario"], case, sim, duration=duration, x0=x0,
                            fail_at=scen.get("t_fail"), detect_delay=delay, **run_kw)
