@@ -18,12 +18,16 @@ test can tell the two apart.  Measured (double, ideal world):
   within 1e-3 rad for good after 3.47, 3.59, 3.25, 6.35 s (rotors 1-4) with
   the anti-windup and 11.75, 11.20, 12.76, 14.24 s without it.  Bound: 8 s
   (margin 1.65 s to the worst case with it, 3.2 s to the best without it).
-* The mid-flight failure (parked-rotor loop, declared 6 ms after the
-  failure as by the onboard detector): max tilt after the failure 0.312-0.325
-  rad and largest distance from the target 25.07-25.95 m with the
-  anti-windup, 0.337-0.353 rad and 28.73-29.67 m without it.  Bounds: the
-  README's 0.33 rad (margin 0.005 rad; 0.007 rad below the best without it)
-  and 27 m (margin 1.05 m; 1.7 m below the best without it).
+* The mid-flight failure (parked-rotor loop scheduled on the hover spin,
+  declared 6 ms after the failure as by the onboard detector, 30 s): largest
+  distance from the target 24.02-24.40 m with the anti-windup, 26.35-26.75 m
+  without it; max tilt after the failure 0.316-0.329 rad with it,
+  0.322-0.337 rad without it.  Bounds: 25.3 m (margin 0.9 m; 1.05 m below
+  the best without it) and a tilt of 0.335 rad with it.  The tilt no longer
+  tells the two apart (rotors 2 and 4 tilt 0.322 rad without the
+  anti-windup, 0.329 rad with it), so only the distance is asserted of both.
+  (Before the scheduling, with one fixed design: 25.07-25.95 m and
+  0.312-0.325 rad with it, 28.73-29.67 m and 0.337-0.353 rad without.)
 
 Not a claim: in the three-input loop the anti-windup does *not* bound the
 overshoot of attitude steps (a 0.1 rad roll step for rotor 2 loses control
@@ -94,6 +98,6 @@ def failure_flight(rotor, anti_windup):
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
 def test_anti_windup_bounds_the_tilt_and_excursion_after_a_failure(rotor):
     tilt, distance = failure_flight(rotor, True)
-    assert tilt <= 0.33 and distance <= 27.0, (tilt, distance)
-    tilt0, distance0 = failure_flight(rotor, False)
-    assert tilt0 > 0.33 and distance0 > 27.0, (tilt0, distance0)
+    assert tilt <= 0.335 and distance <= 25.3, (tilt, distance)
+    _tilt0, distance0 = failure_flight(rotor, False)
+    assert distance0 > 25.3, distance0

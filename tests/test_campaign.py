@@ -132,7 +132,8 @@ def test_same_results_on_1_and_2_workers(tmp_path):
     assert len(rows) == 13 and rows[0].startswith("flight,seed,scenario,rotor,status,success,m,Ixx,Izz")
     assert (tmp_path / "w2" / "figures" / "success_vs_quantities_outer.svg").exists()
     # the world draws: flights of different draws differ in their outcome
-    assert len({r.split(",")[-5] for r in rows[1:]}) > 1
+    col = rows[0].split(",").index("final_position_error_m")
+    assert len({r.split(",")[col] for r in rows[1:]}) > 1
 
 
 def test_dask_local_cluster_gives_the_same_results(tmp_path):

@@ -25,9 +25,11 @@ def _freq_response(A, B, C, D, Ts, w):
     return np.array([D + C @ np.linalg.solve(z * np.eye(n) - A, B) for z in np.exp(1j * w * Ts)])
 
 
-def _dense_from_struct(I, prefix, n, n_in, n_out):
-    """The dense [A B; C D] that the compressed rows of the C struct hold."""
-    row = list(getattr(I, f"{prefix}_row"))[:n + n_out + 1]
+def _dense_from_struct(I, prefix, n, n_in, n_out, block=0):
+    """The dense [A B; C D] that the compressed rows of the C struct hold
+    (``block``: the k-th of consecutive blocks, as the scheduled Ks)."""
+    nrow = n + n_out + 1
+    row = list(getattr(I, f"{prefix}_row"))[block * nrow:(block + 1) * nrow]
     entries = getattr(I, prefix)
     M = np.zeros((n + n_out, n + n_in))
     for r in range(n + n_out):
@@ -36,25 +38,37 @@ def _dense_from_struct(I, prefix, n, n_in, n_out):
     return M[:n, :n], M[:n, n:], M[n:, :n], M[n:, n:]
 
 
+# the default schedule: designs at these hover-spin ratios, the design vehicle with k_r / rho
+SCHEDULE = (0.85, 1.0, 1.15)
+
+
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
-def test_flown_ks_is_the_designed_transfer_function(rotor):
-    """The struct's sparse Ks (read back from the C layout) against the
-    design's dense Ks (python-control's discretization, W2 folded in as the
-    controller does): the same frequency response to 1e-9 of its largest gain,
-    and far fewer entries than the dense 6 x 6 + 6 x 5 + 2 x 6 + 2 x 5."""
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_flown_ks_is_the_designed_transfer_function(rotor, k):
+    """The struct's sparse Ks of scheduled design k (read back from the C
+    layout) against the dense Ks designed on the paper's vehicle with
+    k_r / rho_k and the propellers' gyroscopic moment (python-control's
+    discretization, W2 folded in as the controller does): the same frequency
+    response to 1e-9 of its largest gain, and far fewer entries than the
+    dense 6 x 6 + 6 x 5 + 2 x 6 + 2 x 5."""
     v = Vehicle.paper()
     d = build_design(v)
+    assert d.struct.nsched == len(SCHEDULE) and d.struct.sched_home == 1
     I = d.struct.inner[rotor - 1]
-    _case, _d, ctl = discretized_inner_loop(v, rotor, "parked", None, 1000.0, ())
+    vk = Vehicle.paper(kr=0.006 / SCHEDULE[k])
+    _case, _d, ctl = discretized_inner_loop(vk, rotor, "parked", None, 1000.0, (("gyroscopic", True),))
     KA, KB, KC, KD = (np.atleast_2d(M) for M in ctl.Ks)
     W2 = ctl.W2[3]
     KB, KD = KB @ W2, KD @ W2                      # the static W2 folded in (z = y - ref)
-    A, B, C, D = _dense_from_struct(I, "ks", I.nks, I.ny, I.nw)
+    A, B, C, D = _dense_from_struct(I, "ks", I.nks, I.ny, I.nw, block=k)
     w = np.logspace(-3, np.log10(np.pi * 1000.0), 200)
     H0 = _freq_response(KA, KB, KC, KD, 1e-3, w)
     H1 = _freq_response(A, B, C, D, 1e-3, w)
     assert np.abs(H1 - H0).max() <= 1e-9 * np.abs(H0).max()
-    nnz = I.ks_row[I.nks + I.nw]
+    # the design it flies about: r_bar = m g d / k_r of that vehicle (Eq. 22a)
+    assert abs(I.sched_r_bar[k]) == pytest.approx(0.5 * 9.81 * 0.0024 / vk.kr, rel=1e-12)
+    nrow = I.nks + I.nw + 1
+    nnz = I.ks_row[(k + 1) * nrow - 1] - I.ks_row[k * nrow]
     assert nnz == np.count_nonzero(np.c_[np.r_[A, C], np.r_[B, D]])
     assert nnz <= 0.5 * KA.size + KB.size + KC.size + KD.size  # modal A: at most 2n entries
     # A is block diagonal with 1x1 and 2x2 blocks

@@ -80,12 +80,16 @@ class Design:
     @property
     def capacities(self):
         """The smallest RL_*_MAX capacities that hold this design (for tight bundles)."""
-        ins = self.struct.inner
+        ins, n = self.struct.inner, self.struct.nsched
+        maps = 2 * (n - 1)
         return {"RL_NK_MAX": max(1, max(i.nks for i in ins)),
                 "RL_NW1_MAX": max(1, max(i.nw1 for i in ins)),
                 "RL_NW2_MAX": max(1, max(i.nw2 for i in ins)),
-                "RL_KS_NNZ_MAX": max(1, max(i.ks_row[i.nks + i.nw] for i in ins)),
-                "RL_W1_NNZ_MAX": max(1, max(i.w1_row[i.nw1 + i.nw] for i in ins))}
+                "RL_KS_NNZ_MAX": max(1, max(i.ks_row[n * (i.nks + i.nw + 1) - 1] for i in ins)),
+                "RL_W1_NNZ_MAX": max(1, max(i.w1_row[i.nw1 + i.nw] for i in ins)),
+                "RL_NSCHED_MAX": n,
+                "RL_MAP_NNZ_MAX": max(1, max(i.map_row[maps * (i.nks + 1) - 1] for i in ins)
+                                      if maps else 1)}
 
     def to_dict(self):
         from .cstruct import to_dict
@@ -149,24 +153,80 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         setattr(D, k, v)
     og = outer.gains()
     for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
-              "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "int_zone_xy"):
+              "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "descent_accel",
+              "int_zone_xy"):
         setattr(D, k, og[k])
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
+    D.torque_priority = int(bool(outer.torque_priority))
+    D.f_pair_max = vehicle.f_max * (1.0 - outer.thrust_margin)
     for k in ("pos", "alt", "xy", "z"):
         pv = getattr(D, f"pv_{k}")
         setattr(D, f"ipv_{k}", 1.0 / pv if pv > 0 else 0.0)
+    sched = _schedule(outer, inner)
+    weights = dict(weights or {})
+    if inner == "parked" and outer.gyroscopic:
+        weights.setdefault("gyroscopic", True)
+    weights = tuple(sorted(weights.items()))
+    _fill_schedule(D, vehicle, sched, outer.schedule_hysteresis)
     r_bars = []
     for j in (1, 2, 3, 4):
-        case, _d, ctl = discretized_inner_loop(vehicle, j, inner, crossover, float(rate_hz),
-                                               tuple(sorted((weights or {}).items())))
-        _fill_inner(D.inner[j - 1], case, ctl)
-        r_bars.append(case.r_bar)
+        flown = [discretized_inner_loop(scheduled_vehicle(vehicle, rho), j, inner, crossover,
+                                        float(rate_hz), weights) for rho in sched]
+        _fill_inner(D.inner[j - 1], flown[D.sched_home][0], [f[2] for f in flown],
+                    [f[0].r_bar for f in flown])
+        r_bars.append(flown[D.sched_home][0].r_bar)
     # the outer loop runs every whole number of controller periods nearest its period
     D.outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
     return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
                   crossover=(crossover if crossover is not None else DEFAULT_CROSSOVER)
                   if inner == "full" else None,
                   outer=outer, nominal=nominal, detector=detector, struct=D, r_bar=tuple(r_bars))
+
+
+def scheduled_vehicle(vehicle: Vehicle, rho):
+    """The design vehicle of the scheduled design at hover-spin ratio ``rho``:
+    k_r / rho, so that it hovers at rho r_bar on the same thrust m g (the
+    yaw-drag balance k_r r = d m g, Eq. 22a), everything else the model's."""
+    return vehicle if rho == 1.0 else vehicle.replace(kr=vehicle.kr / rho)
+
+
+def _schedule(outer, inner):
+    """The hover-spin ratios of the scheduled inner-loop designs (validated)."""
+    sched = tuple(float(r) for r in outer.schedule)
+    if inner != "parked":
+        return (1.0,)  # the crossover-study loop is one design
+    if not sched or any(not (math.isfinite(r) and r > 0) for r in sched):
+        raise ValueError(f"the schedule's hover-spin ratios must be positive numbers, got {outer.schedule!r}")
+    if any(b <= a for a, b in zip(sched, sched[1:])):
+        raise ValueError(f"the schedule's hover-spin ratios must ascend, got {outer.schedule!r}")
+    if len(sched) > 1 and not (1.0 - outer.trim_band < sched[0] and sched[-1] < 1.0 + outer.trim_band):
+        raise ValueError(f"the schedule {outer.schedule!r} reaches past the trim band "
+                         f"(hover-spin ratio 1 +- {outer.trim_band:g}): the trim could never select it")
+    h = outer.schedule_hysteresis
+    gap = min((b - a for a, b in zip(sched, sched[1:])), default=math.inf)
+    if not (math.isfinite(h) and 0 <= h < gap / 2):
+        raise ValueError(f"schedule hysteresis must be within [0, {gap / 2:g}) (half the closest "
+                         f"two designs), got {h!r}")
+    return sched
+
+
+def _fill_schedule(D, vehicle, sched, hysteresis):
+    """rl_design's schedule: thresholds, home design (the one nearest the
+    model's r_bar) and each design's law constants."""
+    from .native import default_library
+    n = len(sched)
+    if n > len(D.sched_up):
+        raise ValueError(f"a schedule of {n} designs exceeds the controller's capacity "
+                         f"(RL_NSCHED_MAX = {len(D.sched_up)})")
+    D.nsched = n
+    D.sched_home = int(np.argmin([abs(r - 1.0) for r in sched]))
+    for k in range(n):  # (the top design has no way up, the bottom one none down: 0, unused)
+        D.sched_up[k] = (sched[k] + sched[k + 1]) / 2 + hysteresis if k + 1 < n else 0.0
+        D.sched_down[k] = (sched[k - 1] + sched[k]) / 2 - hysteresis if k > 0 else 0.0
+    nk = len(D.k)
+    for k, rho in enumerate(sched):
+        p = scheduled_vehicle(vehicle, rho).params
+        D.k_sched[k * nk:(k + 1) * nk] = list(np.asarray(default_library().function("law_constants")(p)).ravel())
 
 
 def _put(arr, M, capacity_name, cap):
@@ -177,8 +237,16 @@ def _put(arr, M, capacity_name, cap):
     arr[:M.size] = M.ravel().tolist()
 
 
-def _fill_inner(I, case, ctl):
-    """One rotor's discretized inner loop into rl_inner_design ``I`` (row-major, packed)."""
+def _fill_inner(I, case, ctls, r_bars):
+    """One rotor's discretized inner loop into rl_inner_design ``I`` (row-major,
+    packed): ``ctls`` the scheduled designs' DiscreteInnerController (one for
+    no scheduling), ``r_bars`` their hover spins; W2, W1 and S are the same in
+    every design (the input matrix does not depend on k_r)."""
+    ctl = ctls[0]
+    for other in ctls[1:]:
+        for a, b in ((ctl.W2, other.W2), (ctl.W1h, other.W1h), ((ctl.S, ctl.N), (other.S, other.N))):
+            if not all(np.allclose(x, y, rtol=1e-12, atol=0.0) for x, y in zip(a, b)):
+                raise ValueError("scheduled designs differ outside Ks: they cannot share W1, W2 and S")
     W2A, W2B, W2C, W2D = ctl.W2
     KA, KB, KC, KD = ctl.Ks
     WA, WB, WC, WD = ctl.W1h
@@ -189,11 +257,13 @@ def _fill_inner(I, case, ctl):
     I.nw1 = WA.shape[0] if WA.size else 0
     I.r_bar = case.r_bar
     I.u_eq[:] = list(case.u_eq)
+    I.sched_r_bar[:len(r_bars)] = list(r_bars)
     N = ctl.N
-    if I.nw2 == 0 and np.array_equal(W2D, N):
+    fold = I.nw2 == 0 and np.array_equal(W2D, N)
+    if fold:
         # z = W2 (y - ref) with a static W2: fold it into Ks (B W2, D W2); the
         # controller then forms z = y - ref (two dense products fewer per sample)
-        KB, KD = KB @ W2D, KD @ W2D
+        W2 = W2D
         W2D = N = np.eye(W2D.shape[0])
         I.w2_folded = 1
     for name, M in (("W2_A", W2A), ("W2_B", W2B), ("W2_C", W2C), ("W2_D", W2D), ("N", N),
@@ -201,9 +271,25 @@ def _fill_inner(I, case, ctl):
         if np.size(M):
             _put(getattr(I, name), M, name, len(getattr(I, name)))
     Ts = ctl.Ts
-    _put_sparse(I, "ks", *rounding_zeros(*modal_form(KA, KB, KC, KD, Ts), Ts), n_in=I.ny,
-                n_out=I.nw)
+    blocks, bases = [], []
+    for c in ctls:
+        KA, KB, KC, KD = c.Ks
+        if fold:
+            KB, KD = KB @ W2, KD @ W2
+        Ks, T = modal_realization(KA, KB, KC, KD, Ts)
+        blocks.append(sparse_block(*rounding_zeros(*Ks, Ts), n_in=I.ny, n_out=I.nw))
+        bases.append(T)
+    _put_rows(I, "ks", blocks)
     _put_sparse(I, "w1", WA, WB, WC, WD, n_in=I.nw, n_out=I.nw)  # small: exact zeros only
+    # state maps between neighbours: x_b = T_b^-1 T_a x_a (map 2k: k -> k+1, 2k+1: k+1 -> k)
+    maps = []
+    for a in range(len(ctls) - 1):
+        for src, dst in ((a, a + 1), (a + 1, a)):
+            M = np.linalg.solve(bases[dst], bases[src])
+            M = np.where(np.abs(M) < ROUNDING_ZERO * np.abs(M).max(), 0.0, M)
+            maps.append(sparse_block(M, np.zeros((M.shape[0], 0)), np.zeros((0, M.shape[0])),
+                                     np.zeros((0, 0)), n_in=0, n_out=0))
+    _put_rows(I, "map", maps)
 
 
 def _response(A, B, C, D, Ts, n_freq=60):
@@ -220,10 +306,16 @@ MODAL_COND_MAX = 1e4   # a worse-conditioned eigenvector basis keeps the realiza
 
 
 def modal_form(A, B, C, D, Ts, check=1e-9):
+    """The same discrete block in real modal coordinates (modal_realization's block)."""
+    return modal_realization(A, B, C, D, Ts, check)[0]
+
+
+def modal_realization(A, B, C, D, Ts, check=1e-9):
     """The same discrete block in real modal coordinates: A block-diagonal (1x1
     per real eigenvalue, [[s, w], [-w, s]] per complex pair s +- jw), B = T^-1 B,
     C = C T.  A dense n x n A becomes at most 2n non-zero entries, and a
-    channel that the design decouples keeps its own states.
+    channel that the design decouples keeps its own states.  Returns
+    ((A, B, C, D), T) with x = T x_modal (T = I when kept as it came).
 
     Kept as it came when the eigenvector basis T is ill-conditioned (cond >
     MODAL_COND_MAX: nearly repeated eigenvalues), or when the modal frequency
@@ -232,7 +324,7 @@ def modal_form(A, B, C, D, Ts, check=1e-9):
     A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
     n = A.shape[0] if A.size else 0
     if n == 0:
-        return A, B, C, D
+        return (A, B, C, D), np.eye(0)
     lam, V = np.linalg.eig(A)
     cols, blocks, done = [], [], np.zeros(n, bool)
     for i in np.argsort(-np.abs(lam), kind="stable"):
@@ -250,7 +342,7 @@ def modal_form(A, B, C, D, Ts, check=1e-9):
         blocks.append(np.array([[li.real, li.imag], [-li.imag, li.real]]))
     T = np.column_stack(cols)  # unit eigenvectors: a pair's two columns share one scale
     if np.linalg.cond(T) > MODAL_COND_MAX:
-        return A, B, C, D
+        return (A, B, C, D), np.eye(n)
     Am = np.zeros((n, n))
     r = 0
     for b in blocks:
@@ -261,8 +353,8 @@ def modal_form(A, B, C, D, Ts, check=1e-9):
     H0, H1 = _response(A, B, C, D, Ts), _response(Am, Bm, Cm, D, Ts)
     err, gain = np.abs(H1 - H0).max(), np.abs(H0).max()
     if err > check * gain:
-        return A, B, C, D  # not faithful enough in floating point: keep the realization
-    return Am, Bm, Cm, D
+        return (A, B, C, D), np.eye(n)  # not faithful enough in floating point: keep it
+    return (Am, Bm, Cm, D), T
 
 
 def rounding_zeros(A, B, C, D, Ts, rel=ROUNDING_ZERO, check=1e-9):
@@ -312,7 +404,20 @@ def sparse_block(A, B, C, D, n_in, n_out):
 
 
 def _put_sparse(I, prefix, A, B, C, D, n_in, n_out):
-    row, col, val = sparse_block(A, B, C, D, n_in, n_out)
+    _put_rows(I, prefix, [sparse_block(A, B, C, D, n_in, n_out)])
+
+
+def _put_rows(I, prefix, blocks):
+    """Sparse blocks (sparse_block's (row, col, val)) one after the other into
+    ``I.<prefix>`` and ``I.<prefix>_row``: each block's row pointers, offset
+    to its first entry in the shared pool."""
+    row, col, val = [], [], []
+    for r, c, v in blocks:
+        row += [len(val) + x for x in r]
+        col += c
+        val += v
+    if len(row) > len(getattr(I, f"{prefix}_row")):
+        raise ValueError(f"{prefix} has {len(blocks)} blocks, more than the controller's capacity")
     entries = getattr(I, prefix)
     if len(val) > len(entries):
         raise ValueError(f"{prefix} has {len(val)} non-zero entries, more than the controller's "

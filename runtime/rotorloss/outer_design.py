@@ -48,7 +48,18 @@ class OuterLoopDesign:
     spin_slew: float = 0.5     # rad/s^2: braking an over-fast spin at the hand-over (0: a step)
     v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
     v_max_z: float = 1.0       # m/s: vertical speed limit (0: none)
+    descent_accel: float = 0.3  # m/s^2: far above the target, descend at up to sqrt(2 a e) (0: none)
     int_zone_xy: float = 2.0   # m: horizontal integrators run only this close to the target (0: always)
+    # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
+    # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),
+    # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design
+    schedule: tuple = (0.85, 1.0, 1.15)
+    schedule_hysteresis: float = 0.02   # rho past the midpoint between two designs by this
+    gyroscopic: bool = True
+    # off: measured, not landed (docs/robustness.md, "Tried"): a saturating working
+    # pair keeps the kept torque, not the collective, above (1 - thrust_margin) f_max
+    torque_priority: bool = False
+    thrust_margin: float = 0.1
 
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
@@ -58,6 +69,7 @@ class OuterLoopDesign:
                 "tilt_ref_max": self.tilt_ref_max, "outer_period": self.period,
                 "spin_band": self.spin_band, "trim_band": self.trim_band, "spin_slew": self.spin_slew,
                 "pv_xy": wx, "pv_z": wz, "v_max_xy": self.v_max_xy, "v_max_z": self.v_max_z,
+                "descent_accel": self.descent_accel,
                 "int_zone_xy": self.int_zone_xy}
 
     def as_dict(self):
@@ -70,7 +82,15 @@ class OuterLoopDesign:
         spin band, the spin set point stepping at the hand-over, the
         horizontal integrators running everywhere."""
         return cls(w_xy=0.4, tilt_ref_max=0.25, trim_band=0.0, spin_slew=0.0, v_max_z=0.0,
-                   int_zone_xy=0.0)
+                   descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False)
+
+    @classmethod
+    def fixed(cls):
+        """The defaults with one fixed inner-loop design at the model's r_bar,
+        without the propellers' gyroscopic moment and with the 1 m/s descent
+        throughout: the controller before the hover-spin scheduling
+        (docs/robustness.md)."""
+        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0)
 
 
 @dataclass(frozen=True)
@@ -131,3 +151,19 @@ class DetectorDesign:
                 "det_persist": self.persist, "det_ratio": self.ratio,
                 "det_model_error": self.model_error, "det_min_thrust": self.min_thrust,
                 "det_noise": self.noise}
+
+
+def controller_designs(name):
+    """(OuterLoopDesign, NominalDesign) of a named controller: ``robust`` (the
+    defaults), ``fixed`` (before the hover-spin scheduling) or ``legacy``
+    (before the robustness campaigns); docs/robustness.md compares them."""
+    if name == "robust":
+        return OuterLoopDesign(), NominalDesign()
+    if name == "fixed":
+        return OuterLoopDesign.fixed(), NominalDesign()
+    if name == "legacy":
+        return OuterLoopDesign.legacy(), NominalDesign.legacy()
+    raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+
+
+CONTROLLERS = ("robust", "fixed", "legacy")

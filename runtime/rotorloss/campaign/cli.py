@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from .dispersions import DispersionError, load, parse_grid
+from ..outer_design import CONTROLLERS
 from .plan import ROTORS, SCENARIOS, CampaignError, Plan, vehicle_mapping
 
 DEFAULTS = {"scenario": "failure", "failed_rotor": "all", "n": 1000, "dispersions": "tolerance10",
@@ -71,9 +72,10 @@ def register(subparsers):
     p.add_argument("--detector", action="store_true",
                    help="failure scenario: the onboard detector decides the hand-over (the drawn "
                         "detect_delay is not used); default: the report after detect_delay")
-    p.add_argument("--controller", choices=("robust", "legacy"), default=None,
-                   help="robust: the controller's defaults; legacy: the design before the "
-                        "robustness campaigns (docs/robustness.md)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="robust: the controller's defaults; fixed: one inner-loop design, before "
+                        "the hover-spin scheduling; legacy: the design before the robustness "
+                        "campaigns (docs/robustness.md)")
     p.add_argument("--resume", action="store_true", help="finish the campaign stored in --out")
     p.add_argument("--no-figures", dest="no_figures", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

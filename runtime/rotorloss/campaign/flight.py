@@ -101,12 +101,12 @@ def _case_and_sim(spec):
     coast = bool(spec["scenario_values"].get("coast"))
     kw = {}
     if world_support():
-        from ..outer_design import NominalDesign, OuterLoopDesign
-        legacy = spec.get("controller") == "legacy"
+        from ..outer_design import controller_designs
+        name = spec.get("controller", "robust")
+        legacy = name == "legacy"
         kw = {"true_vehicle": _vehicle(spec["true_vehicle"]), "world": dict(spec["world"])}
-        if legacy:
-            kw["outer_design"] = OuterLoopDesign.legacy()
-            kw["nominal_design"] = NominalDesign.legacy()
+        if name != "robust":
+            kw["outer_design"], kw["nominal_design"] = controller_designs(name)
         if coast:
             kw["nominal_design"] = _CoastingNominal(legacy)
     elif not is_ideal(spec):
@@ -180,6 +180,9 @@ def _world_metrics(spec, s):
          "largest_distance_from_target_m": float(s["max_error"]),
          "max_tilt": float(s["max_tilt"]), "min_altitude_m": float(s["min_z"]),
          "controller_errors": float(s["ctl_errors"])}
+    if "sched_end" in s:  # the scheduled inner-loop design at the end (index) and its moves
+        m["scheduled_design_at_end"] = float(s["sched_end"])
+        m["schedule_switches"] = float(s["sched_switches"])
     reported = {}
     if spec["scenario"] == "healthy":
         reported["declared_rotor"] = int(s["declared_rotor"]) or None

@@ -43,7 +43,7 @@ class Plan:
     dispersions: dict            # key -> Dispersion
     grid: list = field(default_factory=list)   # [(key, [values])]
     design: dict = field(default_factory=lambda: vehicle_mapping(Vehicle.paper()))
-    controller: str = "robust"   # "robust" (the defaults) or "legacy" (before the campaigns)
+    controller: str = "robust"   # outer_design.CONTROLLERS: "robust" (the defaults), "fixed", "legacy"
 
     def __post_init__(self):
         for s in self.scenarios:
@@ -54,6 +54,9 @@ class Plan:
                 raise CampaignError(f"failed rotor must be 1, 2, 3 or 4, got {j!r}")
         if not self.scenarios or not self.rotors:
             raise CampaignError("a campaign needs at least one scenario and one failed rotor")
+        from ..outer_design import CONTROLLERS
+        if self.controller not in CONTROLLERS:
+            raise CampaignError(f"unknown controller {self.controller!r} (known: {', '.join(CONTROLLERS)})")
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
             raise CampaignError(f"--n must be a positive whole number, got {self.n!r}")
         if not (np.isfinite(self.duration) and self.duration > 0):
@@ -77,9 +80,8 @@ class Plan:
                 raise CampaignError(f"failure scenario: t_fail up to {t_fail:g} s + detect_delay up to "
                                     f"{delay:g} s is not before the end of the flight ({self.duration:g} s)")
         if "failure" in self.scenarios and "climb" in hi:
-            from ..outer_design import OuterLoopDesign
-            v_max = (OuterLoopDesign.legacy() if self.controller == "legacy"
-                     else OuterLoopDesign()).v_max_z
+            from ..outer_design import controller_designs
+            v_max = controller_designs(self.controller)[0].v_max_z
             fastest = max(abs(lo["climb"]), abs(hi["climb"]))
             if v_max > 0 and fastest > v_max:
                 raise CampaignError(f"failure scenario: climb up to {fastest:g} m/s is faster than "

@@ -12,10 +12,12 @@
 #define RL_SIN sinf
 #define RL_COS cosf
 #define RL_FABS fabsf
+#define RL_SQRT sqrtf
 #else
 #define RL_SIN sin
 #define RL_COS cos
 #define RL_FABS fabs
+#define RL_SQRT sqrt
 #endif
 
 typedef int (*rl_law_fn)(const rl_real*, const rl_real*, rl_real*, rl_real*);
@@ -210,6 +212,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->r_cmd_set = 0;
   memset(ctl->xw2, 0, sizeof ctl->xw2);
   memset(ctl->ks_x, 0, sizeof ctl->ks_x);
+  ctl->sched = ctl->design->sched_home;
   memset(ctl->w1_x, 0, sizeof ctl->w1_x);
   ctl->f_est[rotor - 1] = RL_C(0.0);
   return 0;
@@ -275,8 +278,19 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
                     &sx) + d->kt_over_m * x[9];
   a[1] = axis_accel(e[1], x[10], ctl->oi[1], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
                     &sy) + d->kt_over_m * x[10];
-  a[2] = axis_accel(e[2], x[11], RL_C(0.0), d->pv_z, d->ipv_z, d->kd_z, RL_C(0.0), d->v_max_z, &sz) +
-         d->kt_over_m * x[11];
+  {
+    /* far above the target the descent may be faster than v_max_z: as fast
+     * as a braking of descent_accel can still stop, sqrt(2 a |e|) (a spin-up
+     * throws the vehicle up by tens of metres; thrust, and with it the spin,
+     * brakes only slowly) */
+    rl_real vz_max = d->v_max_z;
+    if (d->descent_accel > RL_C(0.0) && e[2] < RL_C(0.0) && vz_max > RL_C(0.0)) {
+      const rl_real v_brake = RL_SQRT(RL_C(2.0) * d->descent_accel * -e[2]);
+      if (v_brake > vz_max) vz_max = v_brake;
+    }
+    a[2] = axis_accel(e[2], x[11], RL_C(0.0), d->pv_z, d->ipv_z, d->kd_z, RL_C(0.0), vz_max, &sz) +
+           d->kt_over_m * x[11];
+  }
   /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr r_d / (d m).  The transient
    * part stays within +-spin_band g; the integral acts outside that band as
    * the trim of the hover spin, which a mass or k_r / d error moves away from
@@ -348,13 +362,42 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
   }
 }
 
+/* Gain scheduling on the hover spin (docs/robustness.md): the outer loop's
+ * trim of u~3 settles at (rho - 1) g, where rho is the vehicle's hover spin
+ * over the model's r_bar (Eq. 29b: the spin that holds the weight).  Past a
+ * threshold the neighbouring design takes over, Ks's state mapped into its
+ * coordinates (the designs' observer states estimate the same state of the
+ * shaped model). */
+static void schedule(rl_controller* ctl, const rl_inner_design* in) {
+  const rl_design* d = ctl->design;
+  const int k = ctl->sched, rows = in->nks + 1;
+  const rl_real rho = RL_C(1.0) + d->ki_z * ctl->oi[2] * d->inv_g;
+  const int* row;
+  rl_real x[RL_NK_MAX];
+  int i, m;
+  if (k + 1 < d->nsched && rho > d->sched_up[k]) {
+    m = 2 * k;
+    ctl->sched = k + 1;
+  } else if (k > 0 && rho < d->sched_down[k]) {
+    m = 2 * k - 1;
+    ctl->sched = k - 1;
+  } else {
+    return;
+  }
+  row = in->map_row + m * rows;
+  sparse_rows(row, in->nks, in->map + row[0], ctl->ks_x, x);
+  for (i = 0; i < in->nks; ++i) ctl->ks_x[i] = x[i];
+}
+
 /* One fault-tolerant sample: outer loop, inner loop, robust law, allocation,
  * and the Hanus update from the predicted realized input. */
 static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   const rl_design* d = ctl->design;
   const int j = ctl->failed;
   const rl_inner_design* in = &d->inner[j - 1];
-  const rl_real r_bar = in->r_bar;
+  rl_real r_bar;
+  const rl_real* k_law;
+  const int* ks_row;
   rl_real xh[5], y[RL_NY_MAX], yref[RL_NY_MAX], zw[RL_NY_MAX], *z;
   rl_real w[RL_NW_MAX], alpha[3], beta[9], u[3], u_real[3];
   rl_real dv[3], v_real[3];
@@ -362,8 +405,13 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
   if (ctl->attitude_only) {
     for (i = 0; i < 3; ++i) ctl->ref[i] = ctl->att_ref[i];
   } else if (ctl->samples_ft % d->outer_every == 0) {
-    outer_references(ctl, x, r_bar, d->Ts * (rl_real)d->outer_every);
+    outer_references(ctl, x, in->r_bar, d->Ts * (rl_real)d->outer_every);
+  } else if (d->nsched > 1) {
+    schedule(ctl, in); /* between outer samples: the two never share one */
   }
+  r_bar = in->sched_r_bar[ctl->sched];
+  k_law = d->k_sched + ctl->sched * RL_LAW_NK;
+  ks_row = in->ks_row + ctl->sched * (in->nks + in->nw + 1);
   xh[0] = x[0];
   xh[1] = x[1];
   xh[2] = x[3];
@@ -402,7 +450,7 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     /* [x_Ks+; u_s] = [A B; C D] [x_Ks; z], then w = C1 x_W1 + D1 u_s (Eq. 27's blocks) */
     rl_real out[RL_NK_MAX + RL_NW_MAX];
     const int nks = in->nks, nw1 = in->nw1;
-    sparse_rows(in->ks_row, nks + in->nw, in->ks, ctl->ks_x, out);
+    sparse_rows(ks_row, nks + in->nw, in->ks + ks_row[0], ctl->ks_x, out);
     for (i = 0; i < nks; ++i) ctl->ks_x[i] = out[i];
     for (i = 0; i < in->nw; ++i) ctl->w1_x[nw1 + i] = out[nks + i];
     sparse_rows(in->w1_row + nw1, in->nw, in->w1 + in->w1_row[nw1], ctl->w1_x, w);
@@ -412,11 +460,28 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     for (s = 0; s < in->nw; ++s) ctl->v[i] += in->S[in->nw * i + s] * w[s];
   }
   /* Eq. 21: u = u_eq + alpha(x_hat) + beta(x_hat) v */
-  LAW[j - 1](xh, d->k, alpha, beta);
+  LAW[j - 1](xh, k_law, alpha, beta);
   for (i = 0; i < 3; ++i)
     u[i] = in->u_eq[i] + alpha[i] + beta[i] * ctl->v[0] + beta[i + 3] * ctl->v[1] +
            beta[i + 6] * ctl->v[2];
   ALLOCATION[j - 1](u, d->k, f_cmd);
+  if (d->torque_priority) {
+    /* the kept torque before the collective: when one rotor of the working
+     * pair would pass f_pair_max (below f_max by what the model may
+     * overstate), shift both by the excess, so that their difference (the
+     * torque about the lost axis, Eq. 4) survives and the collective (and
+     * the spin-up, tau_r = d u_f) gives way */
+    const int a = (j == 2 || j == 4) ? 0 : 1, b = a + 2;
+    const rl_real hi = f_cmd[a] > f_cmd[b] ? f_cmd[a] : f_cmd[b];
+    const rl_real lo = f_cmd[a] < f_cmd[b] ? f_cmd[a] : f_cmd[b];
+    rl_real shift = RL_C(0.0);
+    if (hi > d->f_pair_max)
+      shift = d->f_pair_max - hi;
+    else if (lo < d->f_min)
+      shift = d->f_min - lo;
+    f_cmd[a] += shift;
+    f_cmd[b] += shift;
+  }
   /* Hanus: the input the actuators will realize over this sample, by the
    * controller's own actuator model (advanced here: it saturates the command
    * itself, so the command rl_step sends changes nothing), mapped back to w */

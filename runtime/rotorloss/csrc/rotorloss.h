@@ -62,6 +62,14 @@ typedef double rl_real;
 #ifndef RL_W1_NNZ_MAX
 #define RL_W1_NNZ_MAX 64
 #endif
+/* gain scheduling on the hover spin: designs per failed rotor, and the
+ * non-zero entries of the state maps between neighbouring designs */
+#ifndef RL_NSCHED_MAX
+#define RL_NSCHED_MAX 3
+#endif
+#ifndef RL_MAP_NNZ_MAX
+#define RL_MAP_NNZ_MAX 576
+#endif
 
 /* the largest measured yaw (rad) rl_step takes: an unwrapped yaw may grow, by
  * whole turns, up to this (~16 years at 2 turns per second) */
@@ -98,9 +106,16 @@ typedef struct {
   /* Ks and W1 (Hanus form: A - B D^-1 C, B D^-1, C, D) as sparse [A B; C D]:
    * rows 0..n-1 give the next state, rows n.. the output, from the vector
    * [state; input]; compressed rows: row i holds the entries row[i] ..
-   * row[i+1]-1 (columns ascending, exact zeros left out) */
-  int ks_row[RL_NK_MAX + RL_NW_MAX + 1];
+   * row[i+1]-1 (columns ascending, exact zeros left out).  Ks has one
+   * block per scheduled design k (rl_design.nsched): its nks + nw + 1 row
+   * pointers start at ks_row[k * (nks + nw + 1)], into the one ks[] pool */
+  int ks_row[RL_NSCHED_MAX * RL_NK_MAX + RL_NSCHED_MAX * RL_NW_MAX + RL_NSCHED_MAX];
   rl_entry ks[RL_KS_NNZ_MAX];
+  rl_real sched_r_bar[RL_NSCHED_MAX]; /* the hover spin design k linearizes about (rad/s) */
+  /* Ks's state from design k to k + 1 (map 2k) and from k + 1 to k (map
+   * 2k + 1): nks rows each, row pointers from map_row[m * (nks + 1)] */
+  int map_row[2 * RL_NSCHED_MAX * RL_NK_MAX + 2 * RL_NSCHED_MAX];
+  rl_entry map[RL_MAP_NNZ_MAX];
   int w1_row[RL_NW1_MAX + RL_NW_MAX + 1];
   rl_entry w1[RL_W1_NNZ_MAX];
   rl_real S[3 * RL_NW_MAX];     /* 3 x nw */
@@ -149,6 +164,7 @@ typedef struct {
   rl_real ipv_z;
   rl_real v_max_xy;   /* m/s */
   rl_real v_max_z;    /* m/s */
+  rl_real descent_accel; /* m/s^2: fault tolerant, far above the target: descend at up to sqrt(2 a e) (0: v_max_z) */
   /* outer loop of the fault-tolerant mode: PID at (s + w)^3 per axis */
   rl_real kp_xy;
   rl_real kd_xy;
@@ -162,6 +178,8 @@ typedef struct {
   rl_real spin_slew;    /* the spin set point moves at most this fast (rad/s^2); 0: a step */
   rl_real int_zone_xy;  /* m: the horizontal integrators run only within this of the target, per axis (0: always) */
   int outer_every;      /* the outer loop runs every outer_every samples */
+  int torque_priority;  /* 1: a saturating working pair keeps its difference (the kept torque) */
+  rl_real f_pair_max;   /* N: ... above this thrust (f_max less the margin the model may overstate) */
   /* onboard failure detection (healthy mode): the body-rate change over the
    * last det_window samples against the change the model predicts from the
    * commanded thrusts; a rotor whose signature explains the residual */
@@ -175,6 +193,16 @@ typedef struct {
   rl_real l_over_Ixx;   /* l / I_xx */
   rl_real kr_over_Ixx;  /* k_r / I_xx (rotational drag) */
   rl_real gyro_coupling; /* (I_zz - I_xx) / I_xx */
+  /* gain scheduling of the fault-tolerant inner loop on the hover spin: the
+   * outer loop's trim settles at (rho - 1) g, rho = the hover spin over the
+   * model's r_bar; design k was made at rho = s_k (ascending), flown from
+   * sched_home at the hand-over, left for k + 1 once rho > sched_up[k] and
+   * for k - 1 once rho < sched_down[k] */
+  int nsched;           /* designs per rotor (1: no scheduling) */
+  int sched_home;
+  rl_real sched_up[RL_NSCHED_MAX];
+  rl_real sched_down[RL_NSCHED_MAX];
+  rl_real k_sched[RL_NSCHED_MAX * RL_LAW_NK]; /* the generated laws' constants of each design */
   rl_inner_design inner[4]; /* one per failed rotor 1..4 */
 } rl_design;
 
@@ -197,6 +225,7 @@ typedef struct {
   rl_real r_cmd;       /* slewed spin set point (rad/s) */
   int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r, 2 done */
   rl_real xw2[RL_NW2_MAX];
+  int sched;         /* the scheduled design flying (0 .. nsched - 1) */
   rl_real ks_x[RL_NK_MAX + RL_NY_MAX]; /* Ks: its state, then its input z this sample */
   rl_real w1_x[RL_NW1_MAX + RL_NW_MAX]; /* W1 (Hanus): its state, then its input */
   rl_real f_cmd[4];  /* last thrust command (N) */

@@ -216,6 +216,10 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
      * call takes effect from the next one; ctl.mode already says so) */
     flown = mode >= 0 ? mode : ctl.mode;
     for (i = 0; i < 4; ++i) cmd[i] = (double)cmd_r[i];
+    if (ctl.sched != sm->sched_end && ctl.mode == RL_MODE_FAULT_TOLERANT) {
+      if (sm->declared_rotor) ++sm->sched_switches; /* (not the hand-over's reset) */
+      sm->sched_end = ctl.sched;
+    }
     if (ctl.mode == RL_MODE_FAULT_TOLERANT && sm->declared_rotor == 0) {
       sm->declared_rotor = ctl.failed;
       sm->declared_at = t;

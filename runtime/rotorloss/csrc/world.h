@@ -92,6 +92,8 @@ typedef struct {
   double max_speed_last; /* largest speed over the last `window` seconds (m/s) */
   double final_error;    /* m */
   long ctl_errors;       /* rl_step calls that returned an error */
+  int sched_end;         /* the controller's scheduled inner-loop design at the end (its telemetry) */
+  int sched_switches;    /* how often the schedule moved */
 } rl_world_summary;
 
 /* Fly: x0 (12) and f0 (4 actual thrusts). log: NULL or (n_samples + 1) rows
