@@ -66,18 +66,25 @@ def flash_and_ram(bundle, tc, m4_dir="build/m4"):
             "text_libs": text - own["rotorloss.o"] - own["rl_laws.o"] - own["rl_design.o"]}
 
 
+SWITCH_PROBES = 2  # the harness's moves of the hover-spin schedule after the flight (down, up)
+
+
 def instruction_counts(bundle, flight, tc, elf="build/m4/replay.elf", profile=False):
     counts = tc.count_steps(bundle / elf, profile=profile)
-    c = np.array(counts.per_step)
-    if len(c) != len(flight.meas):
-        sys.exit(f"counted {len(c)} steps of {len(flight.meas)}")
+    c_all = np.array(counts.per_step)
+    n = len(flight.meas)
+    if len(c_all) != n + SWITCH_PROBES:
+        sys.exit(f"counted {len(c_all)} steps of {n} + {SWITCH_PROBES} schedule moves")
+    c, moves = c_all[:n], c_all[n:]
     healthy, ft = c[:flight.fail_sample], c[flight.fail_sample:]
-    return {"instr_worst": int(c.max()), "instr_median": int(np.median(c)),
-            "instr_worst_step": int(c.argmax()),
+    return {"instr_worst": int(c_all.max()), "instr_median": int(np.median(c)),
+            "instr_worst_step": int(c_all.argmax()),
+            "instr_flight_worst": int(c.max()),
+            "instr_schedule_moves": [int(x) for x in moves],
             "instr_healthy_median": int(np.median(healthy)), "instr_healthy_worst": int(healthy.max()),
             "instr_ft_median": int(np.median(ft)), "instr_ft_worst": int(ft.max()),
             "marker_cost": counts.marker_cost,
-            "worst_step_profile": (dict(sorted(counts.profiles[int(c.argmax())].items(),
+            "worst_step_profile": (dict(sorted(counts.profiles[int(c_all.argmax())].items(),
                                                key=lambda kv: -kv[1]))
                                    if profile else None)}
 
@@ -129,7 +136,7 @@ def main(argv=None):
                                           detect_delay=0.1, duration=2.0)
         m4_cmd = {}
         for p, b in bundles.items():
-            rp.write_replay_header(flight, b / "replay" / "replay_data.h", p)
+            rp.write_replay_header(flight, b / "replay" / "replay_data.h", p, switch_probe=True)
             make(b, "replay", "m4-probes")
             r = fig[p] = flash_and_ram(b, tc)
             manifest = json.loads((b / "bundle.json").read_text())
@@ -180,6 +187,8 @@ def main(argv=None):
         ("RAM: rl_controller + .data + .bss (B)", "ram_bytes"),
         ("stack high-water, main + rl_step (B)", "stack_bytes"),
         ("instructions / rl_step, worst", "instr_worst"),
+        ("  over the recorded flight", "instr_flight_worst"),
+        ("  a move of the hover-spin schedule (down / up)", "moves"),
         ("instructions / rl_step, median", "instr_median"),
         ("  healthy: median / worst", None),
         ("  fault tolerant: median / worst", None),
@@ -189,6 +198,10 @@ def main(argv=None):
     print(f"{fig['flight']}; {fig['measured_on']}")
     print(f"{'':42s} {'float':>14s} {'double':>14s} {'budget (float)':>15s}")
     for label, key in rows:
+        if key == "moves":
+            fv, dv = (" / ".join(str(x) for x in r["instr_schedule_moves"]) for r in (f, d))
+            print(f"{label:42s} {fv:>14s} {dv:>14s}")
+            continue
         if key is None:
             k = "healthy" if "healthy" in label else "ft"
             fv = f"{f[f'instr_{k}_median']} / {f[f'instr_{k}_worst']}"
@@ -202,7 +215,10 @@ def main(argv=None):
           f"float max {f['err_vs_host_double_max']:.2e}, median {f['err_vs_host_double_median']:.2e}; "
           f"double max {d['err_vs_host_double_max']:.2e}")
     prof = f["worst_step_profile"]
-    print(f"float worst step (sample {f['instr_worst_step']}), instructions by function: "
+    worst_at = f["instr_worst_step"]
+    where = (f"sample {worst_at}" if worst_at < len(flight.meas) else
+             f"schedule move {worst_at - len(flight.meas) + 1}")
+    print(f"float worst step ({where}), instructions by function: "
           + ", ".join(f"{k} {v}" for k, v in list(prof.items())[:10]))
     o2 = fig["float_O2"]
     print(f"float at -O2 on the M4: .text {o2['text_bytes']} B, instructions worst "

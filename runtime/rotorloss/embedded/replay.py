@@ -176,8 +176,10 @@ def _rk4(plant, x, f, params, h):
     return x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def write_replay_header(flight: FailureFlight, path, precision) -> Path:
-    """replay_data.h: the flight's inputs as rl_real literals of ``precision``."""
+def write_replay_header(flight: FailureFlight, path, precision, switch_probe=False) -> Path:
+    """replay_data.h: the flight's inputs as rl_real literals of ``precision``
+    (``switch_probe``: after the flight the harness also times two moves of
+    the hover-spin schedule, which a short recording does not reach)."""
     def arr(values):
         return ", ".join(c_real(float(v), precision) for v in values)
     n = len(flight.meas)
@@ -187,7 +189,8 @@ def write_replay_header(flight: FailureFlight, path, precision) -> Path:
         "#ifndef RL_REPLAY_DATA_H\n#define RL_REPLAY_DATA_H\n\n"
         f"#define RL_REPLAY_N {n}L\n"
         f"#define RL_REPLAY_FAIL_SAMPLE {flight.fail_sample}L /* rl_report_failure before it */\n"
-        f"#define RL_REPLAY_FAIL_ROTOR {flight.rotor}\n\n"
+        f"#define RL_REPLAY_FAIL_ROTOR {flight.rotor}\n"
+        + ("#define RL_REPLAY_SWITCH_PROBE 1\n" if switch_probe else "") + "\n"
         f"static const rl_real rl_replay_hold[3] = {{{arr(flight.hold)}}};\n"
         f"static const rl_real rl_replay_yaw = {c_real(flight.yaw, precision)};\n"
         f"static const rl_real rl_replay_thrust0[4] = {{{arr(flight.thrust0)}}};\n"

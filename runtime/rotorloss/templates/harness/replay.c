@@ -87,6 +87,31 @@ int main(void) {
     replay_mode[k] = rl_step(&replay_ctl, &rl_replay_meas[12 * k], replay_cmd[k]);
     rl_mark_end();
   }
+#ifdef RL_REPLAY_SWITCH_PROBE
+  /* the fault-tolerant samples a short recording does not reach: a move of
+   * the hover-spin schedule down and back up (the outer loop's trim set past
+   * the threshold, on a sample between outer-loop samples), each bracketed
+   * like the flight's; the counter reads them after the flight's samples */
+  if (replay_ctl.mode == RL_MODE_FAULT_TOLERANT && replay_ctl.design->nsched > 1 &&
+      replay_ctl.sched > 0) {
+    const rl_design* d = replay_ctl.design;
+    const rl_real* last = &rl_replay_meas[12 * (RL_REPLAY_N - 1)];
+    rl_real probe_cmd[4];
+    int move;
+    for (move = 0; move < 2; ++move) {
+      const int from = replay_ctl.sched;
+      const rl_real rho = move == 0 ? d->sched_down[from] - RL_C(0.01) : d->sched_up[from] + RL_C(0.01);
+      while (replay_ctl.samples_ft % d->outer_every != d->outer_every - 1) {
+        status |= rl_step(&replay_ctl, last, probe_cmd) < 0;
+      }
+      replay_ctl.oi[2] = (rho - RL_C(1.0)) * d->params[1] / d->ki_z;
+      rl_mark_begin();
+      status |= rl_step(&replay_ctl, last, probe_cmd) < 0;
+      rl_mark_end();
+      status |= replay_ctl.sched == from;
+    }
+  }
+#endif
   printf("sizeof %lu\n", (unsigned long)sizeof(rl_controller));
 #ifdef __arm__
   printf("stack %lu\n", stack_used());

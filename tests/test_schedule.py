@@ -1,0 +1,209 @@
+"""The fault-tolerant inner loop scheduled on the hover spin, and the descent
+far above the target (docs/robustness.md, "Scheduling on the hover spin").
+
+* Each rotor flies one of three Ks designs (hover-spin ratio rho = 0.85, 1,
+  1.15), picked from the outer loop's trim, which settles at (rho - 1) g.
+  The thresholds are the midpoints between neighbouring designs widened by
+  the hysteresis (arithmetic here); a switch maps Ks's state into the new
+  design's modal coordinates so that both describe the same state of the
+  dense (python-control) realization: checked by flying the dense and the
+  flown realizations side by side, each from its own state.
+* Far above the target the fault-tolerant loop descends faster than the
+  1 m/s limit, at up to sqrt(2 a e), a = 0.3 m/s^2.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rotorloss import scenarios as sc
+from rotorloss.controller import OnboardController
+from rotorloss.design import build_design, discretized_inner_loop
+from rotorloss.failure_case import FailureCase
+from rotorloss.outer_design import OuterLoopDesign
+from rotorloss.vehicle import Vehicle
+
+SCHEDULE = (0.85, 1.0, 1.15)
+HYSTERESIS = 0.02
+
+
+def _block(I, prefix, block, n, n_in, n_out):
+    nrow = n + n_out + 1
+    row = list(getattr(I, f"{prefix}_row"))[block * nrow:(block + 1) * nrow]
+    M = np.zeros((n + n_out, n + n_in))
+    for r in range(n + n_out):
+        for k in range(row[r], row[r + 1]):
+            e = getattr(I, prefix)[k]
+            M[r, e.col] = e.val
+    return M
+
+
+def _dense_ks(rotor, rho):
+    """Ks of the design at rho, in python-control's realization, W2 folded in."""
+    v = Vehicle.paper(kr=0.006 / rho)
+    _c, _d, ctl = discretized_inner_loop(v, rotor, "parked", None, 1000.0, (("gyroscopic", True),))
+    A, B, C, D = (np.atleast_2d(M) for M in ctl.Ks)
+    W2 = ctl.W2[3]
+    return A, B @ W2, C, D @ W2
+
+
+def _fly(A, B, C, D, x, inputs):
+    ys = []
+    for z in inputs:
+        ys.append(C @ x + D @ z)
+        x = A @ x + B @ z
+    return x, np.array(ys)
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+def test_the_state_map_carries_the_same_state_into_the_neighbouring_design(rotor):
+    d = build_design()
+    I = d.struct.inner[rotor - 1]
+    n, ny, nw = I.nks, I.ny, I.nw
+    rng = np.random.default_rng(rotor)
+    z = rng.normal(size=(80, ny))
+    for a in range(len(SCHEDULE) - 1):
+        for src, dst, m in ((a, a + 1, 2 * a), (a + 1, a, 2 * a + 1)):
+            # the same input through the dense design and the flown (modal) one
+            x_dense, y_dense = _fly(*_dense_ks(rotor, SCHEDULE[src]), np.zeros(n), z)
+            K = _block(I, "ks", src, n, ny, nw)
+            x_flown, y_flown = _fly(K[:n, :n], K[:n, n:], K[n:, :n], K[n:, n:], np.zeros(n), z)
+            assert np.allclose(y_flown, y_dense, rtol=0, atol=1e-9 * np.abs(y_dense).max())
+            # map the flown state; the destination, flown from it, must answer as
+            # the dense destination does from the dense state
+            M = _block(I, "map", m, n, 0, 0)
+            Kb = _block(I, "ks", dst, n, ny, nw)
+            z2 = rng.normal(size=(40, ny))
+            _, y_b = _fly(Kb[:n, :n], Kb[:n, n:], Kb[n:, :n], Kb[n:, n:], M @ x_flown, z2)
+            _, y_ref = _fly(*_dense_ks(rotor, SCHEDULE[dst]), x_dense, z2)
+            assert np.allclose(y_b, y_ref, rtol=0, atol=1e-9 * np.abs(y_ref).max()), (src, dst)
+
+
+def test_thresholds_are_the_midpoints_widened_by_the_hysteresis():
+    D = build_design().struct
+    assert D.nsched == 3 and D.sched_home == 1
+    mid = [(a + b) / 2 for a, b in zip(SCHEDULE, SCHEDULE[1:])]   # 0.925, 1.075
+    assert list(D.sched_up[:2]) == pytest.approx([mid[0] + HYSTERESIS, mid[1] + HYSTERESIS], abs=1e-15)
+    assert list(D.sched_down[1:3]) == pytest.approx([mid[0] - HYSTERESIS, mid[1] - HYSTERESIS], abs=1e-15)
+
+
+def _hover():
+    m = np.zeros(12)
+    m[8] = 2.0
+    return m
+
+
+def test_the_trim_moves_the_schedule_with_hysteresis():
+    """The outer loop's trim ki_z * oi[2] = (rho - 1) g picks the design, on a
+    sample between outer-loop samples; a rho inside the hysteresis band moves
+    nothing."""
+    d = build_design()
+    ki_z, g = d.struct.ki_z, d.vehicle.g
+    ctl = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    ctl.report_failure(2)
+    assert ctl.state.sched == 1
+    every = d.struct.outer_every
+
+    def settle_at(rho):
+        # an outer sample first (it integrates the trim), then set the trim and
+        # take one sample between outer samples
+        while ctl.state.samples_ft % every != 0:
+            ctl.step(_hover())
+        ctl.step(_hover())
+        ctl.state.oi[2] = (rho - 1.0) * g / ki_z
+        ctl.step(_hover())
+        return ctl.state.sched
+
+    assert settle_at(0.91) == 1          # inside the band (down at 0.905)
+    assert settle_at(0.90) == 0
+    assert settle_at(0.94) == 0          # back up only past 0.945
+    assert settle_at(0.95) == 1
+    assert settle_at(1.09) == 1          # up at 1.095
+    assert settle_at(1.10) == 2
+    assert settle_at(1.06) == 2          # down at 1.055
+    assert settle_at(1.05) == 1
+
+
+@pytest.mark.parametrize("rho, expected", [(0.8, 0), (1.0, 1), (1.2, 2)])
+def test_a_flight_ends_on_the_design_of_its_hover_spin(rho, expected):
+    """The true vehicle hovers at rho r_bar (k_r / rho): after the outer flight
+    the controller flies the design nearest rho."""
+    case = FailureCase(1)
+    sim = sc.outer_simulator(case, true_vehicle=Vehicle.paper(kr=0.006 / rho, name="true"))
+    r, _ = sc.run_outer(case, sim=sim, log=False)
+    assert r.status == "ok" and r.summary["max_error_last"] < 0.05
+    assert r.summary["sched_end"] == expected
+    assert r.summary["sched_switches"] == (0 if expected == 1 else 1)
+
+
+def test_one_design_without_scheduling_never_switches():
+    case = FailureCase(1)
+    sim = sc.outer_simulator(case, true_vehicle=Vehicle.paper(kr=0.006 / 0.8, name="true"),
+                             outer_design=OuterLoopDesign.fixed())
+    assert sim.onboard.struct.nsched == 1
+    r, _ = sc.run_outer(case, sim=sim, log=False)
+    assert r.summary["sched_end"] == 0 and r.summary["sched_switches"] == 0
+
+
+@pytest.mark.parametrize("schedule, hysteresis, match", [
+    ((1.0, 0.9), 0.02, "ascend"),
+    ((0.0, 1.0), 0.02, "positive"),
+    ((0.3, 1.0), 0.02, "trim band"),
+    ((0.9, 1.0), 0.05, "hysteresis"),
+    ((0.7, 0.8, 0.9, 1.0), 0.02, "RL_NSCHED_MAX"),
+])
+def test_bad_schedules_are_refused(schedule, hysteresis, match):
+    with pytest.raises(ValueError, match=match):
+        build_design(outer=OuterLoopDesign(schedule=schedule, schedule_hysteresis=hysteresis))
+
+
+def _descent(outer):
+    case = FailureCase(1)
+    sim = sc.outer_simulator(case, outer_design=outer)
+    x0 = sc.inner_initial_state(case)
+    x0[5] = case.r_bar
+    x0[6:9] = (0.0, 0.0, 40.0)
+    return sim.run(60.0, x0=x0, outer={"target": (0.0, 0.0, 2.0)})
+
+
+def test_far_above_the_target_the_descent_follows_the_braking_profile():
+    """From 40 m: faster than 1 m/s while far above (measured 4.53 m/s at
+    most), never more than 0.15 m/s beyond sqrt(2 a (z - 2)) with a =
+    0.3 m/s^2 (measured 0.105), below 3 m within 20 s (14.0 s; 37.1 s at the
+    1 m/s limit), at most 0.2 m below the target (0.14 m) and on it at the end."""
+    r = _descent(OuterLoopDesign())
+    z, vz, t = r["z"], r["vz"], r.t
+    assert r.status == "ok"
+    assert -vz[z > 10.0].min() > 3.0
+    profile = np.maximum(1.0, np.sqrt(2 * 0.3 * np.maximum(z - 2.0, 0.0)))
+    assert (-vz - profile).max() < 0.15
+    assert t[np.argmax(z < 3.0)] < 20.0
+    assert z.min() > 1.8 and abs(z[-1] - 2.0) < 0.01
+    # without the profile the 1 m/s limit holds (the same test tells the two apart)
+    r0 = _descent(dataclasses.replace(OuterLoopDesign(), descent_accel=0.0))
+    assert -r0["vz"][r0["z"] > 10.0].min() < 1.2 and r0.t[np.argmax(r0["z"] < 3.0)] > 30.0
+
+
+def _tol10_detector_plan(controller):
+    from rotorloss.campaign import dispersions as dsp
+    from rotorloss.campaign.plan import Plan
+    disp = dsp.load("tolerance10")
+    disp["detector"] = dsp.Dispersion("scenario", "detector", "constant", (1,))
+    return Plan(scenarios=["failure"], rotors=[1, 2, 3, 4], n=1000, seed=7, duration=60.0,
+                dispersions=disp, controller=controller)
+
+
+@pytest.mark.parametrize("flight, fixed_status", [(78, "ok"), (97, "crashed")])
+def test_scheduling_recovers_flights_the_fixed_design_loses(flight, fixed_status):
+    """Two flights of the tolerance10 detector campaign (seed 7; rotor 1),
+    flown by the fixed design and by the scheduled one.  Flight 78: a light
+    vehicle for its spin (rho = 0.825), thrown up to ~55 m by the spin-up:
+    the fixed design ends 7.8 m off (still descending at 1 m/s), the
+    scheduled one within 0.011 m.  Flight 97: heavy for its spin (rho =
+    1.234): the fixed design crashes, the scheduled one ends within 0.0064 m."""
+    from rotorloss.campaign import flight as fl
+    fixed = fl.fly(_tol10_detector_plan("fixed").spec(flight))
+    robust = fl.fly(_tol10_detector_plan("robust").spec(flight))
+    assert fixed["status"] == fixed_status and not fixed["success"]
+    assert robust["status"] == "ok" and robust["success"]
+    assert robust["metrics"]["final_position_error_m"] < 0.05
