@@ -19,15 +19,15 @@ test can tell the two apart.  Measured (double, ideal world):
   the anti-windup and 11.75, 11.20, 12.76, 14.24 s without it.  Bound: 8 s
   (margin 1.65 s to the worst case with it, 3.2 s to the best without it).
 * The mid-flight failure (parked-rotor loop scheduled on the hover spin,
-  declared 6 ms after the failure as by the onboard detector, 30 s): largest
-  distance from the target 24.02-24.40 m with the anti-windup, 26.35-26.75 m
-  without it; max tilt after the failure 0.316-0.329 rad with it,
-  0.322-0.337 rad without it.  Bounds: 25.3 m (margin 0.9 m; 1.05 m below
-  the best without it) and a tilt of 0.335 rad with it.  The tilt no longer
-  tells the two apart (rotors 2 and 4 tilt 0.322 rad without the
-  anti-windup, 0.329 rad with it), so only the distance is asserted of both.
-  (Before the scheduling, with one fixed design: 25.07-25.95 m and
-  0.312-0.325 rad with it, 28.73-29.67 m and 0.337-0.353 rad without.)
+  spin band +-40 %, declared 6 ms after the failure as by the onboard
+  detector, 30 s): largest distance from the target 15.95-16.10 m with the
+  anti-windup, 16.65-16.83 m without it; max tilt after the failure
+  0.395-0.406 rad with it, 0.381-0.393 rad without it.  Bounds: 16.4 m
+  (margin 0.3 m to the worst with it, 0.25 m below the best without it) and
+  a tilt of 0.42 rad with it.  The tilt no longer tells the two apart (the
+  anti-windup lets the spin-up tilt 0.013 rad more), so only the distance is
+  asserted of both.  (With one fixed design and the +-30 % band: 25.07-25.95
+  m and 0.312-0.325 rad with it, 28.73-29.67 m and 0.337-0.353 rad without.)
 
 Not a claim: in the three-input loop the anti-windup does *not* bound the
 overshoot of attitude steps (a 0.1 rad roll step for rotor 2 loses control
@@ -98,6 +98,6 @@ def failure_flight(rotor, anti_windup):
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
 def test_anti_windup_bounds_the_tilt_and_excursion_after_a_failure(rotor):
     tilt, distance = failure_flight(rotor, True)
-    assert tilt <= 0.335 and distance <= 25.3, (tilt, distance)
+    assert tilt <= 0.42 and distance <= 16.4, (tilt, distance)
     _tilt0, distance0 = failure_flight(rotor, False)
-    assert distance0 > 25.3, distance0
+    assert distance0 > 16.4, distance0

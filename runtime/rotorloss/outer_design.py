@@ -43,7 +43,7 @@ class OuterLoopDesign:
     w_z: float = 1.0           # rad/s
     tilt_ref_max: float = 0.15  # rad (0.25 before the robustness campaigns)
     period: float = 0.01       # s (100 Hz)
-    spin_band: float = 0.3     # |u~3/g - 1| <= 0.3: spin set point within 30% of r_bar
+    spin_band: float = 0.4     # |u~3/g - 1| <= 0.4: spin set point within 40% of r_bar (0.3 before the scheduling)
     trim_band: float = 0.6     # |integral part of u~3| <= 0.6 g: the hover spin's trim range
     spin_slew: float = 0.5     # rad/s^2: braking an over-fast spin at the hand-over (0: a step)
     v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
@@ -81,16 +81,16 @@ class OuterLoopDesign:
         w_xy 0.4 rad/s, tilt 0.25 rad, no speed limit, the integral inside the
         spin band, the spin set point stepping at the hand-over, the
         horizontal integrators running everywhere."""
-        return cls(w_xy=0.4, tilt_ref_max=0.25, trim_band=0.0, spin_slew=0.0, v_max_z=0.0,
-                   descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False)
+        return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
+                   v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False)
 
     @classmethod
     def fixed(cls):
         """The defaults with one fixed inner-loop design at the model's r_bar,
-        without the propellers' gyroscopic moment and with the 1 m/s descent
-        throughout: the controller before the hover-spin scheduling
-        (docs/robustness.md)."""
-        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0)
+        without the propellers' gyroscopic moment, with the 1 m/s descent
+        throughout and the spin band of 0.3: the controller before the
+        hover-spin scheduling (docs/robustness.md)."""
+        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3)
 
 
 @dataclass(frozen=True)
