@@ -11,9 +11,12 @@ corrected design vehicle, one fixed inner-loop design each:
 * ``rho+gyro``    the same with the propellers' gyroscopic moment in A_r;
 * ``gyro``        the design vehicle with the gyroscopic moment only;
 * ``nearest3``    ``rho+gyro`` at the nearest of 0.85, 1, 1.15 (the schedule's grid);
+* ``nearest5``    ... of 0.8, 0.9, 1, 1.1, 1.2;
 * ``true+gyro``   the true vehicle itself, with the gyroscopic moment (the bound).
 
-An oracle: no onboard controller knows rho_true.  It tells how much a design
+The rest of the controller is that before the scheduling
+(``OuterLoopDesign.fixed()``: spin band +-30 %, the 1 m/s descent).  An
+oracle: no onboard controller knows rho_true.  It tells how much a design
 that follows the hover spin can recover at best, and which grid is enough.
 
 Usage: python bench/schedule_oracle.py CAMPAIGN_DIR [--limit N] [--variants a,b,...] [--successful]
@@ -23,13 +26,14 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import csv
 import json
 from multiprocessing import Pool
 from pathlib import Path
 
-VARIANTS = ("fixed", "rho", "rho+gyro", "gyro", "nearest3", "true+gyro")
-GRID = (0.85, 1.0, 1.15)
+VARIANTS = ("fixed", "rho", "rho+gyro", "gyro", "nearest3", "nearest5", "true+gyro")
+GRIDS = {"nearest3": (0.85, 1.0, 1.15), "nearest5": (0.8, 0.9, 1.0, 1.1, 1.2)}
 
 
 def _designs(spec, name):
@@ -44,8 +48,8 @@ def _designs(spec, name):
         return dict(dv, kr=dv["kr"] / rho), True
     if name == "gyro":
         return dv, True
-    if name == "nearest3":
-        s = min(GRID, key=lambda g: abs(g - rho))
+    if name in GRIDS:
+        s = min(GRIDS[name], key=lambda g: abs(g - rho))
         return dict(dv, kr=dv["kr"] / s), True
     if name == "true+gyro":
         return tv, True
@@ -62,9 +66,10 @@ def fly_variants(job):
         dv, gyro = _designs(spec, name)
         s = copy.deepcopy(spec)
         s["design_vehicle"], s["controller"] = dv, "fixed"
-        # one fixed inner-loop design on that vehicle, with or without the term
+        # one fixed inner-loop design on that vehicle, with or without the term,
+        # the rest as the controller before the scheduling (OuterLoopDesign.fixed)
         outer_design.controller_designs = lambda _n, g=gyro: (
-            outer_design.OuterLoopDesign(schedule=(1.0,), gyroscopic=g, descent_accel=0.0),
+            dataclasses.replace(outer_design.OuterLoopDesign.fixed(), gyroscopic=g),
             outer_design.NominalDesign())
         fl._CACHE.clear()
         try:
