@@ -56,14 +56,14 @@ TESTS_FOR = {
                      "tests/test_controller_contracts.py", "tests/test_outer_loop.py", "tests/test_controller.py"],
     "inner_design.py": ["tests/test_designs.py", "tests/test_robustness.py"],
     "outer_design.py": ["tests/test_documented_defaults.py", "tests/test_designs.py",
-                        "-k", "outer or nominal or defaults"],
+                        "tests/test_schedule.py", "-k", "outer or nominal or defaults or schedule"],
     "loopshaping.py": ["tests/test_loopshaping.py", "tests/test_hinfnorm.py", "tests/test_designs.py"],
     "failure_case.py": ["tests/test_runtime_contracts.py", "tests/test_exact_linearization.py",
                         "tests/test_designs.py", "tests/test_controller.py"],
     "vehicle.py": ["tests/test_vehicle.py", "tests/test_documented_ranges.py", "tests/test_plant_independent.py"],
     "native.py": ["tests/test_runtime.py", "tests/test_plant_independent.py", "tests/test_cache.py"],
     "design.py": ["tests/test_runtime_contracts.py", "tests/test_sparse_realization.py", "tests/test_controller.py",
-                  "tests/test_outer_loop.py", "tests/test_detection.py", "tests/test_anti_windup.py"],
+                  "tests/test_outer_loop.py", "tests/test_detection.py", "tests/test_anti_windup.py", "tests/test_schedule.py"],
     "controller.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py", "tests/test_outer_loop.py"],
     "cstruct.py": ["tests/test_runtime_contracts.py", "tests/test_controller.py"],
     "export.py": ["tests/test_export_contracts.py", "tests/test_export.py"],
@@ -75,7 +75,8 @@ TESTS_FOR = {
                 "tests/test_scenario_contracts.py", "tests/test_controller_contracts.py", "tests/test_controller.py"],
     "world_plant.c": ["tests/test_plant_independent.py"],
     "rotorloss.c": ["tests/test_controller_contracts.py", "tests/test_controller.py", "tests/test_runtime_contracts.py",
-                    "tests/test_detection.py", "tests/test_outer_loop.py", "tests/test_anti_windup.py"],
+                    "tests/test_detection.py", "tests/test_outer_loop.py", "tests/test_anti_windup.py",
+                    "tests/test_schedule.py"],
 }
 # --sanitize: C mutants first run the flights built with -fsanitize=address,undefined
 # (tests/c/fly_raw.c: the failure flight of tests/test_controller.py and the other
@@ -111,7 +112,7 @@ EQUIVALENT = {
         "an iteration cap the bisection never reaches (it converges in a few steps)",
     ("design.py", 'return {"RL_NK_MAX": max(1, max(i.nks for i in ins)),', "1", "2"):
         "a floor below every design's Ks order (7 and more)",
-    ("design.py", '"RL_W1_NNZ_MAX": max(1, max(i.w1_row[i.nw1 + i.nw] for i in ins))}', "1", "2"):
+    ("design.py", '"RL_W1_NNZ_MAX": max(1, max(i.w1_row[i.nw1 + i.nw] for i in ins)),', "1", "2"):
         "a floor below every design's W1 entry count",
     ("design.py", "I.nw2 = W2A.shape[0] if W2A.size else 0", "0", "1"):
         "a W2 state with zero dynamics and no output weight: the same z, unfolded (rounding only)",
