@@ -323,8 +323,9 @@ def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.
     ``integral`` rad/s) on the collective, so the spin set point of the
     outer loop is held without offset.  Defaults from the scan in
     docs/outer_loop.md.  ``gyroscopic``: design on A_r plus the propellers'
-    gyroscopic moment (propeller_gyroscopic_terms); off by default, the
-    campaigns of docs/robustness.md measure both.
+    gyroscopic moment (propeller_gyroscopic_terms); off here, on in the
+    controller's default (``OuterLoopDesign.gyroscopic``, with the hover-spin
+    schedule; docs/robustness.md measures both).
     """
     A, B, C = case.linearization()
     if gyroscopic:
