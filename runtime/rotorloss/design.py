@@ -170,11 +170,10 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     _fill_schedule(D, vehicle, sched, outer.schedule_hysteresis)
     r_bars = []
     for j in (1, 2, 3, 4):
-        flown = [discretized_inner_loop(scheduled_vehicle(vehicle, rho), j, inner, crossover,
-                                        float(rate_hz), weights) for rho in sched]
-        _fill_inner(D.inner[j - 1], flown[D.sched_home][0], [f[2] for f in flown],
-                    [f[0].r_bar for f in flown])
-        r_bars.append(flown[D.sched_home][0].r_bar)
+        image, r_bar = _inner_image(precision, vehicle, j, inner, crossover, float(rate_hz),
+                                    weights, sched, D.sched_home)
+        ctypes.memmove(ctypes.addressof(D.inner[j - 1]), image, len(image))
+        r_bars.append(r_bar)
     # the outer loop runs every whole number of controller periods nearest its period
     D.outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
     return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
@@ -235,6 +234,19 @@ def _put(arr, M, capacity_name, cap):
         raise ValueError(f"a {M.shape[0]}x{M.shape[1]} block exceeds the controller's capacity "
                          f"({capacity_name} = {cap})")
     arr[:M.size] = M.ravel().tolist()
+
+
+@lru_cache(maxsize=64)
+def _inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, weights, sched, home):
+    """(bytes of the filled rl_inner_design, r_bar of the home design) of one
+    rotor (cached: the modal realizations and their checks cost ~2 ms a rotor,
+    and a campaign builds one design per flight)."""
+    from .native import flight_library
+    flown = [discretized_inner_loop(scheduled_vehicle(vehicle, rho), rotor, inner, crossover,
+                                    rate_hz, weights) for rho in sched]
+    I = flight_library(precision).structs["rl_inner_design"]()
+    _fill_inner(I, flown[home][0], [f[2] for f in flown], [f[0].r_bar for f in flown])
+    return ctypes.string_at(ctypes.addressof(I), ctypes.sizeof(I)), flown[home][0].r_bar
 
 
 def _fill_inner(I, case, ctls, r_bars):
