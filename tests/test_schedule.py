@@ -207,3 +207,61 @@ def test_scheduling_recovers_flights_the_fixed_design_loses(flight, fixed_status
     assert fixed["status"] == fixed_status and not fixed["success"]
     assert robust["status"] == "ok" and robust["success"]
     assert robust["metrics"]["final_position_error_m"] < 0.05
+
+
+def _meas(k):
+    """A spinning, tilting, drifting measurement sequence (the loops' states move)."""
+    m = np.zeros(12)
+    m[0], m[1] = 0.02 * np.sin(0.3 * k), -0.015 * np.cos(0.2 * k)
+    m[3], m[4], m[5] = 0.1 * np.cos(0.25 * k), 0.08 * np.sin(0.35 * k), 1.9 + 0.05 * np.sin(0.1 * k)
+    m[6:9] = 0.01 * k, -0.005 * k, 2.0 + 0.002 * k
+    return m
+
+
+@pytest.mark.parametrize("rotor", [1, 2])
+def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor):
+    """A controller that moves from design 1 down to design 0 must, from the
+    moving sample on, command exactly what a controller built with design 0
+    alone commands when started from the same state, its Ks state mapped by
+    the struct's map (checked against the dense designs above).  A wrong or
+    missing state map, or the law flown with the constants or r_bar of the
+    design left, gives other commands."""
+    import ctypes
+    d = build_design()
+    single = build_design(outer=OuterLoopDesign(schedule=(SCHEDULE[0],)))
+    a = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    a.report_failure(rotor)
+    every = d.struct.outer_every
+    k = 0
+    while k < 25 or a.state.samples_ft % every != every - 1:
+        a.step(_meas(k))
+        k += 1
+    assert a.state.sched == 1
+    a.state.oi[2] = (SCHEDULE[0] - 1.0) * d.vehicle.g / d.struct.ki_z   # rho = 0.85: move down
+    b = OnboardController(single, position=(0, 0, 2), yaw=0.0)
+    ctypes.memmove(ctypes.addressof(b.state), ctypes.addressof(a.state), ctypes.sizeof(a.state))
+    b.state.design = ctypes.addressof(single.struct)
+    b.state.sched = 0
+    I = d.struct.inner[rotor - 1]
+    n = I.nks
+    M = _block(I, "map", 1, n, 0, 0)                                    # map 1: design 1 -> 0
+    x = np.array(a.state.ks_x[:n])
+    b.state.ks_x[:n] = list(M @ x)
+    for j in range(20):
+        ma, fa = a.step(_meas(k + j))
+        mb, fb = b.step(_meas(k + j))
+        assert a.state.sched == 0
+        assert np.allclose(fa, fb, rtol=1e-12, atol=1e-12), (j, fa, fb)
+    # the same start without the map flies differently (the test can tell)
+    c = OnboardController(single, position=(0, 0, 2), yaw=0.0)
+    a2 = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    a2.report_failure(rotor)
+    for j in range(k):
+        a2.step(_meas(j))
+    a2.state.oi[2] = (SCHEDULE[0] - 1.0) * d.vehicle.g / d.struct.ki_z
+    ctypes.memmove(ctypes.addressof(c.state), ctypes.addressof(a2.state), ctypes.sizeof(a2.state))
+    c.state.design = ctypes.addressof(single.struct)
+    c.state.sched = 0
+    _, f_unmapped = c.step(_meas(k))
+    _, f_moved = a2.step(_meas(k))
+    assert not np.allclose(f_unmapped, f_moved, rtol=1e-9, atol=1e-9)
