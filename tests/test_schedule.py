@@ -219,16 +219,20 @@ def _meas(k):
 
 
 @pytest.mark.parametrize("rotor", [1, 2])
-def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor):
-    """A controller that moves from design 1 down to design 0 must, from the
-    moving sample on, command exactly what a controller built with design 0
-    alone commands when started from the same state, its Ks state mapped by
-    the struct's map (checked against the dense designs above).  A wrong or
-    missing state map, or the law flown with the constants or r_bar of the
-    design left, gives other commands."""
+@pytest.mark.parametrize("to, m", [(0, 1), (2, 2)])   # down (map 1: 1 -> 0), up (map 2: 1 -> 2)
+def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor, to, m):
+    """A controller that moves from design 1 to design ``to`` must, from the
+    moving sample on, command exactly what a controller designed on that
+    design's vehicle alone (k_r / rho, one design, its own law constants)
+    commands from the same state, its Ks state mapped by the struct's map
+    (checked against the dense designs above).  A wrong or missing state
+    map, or the law flown with the constants or r_bar of the design left,
+    gives other commands."""
     import ctypes
     d = build_design()
-    single = build_design(outer=OuterLoopDesign(schedule=(SCHEDULE[0],)))
+    rho = SCHEDULE[to]
+    single = build_design(Vehicle.paper(kr=0.006 / rho), outer=OuterLoopDesign(schedule=(1.0,)))
+    single.struct.md_over_kr = d.struct.md_over_kr   # the outer loop's model of the spin: the paper's
     a = OnboardController(d, position=(0, 0, 2), yaw=0.0)
     a.report_failure(rotor)
     every = d.struct.outer_every
@@ -237,31 +241,30 @@ def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor):
         a.step(_meas(k))
         k += 1
     assert a.state.sched == 1
-    a.state.oi[2] = (SCHEDULE[0] - 1.0) * d.vehicle.g / d.struct.ki_z   # rho = 0.85: move down
+    a.state.oi[2] = (rho + (0.01 if to else -0.01) - 1.0) * d.vehicle.g / d.struct.ki_z
     b = OnboardController(single, position=(0, 0, 2), yaw=0.0)
     ctypes.memmove(ctypes.addressof(b.state), ctypes.addressof(a.state), ctypes.sizeof(a.state))
     b.state.design = ctypes.addressof(single.struct)
     b.state.sched = 0
     I = d.struct.inner[rotor - 1]
     n = I.nks
-    M = _block(I, "map", 1, n, 0, 0)                                    # map 1: design 1 -> 0
     x = np.array(a.state.ks_x[:n])
-    b.state.ks_x[:n] = list(M @ x)
+    b.state.ks_x[:n] = list(_block(I, "map", m, n, 0, 0) @ x)
     for j in range(20):
-        ma, fa = a.step(_meas(k + j))
-        mb, fb = b.step(_meas(k + j))
-        assert a.state.sched == 0
+        _, fa = a.step(_meas(k + j))
+        _, fb = b.step(_meas(k + j))
+        assert a.state.sched == to
         assert np.allclose(fa, fb, rtol=1e-12, atol=1e-12), (j, fa, fb)
-    # the same start without the map flies differently (the test can tell)
-    c = OnboardController(single, position=(0, 0, 2), yaw=0.0)
+    # without the map the same start flies differently (the test can tell)
+    b2 = OnboardController(single, position=(0, 0, 2), yaw=0.0)
     a2 = OnboardController(d, position=(0, 0, 2), yaw=0.0)
     a2.report_failure(rotor)
     for j in range(k):
         a2.step(_meas(j))
-    a2.state.oi[2] = (SCHEDULE[0] - 1.0) * d.vehicle.g / d.struct.ki_z
-    ctypes.memmove(ctypes.addressof(c.state), ctypes.addressof(a2.state), ctypes.sizeof(a2.state))
-    c.state.design = ctypes.addressof(single.struct)
-    c.state.sched = 0
-    _, f_unmapped = c.step(_meas(k))
+    a2.state.oi[2] = (rho + (0.01 if to else -0.01) - 1.0) * d.vehicle.g / d.struct.ki_z
+    ctypes.memmove(ctypes.addressof(b2.state), ctypes.addressof(a2.state), ctypes.sizeof(a2.state))
+    b2.state.design = ctypes.addressof(single.struct)
+    b2.state.sched = 0
+    _, f_unmapped = b2.step(_meas(k))
     _, f_moved = a2.step(_meas(k))
     assert not np.allclose(f_unmapped, f_moved, rtol=1e-9, atol=1e-9)
