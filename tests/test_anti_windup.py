@@ -96,7 +96,7 @@ def failure_flight(rotor, anti_windup):
 
 
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
-def test_anti_windup_bounds_the_tilt_and_excursion_after_a_failure(rotor):
+def test_anti_windup_bounds_the_excursion_after_a_failure(rotor):
     tilt, distance = failure_flight(rotor, True)
     assert tilt <= 0.42 and distance <= 16.4, (tilt, distance)
     _tilt0, distance0 = failure_flight(rotor, False)

@@ -268,3 +268,39 @@ def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor, to, m):
     _, f_unmapped = b2.step(_meas(k))
     _, f_moved = a2.step(_meas(k))
     assert not np.allclose(f_unmapped, f_moved, rtol=1e-9, atol=1e-9)
+
+
+def test_the_schedule_moves_when_every_sample_is_an_outer_one():
+    """Below 150 Hz the outer loop runs every sample (outer_every = 1): the
+    schedule must still move, on those samples."""
+    d = build_design(rate_hz=100.0)
+    assert d.struct.outer_every == 1
+    ctl = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    ctl.report_failure(1)
+    ctl.step(_hover())
+    ctl.state.oi[2] = (1.2 - 1.0) * d.vehicle.g / d.struct.ki_z
+    ctl.step(_hover())
+    assert ctl.state.sched == 2
+
+
+@pytest.mark.parametrize("field, value", [("nsched", 0), ("nsched", 4), ("sched_home", 3),
+                                          ("sched_home", -1), ("sched_up", 0.0)])
+def test_init_refuses_a_design_with_a_bad_schedule(field, value):
+    """rl_init_design returns RL_ERR_ARG for a schedule it cannot fly: no
+    design, more than RL_NSCHED_MAX, a home outside it, thresholds out of
+    order (sched_up[0] = 0 below sched_down[1])."""
+    from rotorloss.controller import ControllerError
+    d = build_design()
+    if field == "sched_up":
+        d.struct.sched_up[0] = value
+    else:
+        setattr(d.struct, field, value)
+    with pytest.raises(ControllerError):
+        OnboardController(d, position=(0, 0, 2), yaw=0.0)
+
+
+def test_a_flight_that_never_goes_fault_tolerant_reports_no_design():
+    case = FailureCase(1)
+    r, _ = sc.run_healthy(case, duration=2.0, log=False)
+    assert r.summary["declared_rotor"] == 0
+    assert r.summary["sched_end"] == -1 and r.summary["sched_switches"] == 0

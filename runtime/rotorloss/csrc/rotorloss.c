@@ -147,6 +147,12 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
   int i;
   if (ctl == 0 || d == 0 || position == 0) return RL_ERR_ARG;
   if (!(d->Ts > RL_C(0.0)) || d->outer_every < 1) return RL_ERR_ARG;
+  /* the schedule: 1..RL_NSCHED_MAX designs, a home among them, and each
+   * threshold pair ordered (a move up cannot be undone by the same trim) */
+  if (d->nsched < 1 || d->nsched > RL_NSCHED_MAX || d->sched_home < 0 || d->sched_home >= d->nsched)
+    return RL_ERR_ARG;
+  for (i = 0; i + 1 < d->nsched; ++i)
+    if (!(d->sched_down[i + 1] < d->sched_up[i])) return RL_ERR_ARG;
   for (i = 0; i < 4; ++i) {
     const rl_inner_design* in = &d->inner[i];
     if (d->det_enable && (d->det_window < 2 || d->det_window > RL_DET_N_MAX || d->det_persist < 1))
@@ -406,6 +412,8 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     for (i = 0; i < 3; ++i) ctl->ref[i] = ctl->att_ref[i];
   } else if (ctl->samples_ft % d->outer_every == 0) {
     outer_references(ctl, x, in->r_bar, d->Ts * (rl_real)d->outer_every);
+    /* an outer loop at the full rate (below 150 Hz): every sample is an outer one */
+    if (d->outer_every == 1 && d->nsched > 1) schedule(ctl, in);
   } else if (d->nsched > 1) {
     schedule(ctl, in); /* between outer samples: the two never share one */
   }

@@ -131,6 +131,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
+  sm->sched_end = -1; /* never fault tolerant */
   sm->status = RL_WORLD_BAD_CONFIG;
   if (!config_ok(w)) return 0;
   Ts = w->dt * w->steps_per_sample;

@@ -92,7 +92,8 @@ typedef struct {
   double max_speed_last; /* largest speed over the last `window` seconds (m/s) */
   double final_error;    /* m */
   long ctl_errors;       /* rl_step calls that returned an error */
-  int sched_end;         /* the controller's scheduled inner-loop design at the end (its telemetry) */
+  int sched_end;         /* the controller's scheduled inner-loop design at the end, an index into
+                          * its schedule (its telemetry; -1: never fault tolerant) */
   int sched_switches;    /* how often the schedule moved */
 } rl_world_summary;
 

@@ -101,9 +101,11 @@ int main(void) {
     for (move = 0; move < 2; ++move) {
       const int from = replay_ctl.sched;
       const rl_real rho = move == 0 ? d->sched_down[from] - RL_C(0.01) : d->sched_up[from] + RL_C(0.01);
-      while (replay_ctl.samples_ft % d->outer_every != d->outer_every - 1) {
+      int spare = d->outer_every; /* at most this many samples to a non-outer one */
+      while (replay_ctl.samples_ft % d->outer_every != d->outer_every - 1 && spare-- > 0) {
         status |= rl_step(&replay_ctl, last, probe_cmd) < 0;
       }
+      status |= spare < 0;
       replay_ctl.oi[2] = (rho - RL_C(1.0)) * d->params[1] / d->ki_z;
       rl_mark_begin();
       status |= rl_step(&replay_ctl, last, probe_cmd) < 0;
