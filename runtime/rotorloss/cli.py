@@ -121,12 +121,32 @@ def _print_report(rep):
 
 
 def _print_parked_report(rep):
-    print(f"failed rotor {rep['failed_rotor']}: parked-rotor inner loop (outer and failure scenarios)")
+    print(f"failed rotor {rep['failed_rotor']}: parked-rotor inner loop (outer and failure scenarios), "
+          f"scheduled on the hover spin at rho = {', '.join(f'{r:g}' for r in rep['schedule'])}")
     print(f"  input directions S (columns; the opposite rotor stays at 0 N): {rep['input_directions_S']}")
-    print(f"  gamma_min = {rep['gamma_min']:.4f}   gamma = {rep['gamma']:.4f}   "
-          f"b(Gs, Ks) = {rep['b_shaped']:.4f}")
-    print(f"  slowest closed-loop pole {rep['slowest_pole']:.3f} rad/s   controller order "
-          f"{rep['controller_order']}   closed loop stable: {rep['closed_loop_stable']}")
+    for d in rep["scheduled"]:
+        print(f"  rho {d['rho']:<5g} r_bar {d['r_bar']:+.4f} rad/s   gamma_min = {d['gamma_min']:.4f}   "
+              f"gamma = {d['gamma']:.4f}   b(Gs, Ks) = {d['b_shaped']:.4f}   slowest pole "
+              f"{d['slowest_pole']:.3f} rad/s   stable: {d['closed_loop_stable']}")
+    print(f"  controller order {rep['controller_order']} per design; design.json's top level and "
+          f"singular_values.png are of rho = {rep['rho']:g}")
+
+
+def _scheduled_parked_designs(vehicle, rotor):
+    """The parked-rotor designs the controller flies (the default schedule on
+    the hover spin, design.scheduled_vehicle), and a report: the home design's,
+    with every scheduled design's margins under ``scheduled``."""
+    from .design import scheduled_vehicle
+    from .failure_case import FailureCase
+    from .inner_design import design_parked_rotor_loop
+    from .outer_design import OuterLoopDesign
+    o = OuterLoopDesign()
+    designs = [(rho, design_parked_rotor_loop(FailureCase(rotor, scheduled_vehicle(vehicle, rho)),
+                                              gyroscopic=o.gyroscopic)) for rho in o.schedule]
+    home_rho, home = min(designs, key=lambda rd: abs(rd[0] - 1.0))
+    rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic)
+    rep["scheduled"] = [dict(d.report(), rho=rho, r_bar=d.case.r_bar) for rho, d in designs]
+    return home, rep
 
 
 def cmd_design(args):
@@ -140,11 +160,14 @@ def cmd_design(args):
 
     from . import outputs
     from .failure_case import FailureCase
-    from .inner_design import design_inner_loop, design_parked_rotor_loop
+    from .inner_design import design_inner_loop
     case = FailureCase(args.failed_rotor, vehicle)
-    design = design_parked_rotor_loop(case) if parked else design_inner_loop(case, crossover)
+    if parked:
+        design, rep = _scheduled_parked_designs(vehicle, args.failed_rotor)
+    else:
+        design = design_inner_loop(case, crossover)
+        rep = design.report()
     design.discretize(args.rate)  # rate check before writing anything
-    rep = design.report()
     with outputs.staged_directory(out, force=args.force) as tmp:
         outputs.write_json(outputs.finite_or_none(rep), tmp / "design.json")
         outputs.plot_singular_values(design, tmp / "singular_values")
