@@ -429,6 +429,8 @@ def test_head_of_info_through_a_shell_pipe(tmp_path):
 @pytest.mark.parametrize("sig,code,word", [(signal.SIGINT, 130, "interrupted"),
                                            (signal.SIGTERM, 143, "terminated")])
 def test_signal_stops_a_long_flight_quickly_leaving_nothing(tmp_path, sig, code, word):
+    from rotorloss.native import flight_library
+    flight_library("double")   # compiled (cached) before: the signal must land in the flight itself
     out = tmp_path / "o"
     p = rotorloss_process(*SIM, "--duration", "600", "--step", "1e-5", "--no-plots", "--out", str(out),
                           stdout=subprocess.PIPE, cwd=tmp_path)
