@@ -304,3 +304,20 @@ def test_a_flight_that_never_goes_fault_tolerant_reports_no_design():
     r, _ = sc.run_healthy(case, duration=2.0, log=False)
     assert r.summary["declared_rotor"] == 0
     assert r.summary["sched_end"] == -1 and r.summary["sched_switches"] == 0
+
+
+def test_capacities_are_the_entries_the_schedule_uses():
+    """A tight bundle compiles RL_KS_NNZ_MAX, RL_MAP_NNZ_MAX and RL_NSCHED_MAX
+    from Design.capacities: they must equal the non-zero entries of the three
+    Ks blocks and the four state maps, counted here block by block."""
+    d = build_design()
+    caps = d.capacities
+    ks, maps = [], []
+    for I in d.struct.inner:
+        n, ny, nw = I.nks, I.ny, I.nw
+        ks.append(sum(np.count_nonzero(_block(I, "ks", k, n, ny, nw)) for k in range(3)))
+        maps.append(sum(np.count_nonzero(_block(I, "map", m, n, 0, 0)) for m in range(4)))
+    assert caps["RL_NSCHED_MAX"] == 3
+    assert caps["RL_KS_NNZ_MAX"] == max(ks) and caps["RL_MAP_NNZ_MAX"] == max(maps)
+    one = build_design(outer=OuterLoopDesign.fixed()).capacities
+    assert one["RL_NSCHED_MAX"] == 1 and one["RL_MAP_NNZ_MAX"] == 1   # no maps: the smallest array
