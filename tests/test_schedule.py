@@ -242,32 +242,29 @@ def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor, to, m):
         k += 1
     assert a.state.sched == 1
     a.state.oi[2] = (rho + (0.01 if to else -0.01) - 1.0) * d.vehicle.g / d.struct.ki_z
-    b = OnboardController(single, position=(0, 0, 2), yaw=0.0)
-    ctypes.memmove(ctypes.addressof(b.state), ctypes.addressof(a.state), ctypes.sizeof(a.state))
-    b.state.design = ctypes.addressof(single.struct)
-    b.state.sched = 0
     I = d.struct.inner[rotor - 1]
     n = I.nks
-    x = np.array(a.state.ks_x[:n])
-    b.state.ks_x[:n] = list(_block(I, "map", m, n, 0, 0) @ x)
+    M = _block(I, "map", m, n, 0, 0)
+
+    def single_from(state, mapped):
+        """A controller on the single design, in ``state`` (Ks's state mapped or not)."""
+        c = OnboardController(single, position=(0, 0, 2), yaw=0.0)
+        ctypes.memmove(ctypes.addressof(c.state), ctypes.addressof(state), ctypes.sizeof(state))
+        c.state.design = ctypes.addressof(single.struct)
+        c.state.sched = 0
+        if mapped:
+            c.state.ks_x[:n] = list(M @ np.array(state.ks_x[:n]))
+        return c
+
+    b, unmapped = single_from(a.state, True), single_from(a.state, False)
+    _, f_unmapped = unmapped.step(_meas(k))
     for j in range(20):
         _, fa = a.step(_meas(k + j))
         _, fb = b.step(_meas(k + j))
         assert a.state.sched == to
         assert np.allclose(fa, fb, rtol=1e-12, atol=1e-12), (j, fa, fb)
-    # without the map the same start flies differently (the test can tell)
-    b2 = OnboardController(single, position=(0, 0, 2), yaw=0.0)
-    a2 = OnboardController(d, position=(0, 0, 2), yaw=0.0)
-    a2.report_failure(rotor)
-    for j in range(k):
-        a2.step(_meas(j))
-    a2.state.oi[2] = (rho + (0.01 if to else -0.01) - 1.0) * d.vehicle.g / d.struct.ki_z
-    ctypes.memmove(ctypes.addressof(b2.state), ctypes.addressof(a2.state), ctypes.sizeof(a2.state))
-    b2.state.design = ctypes.addressof(single.struct)
-    b2.state.sched = 0
-    _, f_unmapped = b2.step(_meas(k))
-    _, f_moved = a2.step(_meas(k))
-    assert not np.allclose(f_unmapped, f_moved, rtol=1e-9, atol=1e-9)
+        if j == 0:   # without the map the same start flies differently (the test can tell)
+            assert not np.allclose(f_unmapped, fa, rtol=1e-9, atol=1e-9)
 
 
 def test_the_schedule_moves_when_every_sample_is_an_outer_one():
