@@ -18,6 +18,7 @@ from rotorloss.controller import OnboardController
 from rotorloss.design import build_design
 from rotorloss.design import discretized_inner_loop
 from rotorloss.vehicle import Vehicle
+from struct_blocks import struct_block
 
 
 def _freq_response(A, B, C, D, Ts, w):
@@ -26,15 +27,8 @@ def _freq_response(A, B, C, D, Ts, w):
 
 
 def _dense_from_struct(I, prefix, n, n_in, n_out, block=0):
-    """The dense [A B; C D] that the compressed rows of the C struct hold
-    (``block``: the k-th of consecutive blocks, as the scheduled Ks)."""
-    nrow = n + n_out + 1
-    row = list(getattr(I, f"{prefix}_row"))[block * nrow:(block + 1) * nrow]
-    entries = getattr(I, prefix)
-    M = np.zeros((n + n_out, n + n_in))
-    for r in range(n + n_out):
-        for k in range(row[r], row[r + 1]):
-            M[r, entries[k].col] = entries[k].val
+    """The dense (A, B, C, D) that the compressed rows of the C struct hold."""
+    M = struct_block(I, prefix, block, n, n_in, n_out)
     return M[:n, :n], M[:n, n:], M[n:, :n], M[n:, n:]
 
 

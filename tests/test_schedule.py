@@ -22,20 +22,10 @@ from rotorloss.design import build_design, discretized_inner_loop
 from rotorloss.failure_case import FailureCase
 from rotorloss.outer_design import OuterLoopDesign
 from rotorloss.vehicle import Vehicle
+from struct_blocks import struct_block as _block
 
 SCHEDULE = (0.85, 1.0, 1.15)
 HYSTERESIS = 0.02
-
-
-def _block(I, prefix, block, n, n_in, n_out):
-    nrow = n + n_out + 1
-    row = list(getattr(I, f"{prefix}_row"))[block * nrow:(block + 1) * nrow]
-    M = np.zeros((n + n_out, n + n_in))
-    for r in range(n + n_out):
-        for k in range(row[r], row[r + 1]):
-            e = getattr(I, prefix)[k]
-            M[r, e.col] = e.val
-    return M
 
 
 def _dense_ks(rotor, rho):
