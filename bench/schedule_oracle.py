@@ -70,7 +70,7 @@ def fly_variants(job):
         # the rest as the controller before the scheduling (OuterLoopDesign.fixed)
         outer_design.controller_designs = lambda _n, g=gyro: (
             dataclasses.replace(outer_design.OuterLoopDesign.fixed(), gyroscopic=g),
-            outer_design.NominalDesign())
+            outer_design.NominalDesign.fixed())
         fl._CACHE.clear()
         try:
             out[name] = int(bool(fl.fly(s)["success"]))

@@ -58,8 +58,15 @@ def test_a_campaign_flight_reaches_its_failure_point_climbing(tmp_path):
 
 
 def test_climbs_the_flight_cannot_fly_are_refused(tmp_path):
-    with pytest.raises(CampaignError, match="vertical speed limit"):
+    # the healthy law climbs at up to 3 m/s and descends at up to 1 m/s (NominalDesign)
+    with pytest.raises(CampaignError, match=r"descent of up to 2 m/s .* descent limit \(1 m/s\)"):
         _plan(tmp_path, "[scenario]\nclimb = { uniform = [-2.0, 0.5] }\ndz = 5.0\n")
+    with pytest.raises(CampaignError, match=r"climb of up to 3.5 m/s .* climb limit \(3 m/s\)"):
+        _plan(tmp_path, "[scenario]\nclimb = { uniform = [-1.0, 3.5] }\ndz = 20.0\n")
+    _plan(tmp_path, "[scenario]\nt_fail = 2.0\nclimb = { uniform = [-1.0, 3.0] }\ndz = 6.0\n")
+    # the controller before the scheduling: 1 m/s both ways
+    with pytest.raises(CampaignError, match=r"climb of up to 1.5 m/s .* climb limit \(1 m/s\)"):
+        _plan(tmp_path, "[scenario]\nt_fail = 2.0\nclimb = 1.5\ndz = 3.0\n", controller="fixed")
     with pytest.raises(CampaignError, match=f"starts below {CLIMB_START_MIN_Z:g} m.*dz must be at least 1 m"):  # 0.5 + 0.5 * 5 - 2
         _plan(tmp_path, "[scenario]\nt_fail = 5.0\nclimb = 0.5\n")
     # legacy: no vertical speed limit, so a faster climb is flown
@@ -93,3 +100,33 @@ def test_climb10_is_tolerance10_with_a_climb():
     assert all(c10[k] == t10[k] for k in t10)
     assert c10["climb"].args == (-1.0, 1.0) and c10["dz"].args == (3.5,)
     Plan(scenarios=["failure"], rotors=[1, 2, 3, 4], n=10, seed=7, duration=60.0, dispersions=c10)
+
+
+@pytest.mark.parametrize("controller, up, down", [("robust", 3.0, 1.0), ("fixed", 1.0, 1.0)])
+def test_the_healthy_law_climbs_and_descends_at_its_own_limits(controller, up, down):
+    """A healthy flight to a target 40 m above, then back down: between 10 m
+    and 34 m of the way (before the approach brakes at e = v / pv) the climb
+    flies at the climb limit and the descent at the descent limit, to 8 %
+    (measured: 3.03-3.16 m/s in the 3 m/s climb, 1.00-1.04 m/s in the 1 m/s
+    descent: the altitude integral, wound up while the climb accelerates,
+    decays with the limited loop's slow pole at 0.2 rad/s).  The expected speeds are the
+    design's stated limits (PX4's default ascent and descent limits for the
+    current controller; 1 m/s both ways for the one before the scheduling),
+    not the code's."""
+    from rotorloss.outer_design import controller_designs
+    outer, nominal = controller_designs(controller)
+    assert (nominal.v_up, nominal.v_down) == (up, down)
+    case = FailureCase(2)
+    sim = sc.outer_simulator(case, outer_design=outer, nominal_design=nominal)
+    x0 = sc.failure_initial_state()
+    z0 = x0[8]
+    t_back = 6.0 + 40.0 / up
+    r, _ = sc.run_healthy(case, duration=t_back + 6.0 + 40.0 / down, target=(0.0, 0.0, z0 + 40.0),
+                          x0=x0, sim=sim, steps=[(t_back, (0.0, 0.0, z0))])
+    t, z, vz = r["t"], r["z"], r["vz"]
+    middle = (z > z0 + 10.0) & (z < z0 + 34.0)
+    climbing, descending = middle & (t < t_back), middle & (t > t_back)
+    assert climbing.sum() > 0.5 * 24.0 / up / 1e-3 and descending.sum() > 0.5 * 24.0 / down / 1e-3
+    assert np.all(np.abs(vz[climbing] - up) < 0.08 * up), (vz[climbing].min(), vz[climbing].max())
+    assert np.all(np.abs(vz[descending] + down) < 0.08 * down), (vz[descending].min(), vz[descending].max())
+    assert np.all(r["mode"] == 0)

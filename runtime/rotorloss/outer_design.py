@@ -106,11 +106,23 @@ class NominalDesign:
     w_int: float = 0.3    # rad/s: integral action of the position loops (0: PD only)
     w_att_boost: float = 30.0   # rad/s: attitude loop while the body rates are large
     boost_rate: float = 1.0     # rad/s: max(|p|, |q|) above which w_att_boost flies (0: never)
+    # vertical speed limits of the healthy altitude loop (0: none): PX4's defaults
+    # (MPC_Z_VEL_MAX_UP 3 m/s, MPC_Z_VEL_MAX_DN 1 m/s; 1 m/s both ways, the fault-
+    # tolerant loop's v_max_z, before the fast climbs of docs/robustness.md)
+    v_up: float = 3.0           # m/s
+    v_down: float = 1.0         # m/s
 
     @classmethod
     def legacy(cls):
-        """The healthy law before the robustness campaigns: 30 rad/s attitude, PD position."""
-        return cls(w_att=30.0, w_int=0.0, boost_rate=0.0)
+        """The healthy law before the robustness campaigns: 30 rad/s attitude, PD
+        position, no vertical speed limit."""
+        return cls(w_att=30.0, w_int=0.0, boost_rate=0.0, v_up=0.0, v_down=0.0)
+
+    @classmethod
+    def fixed(cls):
+        """The healthy law of the controller before the hover-spin scheduling:
+        the defaults, with 1 m/s climbs and descents."""
+        return cls(v_up=1.0, v_down=1.0)
 
     def gains(self):
         """PD attitude gains; position and altitude PID with the characteristic
@@ -122,7 +134,8 @@ class NominalDesign:
                 "att_boost_rate": self.boost_rate,
                 "kp_yaw": self.w_yaw ** 2, "kd_yaw": 2 * self.w_yaw,
                 "kp_pos": kp, "kd_pos": kd, "ki_pos": ki, "pv_pos": kp / kd,
-                "kp_alt": kp, "kd_alt": kd, "ki_alt": ki, "pv_alt": kp / kd}
+                "kp_alt": kp, "kd_alt": kd, "ki_alt": ki, "pv_alt": kp / kd,
+                "v_up_healthy": self.v_up, "v_down_healthy": self.v_down}
 
 
 @dataclass(frozen=True)
@@ -160,7 +173,7 @@ def controller_designs(name):
     if name == "robust":
         return OuterLoopDesign(), NominalDesign()
     if name == "fixed":
-        return OuterLoopDesign.fixed(), NominalDesign()
+        return OuterLoopDesign.fixed(), NominalDesign.fixed()
     if name == "legacy":
         return OuterLoopDesign.legacy(), NominalDesign.legacy()
     raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")

@@ -79,9 +79,9 @@ class _CoastingNominal:
     """The healthy law with the horizontal position loop open: the vehicle
     coasts level at its velocity until the failure (altitude and attitude held)."""
 
-    def __init__(self, legacy=False):
+    def __init__(self, base=None):
         from ..outer_design import NominalDesign
-        self.base = NominalDesign.legacy() if legacy else NominalDesign()
+        self.base = base or NominalDesign()
 
     def gains(self):
         return {**self.base.gains(), "kp_pos": 0.0, "kd_pos": 0.0, "ki_pos": 0.0, "pv_pos": 0.0}
@@ -103,12 +103,12 @@ def _case_and_sim(spec):
     if world_support():
         from ..outer_design import controller_designs
         name = spec.get("controller", "robust")
-        legacy = name == "legacy"
         kw = {"true_vehicle": _vehicle(spec["true_vehicle"]), "world": dict(spec["world"])}
+        outer, nominal = controller_designs(name)
         if name != "robust":
-            kw["outer_design"], kw["nominal_design"] = controller_designs(name)
+            kw["outer_design"], kw["nominal_design"] = outer, nominal
         if coast:
-            kw["nominal_design"] = _CoastingNominal(legacy)
+            kw["nominal_design"] = _CoastingNominal(nominal)
     elif not is_ideal(spec):
         raise FlightError("this simulator has no true_vehicle=/world= yet: only [scenario] "
                           "dispersions can be flown")

@@ -81,11 +81,12 @@ class Plan:
                                     f"{delay:g} s is not before the end of the flight ({self.duration:g} s)")
         if "failure" in self.scenarios and "climb" in hi:
             from ..outer_design import controller_designs
-            v_max = controller_designs(self.controller)[0].v_max_z
-            fastest = max(abs(lo["climb"]), abs(hi["climb"]))
-            if v_max > 0 and fastest > v_max:
-                raise CampaignError(f"failure scenario: climb up to {fastest:g} m/s is faster than "
-                                    f"the healthy law's vertical speed limit ({v_max:g} m/s)")
+            nominal = controller_designs(self.controller)[1]
+            for what, v, v_max in (("climb", hi["climb"], nominal.v_up),
+                                   ("descent", -lo["climb"], nominal.v_down)):
+                if v_max > 0 and v > v_max:
+                    raise CampaignError(f"failure scenario: a {what} of up to {v:g} m/s is faster than "
+                                        f"the healthy law's {what} limit ({v_max:g} m/s)")
             # a climb to the failure point starts below it by climb * t_fail
             z_fail = _START_Z["failure"] + lo.get("dz", 0.0)
             t_fail = hi.get("t_fail", dsp.SCENARIO_KEYS["t_fail"][0])

@@ -259,7 +259,9 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   }
   /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
   w[2] = -d->kp_yaw * wrap_pi(y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
-  w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt, d->v_max_z, &sz);
+  /* climbs and descents have their own limits (a target above: the climb's) */
+  w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt,
+                    e[2] > RL_C(0.0) ? d->v_up_healthy : d->v_down_healthy, &sz);
   rl_nominal_law_eval(x, w, d->k, f_cmd);
   /* integrate only while no set point saturates */
   if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {

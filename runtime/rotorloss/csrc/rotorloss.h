@@ -163,7 +163,9 @@ typedef struct {
   rl_real ipv_xy;
   rl_real ipv_z;
   rl_real v_max_xy;   /* m/s */
-  rl_real v_max_z;    /* m/s */
+  rl_real v_max_z;    /* m/s: the fault-tolerant loop's vertical limit */
+  rl_real v_up_healthy;   /* m/s: the healthy law's climb limit (0: none) */
+  rl_real v_down_healthy; /* m/s: the healthy law's descent limit (0: none) */
   rl_real descent_accel; /* m/s^2: fault tolerant, far above the target: descend at up to sqrt(2 a e) (0: v_max_z) */
   /* outer loop of the fault-tolerant mode: PID at (s + w)^3 per axis */
   rl_real kp_xy;
