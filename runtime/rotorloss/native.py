@@ -28,7 +28,9 @@ import numpy as np
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 CSRC_DIR = PACKAGE_DIR / "csrc"
-CFLAGS = ("-O3", "-std=c99", "-fPIC", "-shared")
+# -fno-math-errno: sqrt becomes one instruction and sin/cos of one angle one sincos
+# call (the same IEEE results: errno is all it drops; never -ffast-math or -march)
+CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-fPIC", "-shared")
 _WARNED = set()
 
 

@@ -8,18 +8,39 @@ comes back as an error; the other flights go on.
 The local pool is a few ``multiprocessing`` worker processes fed one flight
 at a time over a pipe (not ``concurrent.futures``: its pool can neither stop
 a hung flight nor say which flight broke a dead worker).  A hung or dead
-worker is ended (it is ours) and replaced.
+worker is ended (it is ours) and replaced.  Each worker starts with one
+BLAS thread (``OPENBLAS_NUM_THREADS=1`` and its kin, unless already set): the
+workers are the parallelism, and a worker's idle BLAS threads spin after each
+design's linear algebra on the cores the other workers' flights need.
 """
 from __future__ import annotations
 
 import importlib
 import multiprocessing as mp
+import os
 import time
+from contextlib import contextmanager
 from multiprocessing.connection import wait
 
 from .flight import fly
 
 FLY = "rotorloss.campaign.flight:fly"
+# thread-pool sizes of the BLAS and OpenMP runtimes a worker starts with (unless set)
+WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextmanager
+def _worker_environment():
+    """os.environ with WORKER_THREADS' defaults while a worker process is started
+    (a spawned process reads them before it imports numpy); restored after."""
+    added = [k for k in WORKER_THREADS if k not in os.environ]
+    for k in added:
+        os.environ[k] = WORKER_THREADS[k]
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def _resolve(name):
@@ -51,7 +72,8 @@ class _Slot:
         parent, child = ctx.Pipe()
         self.conn = parent
         self.proc = ctx.Process(target=_worker, args=(child, fn_name), daemon=True)
-        self.proc.start()
+        with _worker_environment():
+            self.proc.start()
         child.close()
         self.ready = False
         self.spec = None

@@ -5,25 +5,17 @@
 #include "world.h"
 #include "world_plant.h"
 
-static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
-
-static void rk4(const double* p, double* x, const double* f, double h) {
-  double k1[12], k2[12], k3[12], k4[12], xt[12];
-  int i;
-  rl_world_plant(x, f, p, k1);
-  for (i = 0; i < 12; ++i) xt[i] = x[i] + 0.5 * h * k1[i];
-  rl_world_plant(xt, f, p, k2);
-  for (i = 0; i < 12; ++i) xt[i] = x[i] + 0.5 * h * k2[i];
-  rl_world_plant(xt, f, p, k3);
-  for (i = 0; i < 12; ++i) xt[i] = x[i] + h * k3[i];
-  rl_world_plant(xt, f, p, k4);
-  for (i = 0; i < 12; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+/* v < lo ? lo : (v > hi ? hi : v) for lo <= hi, NaN and signed zeros included,
+ * in the operand order of minsd/maxsd (no branch to mispredict) */
+static double clampd(double v, double lo, double hi) {
+  const double t = hi < v ? hi : v;
+  return lo > t ? lo : t;
 }
 
 int rl_world_rk4(const double params[10], double x[12], const double f[4], double h, long steps) {
   long s;
   if (!(h > 0.0) || steps < 0) return 1;
-  for (s = 0; s < steps; ++s) rk4(params, x, f, h);
+  for (s = 0; s < steps; ++s) rl_world_plant_rk4(params, x, f, h);
   return 0;
 }
 
@@ -61,6 +53,15 @@ static double gauss(rl_rng* r) {
 
 /* sigma times a standard normal draw; no draw at all for an ideal sensor */
 static double noise(rl_rng* r, double sigma) { return sigma > 0.0 ? sigma * gauss(r) : 0.0; }
+
+/* one sample's sensor noise, in the order the sensors read it */
+static void draw_noise(const rl_world_config* w, rl_rng* r, double* nz) {
+  int i;
+  for (i = 0; i < 3; ++i) nz[i] = noise(r, w->noise_attitude);
+  for (i = 0; i < 3; ++i) nz[3 + i] = noise(r, w->noise_rate);
+  for (i = 0; i < 3; ++i) nz[6 + i] = noise(r, w->noise_position);
+  for (i = 0; i < 3; ++i) nz[9 + i] = noise(r, w->noise_velocity);
+}
 
 /* motors over one RK4 step: lag towards the saturated command, rate limit, saturation */
 static void motors_step(const rl_world_config* w, double lag, const double* cmd, double* f, double h) {
@@ -107,6 +108,9 @@ static int config_ok(const rl_world_config* w) {
   for (i = 0; i < 10; ++i)
     if (!isfinite(w->params[i])) return 0;
   if (!(w->ramp_until >= 0.0) || !isfinite(w->ramp_until)) return 0;
+  if (!isfinite(w->accel_at)) return 0;
+  for (i = 0; i < 3; ++i)
+    if (!isfinite(w->accel[i])) return 0;
   for (i = 0; i < 3; ++i)
     if (!isfinite(w->ramp_rate[i]) || !isfinite(w->ramp_from[i])) return 0;
   if (!(w->noise_attitude >= 0.0 && w->noise_rate >= 0.0 && w->noise_position >= 0.0 &&
@@ -124,10 +128,13 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   rl_rng rng;
   double x[12], f[4], fd[4], cmd[4] = {0.0, 0.0, 0.0, 0.0}, hist[RL_LAT_MAX][12];
   double t = 0.0, Ts, lag, t_window;
+  double nz[12]; /* the coming sample's sensor noise: drawn ahead, while the plant integrates
+                  * (the same draws in the same order as drawing at the sample) */
   rl_real pos[3], meas[12], cmd_r[4], tmp[4];
   long k, rows = 0;
   int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
   int ramping = w->ramp_until > 0.0 && w->has_target;
+  int accel_fed = !(w->accel_at >= 0.0) || !w->has_target;
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
@@ -162,12 +169,14 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   sm->min_z = x[8];
   sm->z_at_fail = x[8];
   sm->vz_at_fail = x[11];
+  sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
   if (!flying(w, x, &status)) {
     sm->status = status;
     memcpy(sm->x_end, x, sizeof x);
     return 0;
   }
 
+  draw_noise(w, &rng, nz);
   for (k = 0; k <= w->n_samples; ++k) {
     double tilt, err, speed, e2 = 0.0;
     if (stop && *stop) {
@@ -178,6 +187,12 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
       failed = 1;
       sm->z_at_fail = x[8];
       sm->vz_at_fail = x[11];
+      sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
+    }
+    if (!accel_fed && t + 1e-12 >= w->accel_at) {
+      for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->accel[i];
+      rl_set_accel_feedforward(&ctl, pos);
+      accel_fed = 1;
     }
     if (ramping) {
       if (t + 1e-12 < w->ramp_until) {
@@ -201,10 +216,10 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     {
       double* m = hist[k % (w->latency_samples + 1)];
       const double* seen;
-      for (i = 0; i < 3; ++i) m[i] = x[i] + noise(&rng, w->noise_attitude);
-      for (i = 0; i < 3; ++i) m[3 + i] = x[3 + i] + w->gyro_bias[i] + noise(&rng, w->noise_rate);
-      for (i = 0; i < 3; ++i) m[6 + i] = x[6 + i] + noise(&rng, w->noise_position);
-      for (i = 0; i < 3; ++i) m[9 + i] = x[9 + i] + noise(&rng, w->noise_velocity);
+      for (i = 0; i < 3; ++i) m[i] = x[i] + nz[i];
+      for (i = 0; i < 3; ++i) m[3 + i] = x[3 + i] + w->gyro_bias[i] + nz[3 + i];
+      for (i = 0; i < 3; ++i) m[6 + i] = x[6 + i] + nz[6 + i];
+      for (i = 0; i < 3; ++i) m[9 + i] = x[9 + i] + nz[9 + i];
       seen = hist[(k >= w->latency_samples ? k - w->latency_samples : 0) % (w->latency_samples + 1)];
       for (i = 0; i < 12; ++i) meas[i] = (rl_real)seen[i];
       if (meas_log)
@@ -256,11 +271,12 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     sm->final_error = err;
     sm->t_end = t;
     if (k == w->n_samples) break;
+    draw_noise(w, &rng, nz); /* the next sample's noise (independent of the state) */
     /* -- the plant over one sample -- */
     for (s = 0; s < w->steps_per_sample; ++s) {
       motors_step(w, lag, cmd, f, w->dt);
       delivered(w, failed, f, fd);
-      rk4(w->params, x, fd, w->dt);
+      rl_world_plant_rk4(w->params, x, fd, w->dt);
       if (!flying(w, x, &status)) break;
     }
     if (status != RL_WORLD_OK) break;

@@ -4,6 +4,7 @@
 #ifndef ROTORLOSS_WORLD_PLANT_H
 #define ROTORLOSS_WORLD_PLANT_H
 
-int rl_world_plant(const double x[12], const double f[4], const double params[10], double xdot[12]);
+/* One classical RK4 step of h (s) of the generated plant with constant thrusts f (in place). */
+void rl_world_plant_rk4(const double params[10], double x[12], const double f[4], double h);
 
 #endif

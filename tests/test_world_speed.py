@@ -1,0 +1,127 @@
+"""The world's faster paths fly the same bits as the plain ones.
+
+* The RK4 step (csrc/world_plant.c evaluates its own inline copy of the
+  generated plant) equals, bit for bit, the classical step written out here in
+  the world's operation order on the generated plant's own compiled wrapper
+  (generated/plant.c through the runtime library).
+* The sensor noise (csrc/world.c draws each sample's noise ahead, while the
+  plant integrates) is the stream of its documented generator, splitmix64 +
+  Box-Muller, drawn in the sensors' order, re-implemented here: every
+  measurement handed to the controller equals state + bias + sigma * draw.
+"""
+import ctypes
+import math
+
+import numpy as np
+import pytest
+
+from rotorloss.native import default_library, flight_library
+
+H = 5e-4  # the world's RK4 step (s)
+PARAMS = np.array([0.5, 9.81, 0.0062, 0.0122, 0.28, 0.0023, 0.0055, 0.0065, 1.4e-5, 3.1e-5])
+
+
+def _world_rk4(params, x, f, h, steps=1):
+    fn = flight_library("double").lib.rl_world_rk4
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_long]
+    params = np.ascontiguousarray(params, dtype=float)
+    x = np.array(x, dtype=float)
+    f = np.ascontiguousarray(f, dtype=float)
+    assert fn(params.ctypes.data, x.ctypes.data, f.ctypes.data, h, steps) == 0
+    return x
+
+
+def _rk4_here(plant, params, x, f, h):
+    """Classical RK4 in the world's order of operations (IEEE double, no contraction)."""
+    k1 = plant(x, f, params)
+    k2 = plant(x + 0.5 * h * k1, f, params)
+    k3 = plant(x + 0.5 * h * k2, f, params)
+    k4 = plant(x + h * k3, f, params)
+    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def test_world_rk4_step_is_bit_identical_to_the_generated_plant_step():
+    plant = default_library().function("plant")
+    rng = np.random.default_rng(20140202)
+    for n in range(400):
+        x = np.empty(12)
+        x[0:2] = rng.uniform(-1.2, 1.2, 2)
+        x[2] = rng.uniform(-40.0, 40.0) if n % 4 else rng.uniform(-1e4, 1e4)  # spun-up yaw
+        x[3:6] = rng.uniform(-30.0, 30.0, 3)
+        x[6:9] = rng.uniform(-50.0, 50.0, 3)
+        x[9:12] = rng.uniform(-10.0, 10.0, 3)
+        f = rng.uniform(-0.5, 6.0, 4)              # below zero too: the plant's max(0, f)
+        if n % 5 == 0:
+            f[rng.integers(4)] = 0.0               # a stopped rotor
+        params = PARAMS * rng.uniform(0.8, 1.2, 10)
+        np.testing.assert_array_equal(_world_rk4(params, x, f, H), _rk4_here(plant, params, x, f, H))
+
+
+def test_world_rk4_many_steps_are_the_steps_one_by_one():
+    plant = default_library().function("plant")
+    x = np.array([0.2, -0.3, 0.4, 1.0, -2.0, 25.0, 0.0, 0.0, 1.0, 0.5, -0.2, 0.1])
+    f = np.array([1.4, 0.0, 1.3, 1.2])
+    y = x.copy()
+    for _ in range(200):
+        y = _rk4_here(plant, PARAMS, y, f, H)
+    np.testing.assert_array_equal(_world_rk4(PARAMS, x, f, H, 200), y)
+
+
+# -- sensor noise ------------------------------------------------------------------
+
+_M64 = (1 << 64) - 1
+
+
+class _Stream:
+    """splitmix64 (Steele, Lea & Flood 2014) + Box-Muller (cos first, then its sin)."""
+
+    def __init__(self, seed):
+        self.s, self.spare = seed & _M64, None
+
+    def _next(self):
+        self.s = (self.s + 0x9E3779B97F4A7C15) & _M64
+        z = self.s
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+        return z ^ (z >> 31)
+
+    def _uniform(self):  # (0, 1]
+        return (float(self._next() >> 11) + 1.0) * (1.0 / 9007199254740992.0)
+
+    def gauss(self):
+        if self.spare is not None:
+            g, self.spare = self.spare, None
+            return g
+        u1, u2 = self._uniform(), self._uniform()
+        rad = math.sqrt(-2.0 * math.log(u1))
+        self.spare = rad * math.sin(6.283185307179586 * u2)
+        return rad * math.cos(6.283185307179586 * u2)
+
+
+@pytest.mark.parametrize("latency", [0, 2])
+def test_measurements_are_state_plus_bias_plus_the_documented_noise_stream(latency):
+    from rotorloss import scenarios as sc
+    from rotorloss.failure_case import FailureCase
+    from rotorloss.simulator import Simulator
+    sigma = (1e-3, 4e-3, 0.0, 6e-3)   # attitude, rate, position (ideal: no draw), velocity
+    bias = [0.003, -0.002, 0.001]
+    seed = 987654321
+    sim = Simulator(FailureCase(3), world={"noise_attitude": sigma[0], "noise_rate": sigma[1],
+                                           "noise_position": sigma[2], "noise_velocity": sigma[3],
+                                           "gyro_bias": bias, "latency_samples": latency,
+                                           "seed": seed, "tau_motor": 0.02})
+    x0 = sc.failure_initial_state()
+    r = sim.run(0.4, x0=x0, outer={"target": tuple(x0[6:9])}, failure={"t_fail": 0.1, "detect_delay": 0.05},
+                measurements=True)
+    assert r.status == "ok" and r.measurements.shape[0] == 401
+    states = r.log[:, 1:13]
+    stream = _Stream(seed)
+    sensed = np.empty_like(states)
+    for k in range(states.shape[0]):
+        for j in range(12):
+            s = sigma[j // 3]
+            n = s * stream.gauss() if s > 0.0 else 0.0
+            sensed[k, j] = (states[k, j] + bias[j - 3] + n) if 3 <= j < 6 else states[k, j] + n
+    seen = np.array([sensed[max(k - latency, 0)] for k in range(states.shape[0])])
+    np.testing.assert_array_equal(r.measurements, seen)
