@@ -222,3 +222,30 @@ def test_without_slew_the_spin_set_point_steps_to_the_outer_loops():
     e = np.array([0.0, 0.0, 0.3])
     refs, v = outer_step(case, x, e)
     assert refs[2] == pytest.approx((e[2] + v.g) * v.m * v.d / v.kr, rel=1e-12)
+
+
+def test_the_acceleration_feedforward_tilts_the_healthy_vehicle(design):
+    """rl_set_accel_feedforward: at rest on the set point, the healthy law's
+    attitude set points are the small-angle tilt that gives the fed-forward
+    Earth-frame acceleration, a = g R(psi) (theta, -phi), within the healthy
+    tilt limit; NaN is refused; the hand-over clears it."""
+    g, psi = design.vehicle.g, 0.7
+    x = np.zeros(12)
+    x[2], x[8] = psi, 2.0
+    a = np.array([0.5, -0.3, 0.0])
+    ctl = OnboardController(design, position=x[6:9], yaw=psi)
+    ctl.set_accel_feedforward(a)
+    assert ctl.step(x)[0] == 0
+    phi_d, theta_d, _ = ctl.references
+    c, s = np.cos(psi), np.sin(psi)
+    assert g * (c * theta_d + s * phi_d) == pytest.approx(a[0], abs=1e-12)
+    assert g * (s * theta_d - c * phi_d) == pytest.approx(a[1], abs=1e-12)
+    # far beyond the tilt limit: clamped at it
+    ctl.set_accel_feedforward((100.0, 0.0, 0.0))
+    ctl.step(x)
+    lim = design.struct.tilt_ref_max_healthy
+    assert np.max(np.abs(ctl.references[:2])) == pytest.approx(lim, abs=1e-15)
+    with pytest.raises(ControllerError, match="rl_set_accel_feedforward"):
+        ctl.set_accel_feedforward((0.0, np.nan, 0.0))
+    ctl.report_failure(2)
+    assert list(ctl.state.acc_ff) == [0.0, 0.0, 0.0]

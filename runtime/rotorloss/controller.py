@@ -2,8 +2,8 @@
 
 For tests, harnesses and replays: the same compiled controller the world
 flies, through its public C API (rl_init_design, rl_set_target,
-rl_report_failure, rl_set_attitude_reference, rl_set_thrust_estimate,
-rl_step).  Flights are flown by the world in C (rotorloss.simulator), not
+rl_set_accel_feedforward, rl_report_failure, rl_set_attitude_reference,
+rl_set_thrust_estimate, rl_step).  Flights are flown by the world in C (rotorloss.simulator), not
 through this per-call path.
 """
 from __future__ import annotations
@@ -36,7 +36,7 @@ class OnboardController:
         self._real = self._fl.real
         self.state = self._fl.structs["rl_controller"]()
         lib = self._fl.lib
-        for name in ("rl_init_design", "rl_set_target", "rl_report_failure",
+        for name in ("rl_init_design", "rl_set_target", "rl_set_accel_feedforward", "rl_report_failure",
                      "rl_set_attitude_reference", "rl_set_thrust_estimate", "rl_step"):
             getattr(lib, name).restype = ctypes.c_int
         self._lib = lib
@@ -60,6 +60,12 @@ class OnboardController:
     def set_target(self, target):
         return self._check(self._lib.rl_set_target(ctypes.byref(self.state), self._vec(target, 3)),
                            "rl_set_target")
+
+    def set_accel_feedforward(self, accel):
+        """Earth-frame acceleration feedforward of the healthy position loops (m/s^2)."""
+        return self._check(self._lib.rl_set_accel_feedforward(ctypes.byref(self.state),
+                                                               self._vec(accel, 3)),
+                           "rl_set_accel_feedforward")
 
     def report_failure(self, rotor):
         return self._check(self._lib.rl_report_failure(ctypes.byref(self.state), ctypes.c_int(rotor)),

@@ -106,17 +106,20 @@ def failure_initial_state(start=FAILURE_START):
 
 def run_failure(case: FailureCase, duration=60.0, fail_at=2.0, detect_delay=None,
                 target=FAILURE_TARGET, x0=None, sim=None, outer_design=None, nominal_design=None,
-                fail_fraction=None, ramp=None, **run_kw):
+                fail_fraction=None, ramp=None, manoeuvre=None, **run_kw):
     """Healthy hover under the nominal law, rotor J fails at ``fail_at``, the
     world reports it ``detect_delay`` later (None: the controller must detect
     it) and the fault-tolerant loops fly to ``target``.  ``ramp`` (start, rate,
-    until): a commanded climb or cruise before the failure (Simulator.run)."""
+    until): a commanded climb or cruise before the failure; ``manoeuvre``
+    (accel, from): an acceleration fed forward from ``from`` on (Simulator.run)."""
     sim = sim or outer_simulator(case, outer_design=outer_design, nominal_design=nominal_design)
     x0 = failure_initial_state() if x0 is None else x0
     failure = {"t_fail": fail_at, "detect_delay": detect_delay, "fail_fraction": fail_fraction}
     outer = {"target": tuple(target)}
     if ramp is not None:
         outer["ramp"] = ramp
+    if manoeuvre is not None:
+        outer["manoeuvre"] = manoeuvre
     return sim.run(duration, x0=x0, outer=outer, failure=failure, **run_kw), sim
 
 

@@ -238,7 +238,10 @@ class Simulator:
         outer : dict with ``target`` (position set point, m): fly both loops.
             Optional ``waypoints`` [(t, position)], and ``ramp`` (start, rate,
             until): the set point moves from ``start`` (m) at ``rate`` (m/s)
-            until ``until`` (s), then becomes ``target``.
+            until ``until`` (s), then becomes ``target``; ``manoeuvre`` (accel,
+            from): the guidance feeds the Earth-frame acceleration ``accel``
+            (m/s^2) forward from ``from`` (s) on (rl_set_accel_feedforward;
+            the hand-over clears it).
         failure : dict with ``t_fail`` and ``detect_delay`` (s): the healthy
             vehicle flies on four rotors until t_fail; the world reports the
             failure to the controller detect_delay later (needs ``outer``).
@@ -309,6 +312,12 @@ class Simulator:
                 W.ramp_from[:] = list(_vector("ramp start", start, 3))
                 W.ramp_rate[:] = list(_vector("ramp rate", rate, 3))
                 W.ramp_until = _finite("ramp end", until, 0.0)
+            if outer.get("manoeuvre") is not None:
+                accel, t_from = outer["manoeuvre"]
+                W.accel[:] = list(_vector("manoeuvre acceleration", accel, 3))
+                W.accel_at = _finite("manoeuvre start", t_from, 0.0)
+            else:
+                W.accel_at = -1.0
         else:
             r_d = case.r_bar if refs[2] is None else refs[2]
             W.attitude_only = 1

@@ -70,6 +70,12 @@ SCENARIO_KEYS = {
     "climb": (0.0, "m/s", ("failure",),
               "vertical speed at the failure (+ climbing, - descending): the healthy phase "
               "flies a commanded climb (its set point moves at this rate) up to the failure point"),
+    "tilt": (0.0, "rad", ("failure",),
+             "bank at the failure: for the last `manoeuvre` seconds before it the healthy phase "
+             "accelerates horizontally (an acceleration feedforward of g tilt, the tilt of the "
+             "healthy law's small-angle set points) toward a direction drawn uniformly in [0, 2 pi)"),
+    "manoeuvre": (1.0, "s", ("failure",),
+                  "how long before the failure the acceleration of `tilt` starts (at most t_fail)"),
     **{k: (0.0, "rad" if k in ("dphi", "dtheta", "dpsi") else "rad/s" if k in ("dp", "dq", "dr") else "m",
            ("failure", "outer", "inner", "healthy") if k not in ("dx", "dy", "dz")
            else ("failure", "outer", "healthy"),
@@ -136,7 +142,7 @@ def _check_range(source, table, key, lo, hi):
                 raise DispersionError(f"{where} must be non-negative, got {lo!r}")
         elif lo <= 0:
             raise DispersionError(f"{where} must be positive, got {lo!r}")
-    elif table == "world" or key in ("t_fail", "detect_delay", "speed"):
+    elif table == "world" or key in ("t_fail", "detect_delay", "speed", "tilt", "manoeuvre"):
         if lo < 0:
             raise DispersionError(f"{where} must be non-negative, got {lo!r}")
 

@@ -138,9 +138,13 @@ def initial_state(spec, case):
         # level coast: x'' = -(k_t/m) x' (Eq. 5 drag, true vehicle), so v(t) = v0 e^{-c t}
         tv = spec["true_vehicle"]
         c, T = tv["kt"] / tv["m"], scen["t_fail"]
-        v_fail = scen["speed"] * np.array([math.cos(scen["heading"]), math.sin(scen["heading"])])
+        v_fail = scen.get("speed", 0.0) * np.array([math.cos(scen["heading"]), math.sin(scen["heading"])])
+        travel = np.zeros(2)
+        if scen.get("tilt"):
+            v_fail, travel, T_m = _manoeuvre_start(spec, v_fail, c)
+            T -= T_m
         v0 = v_fail * math.exp(c * T)
-        travel = v0 * (-math.expm1(-c * T) / c if c > 0 else T)
+        travel = travel + v0 * (-math.expm1(-c * T) / c if c > 0 else T)
         x0[6:8] -= travel
         x0[9:11] = v0
     if spec["scenario"] == "failure" and scen.get("climb"):
@@ -148,6 +152,32 @@ def initial_state(spec, case):
         x0[8] -= scen["climb"] * scen["t_fail"]
         x0[11] = scen["climb"]
     return x0
+
+
+def _manoeuvre_start(spec, v_fail, c):
+    """Velocity at the manoeuvre's start, the way flown during it and its
+    duration T_m, for a vehicle that reaches ``v_fail`` at the failure.
+
+    During the manoeuvre the bank follows the healthy attitude loop's step
+    response, critically damped at w = w_att (PD on the linearized double
+    integrator): s(t) = 1 - (1 + w t) e^{-w t}; the vehicle accelerates at
+    a s(t) with a = g tan(tilt) toward tilt_heading, against the drag c:
+    v' = a s(t) - c v, so v(t) = e^{-c t} v_m + a J(t) with
+    J(t) = int_0^t e^{-c (t - u)} s(u) du (trapezoidal, 1 ms steps)."""
+    from ..outer_design import controller_designs
+    scen, tv = spec["scenario_values"], spec["true_vehicle"]
+    T_m = min(scen["manoeuvre"], scen["t_fail"])
+    w = controller_designs(spec.get("controller", "robust"))[1].w_att
+    a = tv["g"] * math.tan(scen["tilt"]) * np.array(
+        [math.cos(scen["tilt_heading"]), math.sin(scen["tilt_heading"])])
+    t = np.linspace(0.0, T_m, max(2, int(round(T_m / 1e-3)) + 1))
+    integrand = np.exp(c * t) * (1.0 - (1.0 + w * t) * np.exp(-w * t))
+    cum = np.concatenate(([0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(t))))
+    J = np.exp(-c * t) * cum
+    v_m = (v_fail - a * J[-1]) * math.exp(c * T_m)
+    way_of_vm = -math.expm1(-c * T_m) / c if c > 0 else T_m   # int_0^T e^{-c t} dt
+    way_of_a = float(np.sum(0.5 * (J[1:] + J[:-1]) * np.diff(t)))
+    return v_m, v_m * way_of_vm + a * way_of_a, T_m
 
 
 def simulate(spec, log=True):
@@ -167,6 +197,14 @@ def simulate(spec, log=True):
         start = np.array(x0[6:9], float)
         start[2] += scen["climb"] / sim.onboard.struct.pv_alt
         run_kw["ramp"] = (tuple(start), (0.0, 0.0, scen["climb"]), scen["t_fail"])
+    if spec["scenario"] == "failure" and scen.get("tilt"):
+        # the guidance feeds the acceleration of the bank forward, from the
+        # manoeuvre's start on; the hand-over clears it (rl_report_failure).
+        # g tilt: the healthy law's set points are small-angle, a / g
+        g = spec["design_vehicle"]["g"]
+        psi = scen["tilt_heading"]
+        accel = (g * scen["tilt"] * math.cos(psi), g * scen["tilt"] * math.sin(psi), 0.0)
+        run_kw["manoeuvre"] = (accel, max(0.0, scen["t_fail"] - scen["manoeuvre"]))
     return sc.run_scenario(spec["scenario"], case, sim, duration=duration, x0=x0,
                            fail_at=scen.get("t_fail"), detect_delay=delay, **run_kw)
 
@@ -192,6 +230,8 @@ def _world_metrics(spec, s):
         m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"])
         m["drop_below_failure_altitude_m"] = max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
         m["vertical_speed_at_failure_mps"] = float(s["vz_at_fail"])
+        if "tilt_at_fail" in s:
+            m["tilt_at_failure_rad"] = float(s["tilt_at_fail"])
         reported["declared_rotor"] = int(s["declared_rotor"]) or None
         reported["detection_time_s"] = (None if s["declared_at"] < 0
                                         else float(s["declared_at"]) - t_fail)

@@ -27,6 +27,10 @@ _START_Z = {"failure": 2.0, "outer": 5.0, "healthy": 2.0}
 CLIMB_START_MIN_Z = 0.5  # m: the lowest start of a commanded climb to its failure point
 
 
+# a drawn direction (uniform in [0, 2 pi)) follows each of these quantities
+_DIRECTIONS = {"speed": "heading", "tilt": "tilt_heading"}
+
+
 class CampaignError(ValueError):
     """A campaign that cannot be set up or resumed (one-line message)."""
 
@@ -79,6 +83,14 @@ class Plan:
             if t_fail + delay >= self.duration:
                 raise CampaignError(f"failure scenario: t_fail up to {t_fail:g} s + detect_delay up to "
                                     f"{delay:g} s is not before the end of the flight ({self.duration:g} s)")
+        if "failure" in self.scenarios and "tilt" in hi:
+            from ..outer_design import controller_designs
+            lim = controller_designs(self.controller)[0].tilt_ref_max  # the healthy law's too
+            if hi["tilt"] > lim:
+                raise CampaignError(f"failure scenario: a bank of up to {hi['tilt']:g} rad is more than "
+                                    f"the healthy law's tilt limit ({lim:g} rad)")
+            if hi["tilt"] > 0 and not lo.get("manoeuvre", dsp.SCENARIO_KEYS["manoeuvre"][0]) > 0:
+                raise CampaignError("failure scenario: a bank needs a manoeuvre of positive duration")
         if "failure" in self.scenarios and "climb" in hi:
             from ..outer_design import controller_designs
             nominal = controller_designs(self.controller)[1]
@@ -143,12 +155,13 @@ class Plan:
         return sorted(keys, key=lambda k: (table_order[dsp.ALL_KEYS[k]], list(dsp.TABLES[dsp.ALL_KEYS[k]]).index(k)))
 
     def columns(self):
-        """Drawn-value columns of flights.csv (``heading`` follows ``speed``)."""
+        """Drawn-value columns of flights.csv (``heading`` follows ``speed``,
+        ``tilt_heading`` follows ``tilt``)."""
         out = []
         for k in self.quantities:
             out.append(k)
-            if k == "speed":
-                out.append("heading")
+            if k in _DIRECTIONS:
+                out.append(_DIRECTIONS[k])
         return out
 
     def locate(self, flight):
@@ -173,10 +186,11 @@ class Plan:
                 continue
             else:
                 values[k] = self.dispersions[k].draw(self.seed, draw, self.design.get(k))
-            if k == "speed":
+            if k in _DIRECTIONS:
+                name = _DIRECTIONS[k]
                 rng = np.random.default_rng(np.random.SeedSequence(
-                    self.seed, spawn_key=(draw, zlib.crc32(b"scenario.heading"))))
-                values["heading"] = float(rng.uniform(0.0, 2 * np.pi))
+                    self.seed, spawn_key=(draw, zlib.crc32(f"scenario.{name}".encode()))))
+                values[name] = float(rng.uniform(0.0, 2 * np.pi))
         for k in later:
             other = self.dispersions[k].args[0]
             values[k] = self.dispersions[k].draw(self.seed, draw, self.design[k],
@@ -200,8 +214,11 @@ class Plan:
         world["seed"] = seed
         scen = {k: used.get(k, d[0]) for k, d in dsp.SCENARIO_KEYS.items() if scenario in d[2]}
         if scenario == "failure":
-            scen["coast"] = "speed" in used  # healthy phase coasts at the drawn velocity
+            # the healthy phase coasts at the drawn velocity (and accelerates at the drawn bank)
+            scen["coast"] = "speed" in used or "tilt" in used
             scen["heading"] = used.get("heading", 0.0)
+            if "tilt" in used:
+                scen["tilt_heading"] = used.get("tilt_heading", 0.0)
         return {"flight": flight, "draw": draw, "seed": seed, "scenario": scenario, "rotor": rotor,
                 "duration": self.duration, "drawn": used, "design_vehicle": dict(self.design),
                 "true_vehicle": true_vehicle, "world": world, "scenario_values": scen,
@@ -226,7 +243,7 @@ class Plan:
 
 def applies(key, scenario):
     """Whether quantity ``key`` takes part in ``scenario`` (t_fail only in failure, ...)."""
-    base = "speed" if key == "heading" else key
+    base = {v: k for k, v in _DIRECTIONS.items()}.get(key, key)
     if base in dsp.SCENARIO_KEYS:
         return scenario in dsp.SCENARIO_KEYS[base][2]
     return True

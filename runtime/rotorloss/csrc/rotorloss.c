@@ -184,6 +184,15 @@ int rl_set_target(rl_controller* ctl, const rl_real target[3]) {
   return 0;
 }
 
+int rl_set_accel_feedforward(rl_controller* ctl, const rl_real accel[3]) {
+  int i;
+  if (ctl == 0 || accel == 0) return RL_ERR_ARG;
+  for (i = 0; i < 3; ++i)
+    if (!isfinite(accel[i])) return RL_ERR_NONFINITE;
+  for (i = 0; i < 3; ++i) ctl->acc_ff[i] = accel[i];
+  return 0;
+}
+
 int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]) {
   int i;
   if (ctl == 0 || ref == 0) return RL_ERR_ARG;
@@ -213,6 +222,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->mode = RL_MODE_FAULT_TOLERANT;
   ctl->failed = rotor;
   ctl->samples_ft = 0;
+  memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
   /* the fault-tolerant loops start from rest */
   memset(ctl->oi, 0, sizeof ctl->oi);
   ctl->r_cmd_set = 0;
@@ -235,8 +245,10 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   int i;
   rl_nominal_outputs_eval(x, d->k, y, dy);
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  ax = axis_accel(e[0], x[9], ctl->hi[0], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sx);
-  ay = axis_accel(e[1], x[10], ctl->hi[1], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sy);
+  ax = axis_accel(e[0], x[9], ctl->hi[0], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sx) +
+       ctl->acc_ff[0];
+  ay = axis_accel(e[1], x[10], ctl->hi[1], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sy) +
+       ctl->acc_ff[1];
   ctl->ref[0] = clamp((sp * ax - cp * ay) * d->inv_g, -lim, lim);
   ctl->ref[1] = clamp((cp * ax + sp * ay) * d->inv_g, -lim, lim);
   ctl->ref[2] = RL_C(0.0);
@@ -261,7 +273,8 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   w[2] = -d->kp_yaw * wrap_pi(y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
   /* climbs and descents have their own limits (a target above: the climb's) */
   w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt,
-                    e[2] > RL_C(0.0) ? d->v_up_healthy : d->v_down_healthy, &sz);
+                    e[2] > RL_C(0.0) ? d->v_up_healthy : d->v_down_healthy, &sz) +
+         ctl->acc_ff[2];
   rl_nominal_law_eval(x, w, d->k, f_cmd);
   /* integrate only while no set point saturates */
   if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {

@@ -108,6 +108,9 @@ static int config_ok(const rl_world_config* w) {
   for (i = 0; i < 10; ++i)
     if (!isfinite(w->params[i])) return 0;
   if (!(w->ramp_until >= 0.0) || !isfinite(w->ramp_until)) return 0;
+  if (!isfinite(w->accel_at)) return 0;
+  for (i = 0; i < 3; ++i)
+    if (!isfinite(w->accel[i])) return 0;
   for (i = 0; i < 3; ++i)
     if (!isfinite(w->ramp_rate[i]) || !isfinite(w->ramp_from[i])) return 0;
   if (!(w->noise_attitude >= 0.0 && w->noise_rate >= 0.0 && w->noise_position >= 0.0 &&
@@ -131,6 +134,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   long k, rows = 0;
   int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
   int ramping = w->ramp_until > 0.0 && w->has_target;
+  int accel_fed = !(w->accel_at >= 0.0) || !w->has_target;
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
@@ -165,6 +169,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   sm->min_z = x[8];
   sm->z_at_fail = x[8];
   sm->vz_at_fail = x[11];
+  sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
   if (!flying(w, x, &status)) {
     sm->status = status;
     memcpy(sm->x_end, x, sizeof x);
@@ -182,6 +187,12 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
       failed = 1;
       sm->z_at_fail = x[8];
       sm->vz_at_fail = x[11];
+      sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
+    }
+    if (!accel_fed && t + 1e-12 >= w->accel_at) {
+      for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->accel[i];
+      rl_set_accel_feedforward(&ctl, pos);
+      accel_fed = 1;
     }
     if (ramping) {
       if (t + 1e-12 < w->ramp_until) {

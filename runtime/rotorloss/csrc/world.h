@@ -69,6 +69,9 @@ typedef struct {
                           * (a commanded climb or cruise), then rl_set_target(target) */
   double ramp_from[3];   /* m */
   double ramp_rate[3];   /* m/s */
+  double accel_at;       /* >= 0: from then on the guidance feeds accel forward
+                          * (rl_set_accel_feedforward, once; a manoeuvre); < 0: never */
+  double accel[3];       /* m/s^2, Earth frame */
   int n_waypoints;       /* position steps: rl_set_target(waypoint[i]) at waypoint_t[i] */
   double waypoint_t[RL_WORLD_MAX_WAYPOINTS];
   double waypoint[RL_WORLD_MAX_WAYPOINTS * 3];
@@ -87,6 +90,7 @@ typedef struct {
   double min_z;          /* m */
   double z_at_fail;      /* m */
   double vz_at_fail;     /* m/s: vertical speed when the rotor fails */
+  double tilt_at_fail;   /* rad: the body z axis from the vertical, acos(cos phi cos theta), at the failure */
   double max_error;      /* largest distance from the controller's position set point (m) */
   double max_error_last; /* ... over the last `window` seconds (m) */
   double max_speed_last; /* largest speed over the last `window` seconds (m/s) */
