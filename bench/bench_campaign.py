@@ -4,7 +4,8 @@ Prints, side by side in one run: one flight through the full-log path (the
 per-sample log shipped to Python and reduced there), one through the
 metrics-only path (the world's on-the-fly summary), both in this process
 (medians of 7), and a whole campaign of N flights on W local workers (wall
-time from start to the stored last flight, worker start-up included; then
+time from start to the stored last flight, worker start-up included, and
+the workers' CPU time, which other jobs on the machine disturb less; then
 the outputs: CSV, summary, figures).
 
 Usage: python bench/bench_campaign.py [--n 1000] [--workers 2] [--preset tolerance10]
@@ -71,12 +72,15 @@ def main(argv=None):
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench"
+        c0 = os.times()
         t0 = time.perf_counter()
         store, plan = open_campaign(plan, out)
         specs = [plan.spec(k) for k in range(plan.n_flights)]
         t_plan = time.perf_counter() - t0
         _progress_loop(store, run_local(specs, args.workers), plan.n_flights, 0, progress=False)
         t_fly = time.perf_counter() - t0
+        c1 = os.times()   # the workers have been joined: their CPU time is in children_*
+        cpu_workers = (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system)
         flights = store.flights()
         store.close()
         t1 = time.perf_counter()
@@ -94,6 +98,8 @@ def main(argv=None):
     print(f"{'one flight, metrics only (this process)':<44}{1e3 * fast:>10.2f}ms{1 / fast:>12.1f}")
     print(f"{f'campaign {plan.n_flights} flights, {args.workers} workers':<44}{t_fly:>11.2f}s"
           f"{plan.n_flights / t_fly:>12.1f}")
+    print(f"  CPU time of the workers {cpu_workers:.2f} s (start-up included): "
+          f"{1e3 * cpu_workers / max(flown, 1e-9):.3f} ms per flown second ({cpu_workers / t_fly:.2f} cores busy)")
     print(f"{f'machinery only (no-op flights), {args.workers} workers':<44}{t_noop:>11.2f}s"
           f"{plan.n_flights / t_noop:>12.1f}")
     print(f"  of which planning {t_plan:.2f} s; then outputs (CSV, summary, figures) {t_out:.2f} s")
