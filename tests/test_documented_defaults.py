@@ -12,14 +12,14 @@ from rotorloss.outer_design import DetectorDesign, NominalDesign, OuterLoopDesig
 
 
 def test_outer_loop_defaults():
-    """robustness.md: horizontal bandwidth 0.25 rad/s, tilt 0.15 rad, vertical speed
+    """robustness.md: horizontal bandwidth 0.2 rad/s, tilt 0.15 rad, vertical speed
     limit 1 m/s, the spin trim outside the +-40 % band (+-0.6 g), the spin set
     point slewing at 0.5 rad/s^2; the inner loop scheduled at rho = 0.85, 1,
     1.15 with 0.02 of hysteresis and the propellers' gyroscopic moment, the
     descent far above the target at up to sqrt(2 * 0.3 m/s^2 * e), torque
     priority off; outer_loop.md: the outer loop at 100 Hz."""
     o = OuterLoopDesign()
-    assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.25, 0.15, 1.0)
+    assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.2, 0.15, 1.0)
     assert (o.spin_band, o.trim_band, o.spin_slew) == (0.4, 0.6, 0.5)
     assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15), 0.02, True)
     assert (o.descent_accel, o.torque_priority) == (0.3, False)
@@ -28,11 +28,11 @@ def test_outer_loop_defaults():
 
 def test_outer_loop_before_the_scheduling():
     """robustness.md: one fixed design without the gyroscopic moment, the 1 m/s
-    descent throughout, the +-30 % spin band; the rest as the defaults."""
+    descent throughout, the +-30 % spin band, the 0.25 rad/s horizontal loop;
+    the rest as the defaults."""
     o, d = OuterLoopDesign.fixed(), OuterLoopDesign()
-    assert (o.schedule, o.gyroscopic, o.descent_accel, o.spin_band) == ((1.0,), False, 0.0, 0.3)
-    assert (o.w_xy, o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.w_xy, d.tilt_ref_max,
-                                                                    d.trim_band, d.int_zone_xy)
+    assert (o.schedule, o.gyroscopic, o.descent_accel, o.spin_band, o.w_xy) == ((1.0,), False, 0.0, 0.3, 0.25)
+    assert (o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.tilt_ref_max, d.trim_band, d.int_zone_xy)
 
 
 def test_outer_loop_before_the_campaigns():

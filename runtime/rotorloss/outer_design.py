@@ -14,9 +14,12 @@ gyroscopic moment).  Why not LQR: with drag compensated the plant is a pure
 double integrator per axis, for which LQR reduces to a PD/PID with the same
 structure; pole placement states the bandwidth directly.
 
-Bandwidths below the tilt loop of the parked-rotor inner design (closed-loop
-tilt poles near 1-2 rad/s) and below the spin rate (1.96 rad/s):
-w_xy = 0.4 rad/s; the altitude loop is faster, w_z = 1.0 rad/s, because the
+Bandwidths below the tilt loop of the parked-rotor inner design and below
+the spin rate (1.96 rad/s): w_xy = 0.2 rad/s (0.4 before the robustness
+campaigns, 0.25 before the weak-coupling finding of docs/robustness.md: a
+true vehicle whose net gyroscopic coupling is a tenth of the design's
+tracks tilt on its lost axis so slowly that 0.25 rad/s ends in a slow
+limit cycle); the altitude loop is faster, w_z = 1.0 rad/s, because the
 spin and the thrust are one input (u_f = tau_r / d at the hover) and braking
 an over-fast spin costs altitude that must be won back quickly (a slower z
 loop crashes from Table 3, docs/outer_loop.md).  Set points are bounded:
@@ -39,7 +42,7 @@ from dataclasses import asdict, dataclass
 
 @dataclass(frozen=True)
 class OuterLoopDesign:
-    w_xy: float = 0.25         # rad/s (0.4 before the robustness campaigns, docs/robustness.md)
+    w_xy: float = 0.2          # rad/s (0.25 before the weak-coupling finding, 0.4 before the campaigns)
     w_z: float = 1.0           # rad/s
     tilt_ref_max: float = 0.15  # rad (0.25 before the robustness campaigns)
     period: float = 0.01       # s (100 Hz)
@@ -89,8 +92,9 @@ class OuterLoopDesign:
         """The defaults with one fixed inner-loop design at the model's r_bar,
         without the propellers' gyroscopic moment, with the 1 m/s descent
         throughout and the spin band of 0.3: the controller before the
-        hover-spin scheduling (docs/robustness.md)."""
-        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3)
+        hover-spin scheduling (docs/robustness.md), with its 0.25 rad/s
+        horizontal loop."""
+        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25)
 
 
 @dataclass(frozen=True)
