@@ -38,23 +38,26 @@ def _plan(tmp_path, text, n=4, **kw):
 
 
 def test_a_campaign_flight_reaches_its_failure_point_climbing(tmp_path):
+    """Climbs up to the healthy law's 3 m/s and descents up to its 1 m/s."""
     plan = _plan(tmp_path, "[scenario]\nt_fail = { uniform = [2.0, 3.0] }\n"
-                           "climb = { uniform = [-1.0, 1.0] }\ndz = 3.0\ndetector = 1\n")
+                           "climb = { uniform = [-1.0, 3.0] }\ndz = 8.0\ndetector = 1\n", n=6)
     seen = []
-    for k in range(4):
+    for k in range(6):
         spec = plan.spec(k)
         s = spec["scenario_values"]
         r = fl.simulate(spec, log=True)
         i = int(np.argmax(r.t + 1e-12 >= s["t_fail"]))  # the first sample failed
-        z_fail = sc.FAILURE_START[2] + 3.0
-        # the vehicle passes near its failure point climbing (or descending) as commanded
-        assert abs(r["z"][i] - z_fail) < 0.6
-        assert np.sign(r["vz"][i]) == np.sign(s["climb"]) and 0.6 < r["vz"][i] / s["climb"] < 1.6
+        z_fail = sc.FAILURE_START[2] + 8.0
+        # the vehicle passes its failure point climbing (or descending) as commanded: the
+        # set point moves with it and the climb rate is fed forward (measured: within
+        # 2 mm and 0.1 %)
+        assert abs(r["z"][i] - z_fail) < 0.01
+        assert abs(r["vz"][i] - s["climb"]) < 0.01 * abs(s["climb"]) + 1e-3
         # the row reports the speed actually reached
         row = fl.outcome(spec, r)
         assert row["metrics"]["vertical_speed_at_failure_mps"] == pytest.approx(r["vz"][i], abs=1e-9)
         seen.append(s["climb"])
-    assert min(seen) < 0 < max(seen)
+    assert min(seen) < 0 < 1.0 < max(seen)
 
 
 def test_climbs_the_flight_cannot_fly_are_refused(tmp_path):

@@ -225,27 +225,57 @@ def test_without_slew_the_spin_set_point_steps_to_the_outer_loops():
 
 
 def test_the_acceleration_feedforward_tilts_the_healthy_vehicle(design):
-    """rl_set_accel_feedforward: at rest on the set point, the healthy law's
-    attitude set points are the small-angle tilt that gives the fed-forward
-    Earth-frame acceleration, a = g R(psi) (theta, -phi), within the healthy
-    tilt limit; NaN is refused; the hand-over clears it."""
+    """rl_set_feedforward, acceleration: at rest on the set point, the healthy
+    law's attitude set points are the small-angle tilt that gives the
+    fed-forward Earth-frame acceleration, a = g R(psi) (theta, -phi), within
+    the documented healthy tilt limit (0.15 rad, robustness.md); NaN and inf
+    are refused and leave the feedforward as it was; refused once fault
+    tolerant, and cleared by the hand-over."""
+    from rotorloss.outer_design import OuterLoopDesign
     g, psi = design.vehicle.g, 0.7
     x = np.zeros(12)
     x[2], x[8] = psi, 2.0
     a = np.array([0.5, -0.3, 0.0])
     ctl = OnboardController(design, position=x[6:9], yaw=psi)
-    ctl.set_accel_feedforward(a)
+    ctl.set_feedforward(accel=a)
     assert ctl.step(x)[0] == 0
     phi_d, theta_d, _ = ctl.references
     c, s = np.cos(psi), np.sin(psi)
     assert g * (c * theta_d + s * phi_d) == pytest.approx(a[0], abs=1e-12)
     assert g * (s * theta_d - c * phi_d) == pytest.approx(a[1], abs=1e-12)
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ControllerError, match="rl_set_feedforward"):
+            ctl.set_feedforward(accel=(0.0, bad, 0.0))
+        assert list(ctl.state.acc_ff) == pytest.approx(list(a), abs=1e-15)
     # far beyond the tilt limit: clamped at it
-    ctl.set_accel_feedforward((100.0, 0.0, 0.0))
+    ctl.set_feedforward(accel=(100.0, 0.0, 0.0))
     ctl.step(x)
-    lim = design.struct.tilt_ref_max_healthy
-    assert np.max(np.abs(ctl.references[:2])) == pytest.approx(lim, abs=1e-15)
-    with pytest.raises(ControllerError, match="rl_set_accel_feedforward"):
-        ctl.set_accel_feedforward((0.0, np.nan, 0.0))
+    assert np.max(np.abs(ctl.references[:2])) == pytest.approx(OuterLoopDesign().tilt_ref_max, abs=1e-15)
     ctl.report_failure(2)
-    assert list(ctl.state.acc_ff) == [0.0, 0.0, 0.0]
+    assert list(ctl.state.acc_ff) == [0.0, 0.0, 0.0] and list(ctl.state.vel_ff) == [0.0, 0.0, 0.0]
+    with pytest.raises(ControllerError, match="rl_set_feedforward"):
+        ctl.set_feedforward(accel=(1.0, 0.0, 0.0))
+
+
+def test_the_vertical_feedforward_enters_the_altitude_loop(design):
+    """The vertical parts: with the vehicle on its set point at the fed-forward
+    velocity, the altitude loop commands exactly the fed-forward acceleration
+    (kd (pv e + v_ff - v) + ki int e + a_ff = a_ff at e = 0, int e = 0,
+    v = v_ff); without the velocity feedforward the same state commands
+    kd v_ff of braking on top."""
+    v = design.vehicle
+    x = np.zeros(12)
+    x[8], x[11] = 2.0, 0.8
+    on = OnboardController(design, position=x[6:9], yaw=0.0)
+    on.set_feedforward(vel=(0.0, 0.0, 0.8), accel=(0.0, 0.0, 0.5))
+    f_on = on.step(x)[1]
+    off = OnboardController(design, position=x[6:9], yaw=0.0)
+    off.set_feedforward(accel=(0.0, 0.0, 0.5))
+    f_off = off.step(x)[1]
+    # level, no rates: the collective thrust is m (g + w3) + k_t z' (Eq. 5's drag, which the
+    # linearization cancels), w3 the altitude loop's command; kd = 2 w_pos + w_int
+    from rotorloss.outer_design import NominalDesign
+    n = NominalDesign()
+    kd = 2 * n.w_pos + n.w_int
+    assert f_on.sum() == pytest.approx(v.m * (v.g + 0.5) + v.kt * 0.8, rel=1e-12)
+    assert f_off.sum() == pytest.approx(v.m * (v.g + 0.5 - kd * 0.8) + v.kt * 0.8, rel=1e-12)

@@ -2,7 +2,7 @@
 
 For the last `manoeuvre` seconds before the failure the guidance feeds an
 Earth-frame acceleration of g tilt toward `tilt_heading` forward
-(rl_set_accel_feedforward); the healthy law's small-angle set points are
+(rl_set_feedforward); the healthy law's small-angle set points are
 a / g, so the vehicle banks by `tilt` and accelerates at g tan(tilt) on top of
 its coast, and reaches the drawn velocity at the failure point.  The expected
 values are the drawn ones and that kinematics, not the simulator's."""

@@ -2,7 +2,7 @@
 
 For tests, harnesses and replays: the same compiled controller the world
 flies, through its public C API (rl_init_design, rl_set_target,
-rl_set_accel_feedforward, rl_report_failure, rl_set_attitude_reference,
+rl_set_feedforward, rl_report_failure, rl_set_attitude_reference,
 rl_set_thrust_estimate, rl_step).  Flights are flown by the world in C (rotorloss.simulator), not
 through this per-call path.
 """
@@ -36,7 +36,7 @@ class OnboardController:
         self._real = self._fl.real
         self.state = self._fl.structs["rl_controller"]()
         lib = self._fl.lib
-        for name in ("rl_init_design", "rl_set_target", "rl_set_accel_feedforward", "rl_report_failure",
+        for name in ("rl_init_design", "rl_set_target", "rl_set_feedforward", "rl_report_failure",
                      "rl_set_attitude_reference", "rl_set_thrust_estimate", "rl_step"):
             getattr(lib, name).restype = ctypes.c_int
         self._lib = lib
@@ -61,11 +61,12 @@ class OnboardController:
         return self._check(self._lib.rl_set_target(ctypes.byref(self.state), self._vec(target, 3)),
                            "rl_set_target")
 
-    def set_accel_feedforward(self, accel):
-        """Earth-frame acceleration feedforward of the healthy position loops (m/s^2)."""
-        return self._check(self._lib.rl_set_accel_feedforward(ctypes.byref(self.state),
-                                                               self._vec(accel, 3)),
-                           "rl_set_accel_feedforward")
+    def set_feedforward(self, vel=(0.0, 0.0, 0.0), accel=(0.0, 0.0, 0.0)):
+        """Earth-frame velocity (m/s) and acceleration (m/s^2) feedforward of the
+        healthy position loops (healthy mode only)."""
+        return self._check(self._lib.rl_set_feedforward(ctypes.byref(self.state), self._vec(vel, 3),
+                                                         self._vec(accel, 3)),
+                           "rl_set_feedforward")
 
     def report_failure(self, rotor):
         return self._check(self._lib.rl_report_failure(ctypes.byref(self.state), ctypes.c_int(rotor)),

@@ -115,7 +115,9 @@ def _finite(name, value, lo=None, hi=None):
     if not np.isfinite(v):
         raise ConfigError(f"{name} must be finite, got {value!r}")
     if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ConfigError(f"{name} = {v:g} is outside [{lo:g}, {hi:g}]")
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        raise ConfigError(f"{name} = {v:g} is outside [{lo_s}, {hi_s}]")
     return v
 
 
@@ -237,11 +239,11 @@ class Simulator:
         refs : (phi_d, theta_d, r_d) of the inner-loop-only flight; r_d None means r_bar.
         outer : dict with ``target`` (position set point, m): fly both loops.
             Optional ``waypoints`` [(t, position)], and ``ramp`` (start, rate,
-            until): the set point moves from ``start`` (m) at ``rate`` (m/s)
-            until ``until`` (s), then becomes ``target``; ``manoeuvre`` (accel,
-            from): the guidance feeds the Earth-frame acceleration ``accel``
-            (m/s^2) forward from ``from`` (s) on (rl_set_accel_feedforward;
-            the hand-over clears it).
+            until): the set point moves from ``start`` (m) at ``rate`` (m/s),
+            fed forward as a velocity, until ``until`` (s), then becomes
+            ``target``; ``manoeuvre`` (accel, from): the guidance feeds the
+            Earth-frame acceleration ``accel`` (m/s^2) forward from ``from``
+            (s) on (rl_set_feedforward; the hand-over clears both).
         failure : dict with ``t_fail`` and ``detect_delay`` (s): the healthy
             vehicle flies on four rotors until t_fail; the world reports the
             failure to the controller detect_delay later (needs ``outer``).
@@ -313,6 +315,8 @@ class Simulator:
                 W.ramp_rate[:] = list(_vector("ramp rate", rate, 3))
                 W.ramp_until = _finite("ramp end", until, 0.0)
             if outer.get("manoeuvre") is not None:
+                if len(outer["manoeuvre"]) != 2:
+                    raise ConfigError("manoeuvre must be (acceleration, start time)")
                 accel, t_from = outer["manoeuvre"]
                 W.accel[:] = list(_vector("manoeuvre acceleration", accel, 3))
                 W.accel_at = _finite("manoeuvre start", t_from, 0.0)

@@ -192,11 +192,9 @@ def simulate(spec, log=True):
         run_kw["nominal_design"] = _CoastingNominal()
     delay = None if scen.get("detector") else scen.get("detect_delay")
     if spec["scenario"] == "failure" and scen.get("climb"):
-        # the set point leads the vehicle by climb / pv_alt, where the healthy
-        # altitude loop's speed command (pv_alt e) of the design flown equals the climb rate
-        start = np.array(x0[6:9], float)
-        start[2] += scen["climb"] / sim.onboard.struct.pv_alt
-        run_kw["ramp"] = (tuple(start), (0.0, 0.0, scen["climb"]), scen["t_fail"])
+        # the set point moves with the vehicle from its start at the climb rate,
+        # which the guidance feeds forward as a velocity (rl_set_feedforward)
+        run_kw["ramp"] = (tuple(np.array(x0[6:9], float)), (0.0, 0.0, scen["climb"]), scen["t_fail"])
     if spec["scenario"] == "failure" and scen.get("tilt"):
         # the guidance feeds the acceleration of the bank forward, from the
         # manoeuvre's start on; the hand-over clears it (rl_report_failure).

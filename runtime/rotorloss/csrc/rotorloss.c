@@ -46,15 +46,16 @@ static rl_real wrap_pi(rl_real a) {
   return a > pi ? a - two_pi : (a < -pi ? a + two_pi : a);
 }
 
-/* Speed-limited PID acceleration of one axis: kd (clamp(pv e, +-vmax) - v) + ki i.
- * Without the limit (vmax = 0, or |pv e| <= vmax) this is kp e - kd v + ki i.
+/* Speed-limited PID acceleration of one axis: kd (clamp(pv e + v_ff, +-vmax) - v) + ki i.
+ * Without the limit (vmax = 0, or |pv e + v_ff| <= vmax) and feedforward this is
+ * kp e - kd v + ki i; a feedforward v_ff holds e = 0 on a trajectory moving at v_ff.
  * *sig: what the integrator i integrates: the position error e, or, while the
  * speed limit holds, the speed error in position units (v_ref - v) / pv, so
  * that a thrust or drag bias is still trimmed out during a long limited
  * climb or descent (ipv = 1 / pv). */
-static rl_real axis_accel(rl_real e, rl_real v, rl_real integral, rl_real pv, rl_real ipv, rl_real kd,
-                          rl_real ki, rl_real vmax, rl_real* sig) {
-  rl_real v_ref = pv * e;
+static rl_real axis_accel(rl_real e, rl_real v, rl_real v_ff, rl_real integral, rl_real pv, rl_real ipv,
+                          rl_real kd, rl_real ki, rl_real vmax, rl_real* sig) {
+  rl_real v_ref = pv * e + v_ff;
   *sig = e;
   if (vmax > RL_C(0.0) && RL_FABS(v_ref) > vmax) {
     v_ref = v_ref > RL_C(0.0) ? vmax : -vmax;
@@ -184,12 +185,15 @@ int rl_set_target(rl_controller* ctl, const rl_real target[3]) {
   return 0;
 }
 
-int rl_set_accel_feedforward(rl_controller* ctl, const rl_real accel[3]) {
+int rl_set_feedforward(rl_controller* ctl, const rl_real vel[3], const rl_real accel[3]) {
   int i;
-  if (ctl == 0 || accel == 0) return RL_ERR_ARG;
+  if (ctl == 0 || vel == 0 || accel == 0 || ctl->mode != RL_MODE_HEALTHY) return RL_ERR_ARG;
   for (i = 0; i < 3; ++i)
-    if (!isfinite(accel[i])) return RL_ERR_NONFINITE;
-  for (i = 0; i < 3; ++i) ctl->acc_ff[i] = accel[i];
+    if (!isfinite(vel[i]) || !isfinite(accel[i])) return RL_ERR_NONFINITE;
+  for (i = 0; i < 3; ++i) {
+    ctl->vel_ff[i] = vel[i];
+    ctl->acc_ff[i] = accel[i];
+  }
   return 0;
 }
 
@@ -222,6 +226,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->mode = RL_MODE_FAULT_TOLERANT;
   ctl->failed = rotor;
   ctl->samples_ft = 0;
+  memset(ctl->vel_ff, 0, sizeof ctl->vel_ff);
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
   /* the fault-tolerant loops start from rest */
   memset(ctl->oi, 0, sizeof ctl->oi);
@@ -245,10 +250,10 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   int i;
   rl_nominal_outputs_eval(x, d->k, y, dy);
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  ax = axis_accel(e[0], x[9], ctl->hi[0], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sx) +
-       ctl->acc_ff[0];
-  ay = axis_accel(e[1], x[10], ctl->hi[1], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos, d->v_max_xy, &sy) +
-       ctl->acc_ff[1];
+  ax = axis_accel(e[0], x[9], ctl->vel_ff[0], ctl->hi[0], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos,
+                  d->v_max_xy, &sx) + ctl->acc_ff[0];
+  ay = axis_accel(e[1], x[10], ctl->vel_ff[1], ctl->hi[1], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos,
+                  d->v_max_xy, &sy) + ctl->acc_ff[1];
   ctl->ref[0] = clamp((sp * ax - cp * ay) * d->inv_g, -lim, lim);
   ctl->ref[1] = clamp((cp * ax + sp * ay) * d->inv_g, -lim, lim);
   ctl->ref[2] = RL_C(0.0);
@@ -271,10 +276,10 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   }
   /* yaw authority is small (tau_r = d (f1 - f2 + f3 - f4)): a slow yaw loop */
   w[2] = -d->kp_yaw * wrap_pi(y[2] - ctl->yaw_hold) - d->kd_yaw * dy[2];
-  /* climbs and descents have their own limits (a target above: the climb's) */
-  w[3] = axis_accel(e[2], dy[3], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt,
-                    e[2] > RL_C(0.0) ? d->v_up_healthy : d->v_down_healthy, &sz) +
-         ctl->acc_ff[2];
+  /* climbs and descents have their own limits (a speed command upwards: the climb's) */
+  w[3] = axis_accel(e[2], dy[3], ctl->vel_ff[2], ctl->hi[2], d->pv_alt, d->ipv_alt, d->kd_alt, d->ki_alt,
+                    d->pv_alt * e[2] + ctl->vel_ff[2] > RL_C(0.0) ? d->v_up_healthy : d->v_down_healthy,
+                    &sz) + ctl->acc_ff[2];
   rl_nominal_law_eval(x, w, d->k, f_cmd);
   /* integrate only while no set point saturates */
   if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {
@@ -295,9 +300,9 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
   rl_real sx, sy, sz;
   int i, sat_xy, sat_z;
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
-  a[0] = axis_accel(e[0], x[9], ctl->oi[0], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
+  a[0] = axis_accel(e[0], x[9], RL_C(0.0), ctl->oi[0], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
                     &sx) + d->kt_over_m * x[9];
-  a[1] = axis_accel(e[1], x[10], ctl->oi[1], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
+  a[1] = axis_accel(e[1], x[10], RL_C(0.0), ctl->oi[1], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
                     &sy) + d->kt_over_m * x[10];
   {
     /* far above the target the descent may be faster than v_max_z: as fast
@@ -309,7 +314,7 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
       const rl_real v_brake = RL_SQRT(RL_C(2.0) * d->descent_accel * -e[2]);
       if (v_brake > vz_max) vz_max = v_brake;
     }
-    a[2] = axis_accel(e[2], x[11], RL_C(0.0), d->pv_z, d->ipv_z, d->kd_z, RL_C(0.0), vz_max, &sz) +
+    a[2] = axis_accel(e[2], x[11], RL_C(0.0), RL_C(0.0), d->pv_z, d->ipv_z, d->kd_z, RL_C(0.0), vz_max, &sz) +
            d->kt_over_m * x[11];
   }
   /* Eq. 30f: u~3 = a_z + g; Eq. 29b: u~3 = kr r_d / (d m).  The transient

@@ -217,7 +217,8 @@ typedef struct {
   long samples;      /* rl_step calls since rl_init */
   long samples_ft;   /* rl_step calls since the hand-over */
   rl_real hold[3];   /* position set point (m) */
-  rl_real acc_ff[3]; /* healthy position loops' acceleration feedforward (m/s^2, Earth frame) */
+  rl_real vel_ff[3]; /* healthy position loops' feedforward: velocity (m/s) ... */
+  rl_real acc_ff[3]; /* ... and acceleration (m/s^2), Earth frame */
   rl_real yaw_hold;  /* healthy yaw set point (rad) */
   rl_real att_ref[3];  /* attitude-only references: phi_d, theta_d, r_d (rad, rad, rad/s) */
   rl_real ref[3];      /* inner references in use: phi_d, theta_d, r_d (absolute) */
@@ -253,10 +254,13 @@ int rl_init(rl_controller* ctl, const rl_real position[3], rl_real yaw);
 #endif
 /* Position set point (m). */
 int rl_set_target(rl_controller* ctl, const rl_real target[3]);
-/* Acceleration feedforward of the healthy position loops (m/s^2, Earth frame,
- * e.g. from a trajectory generator): added to their command, tilt-limited as
- * the rest.  The fault-tolerant loops do not use it; rl_report_failure clears it. */
-int rl_set_accel_feedforward(rl_controller* ctl, const rl_real accel[3]);
+/* Feedforward of the healthy position loops along a trajectory through the
+ * set point (Earth frame, e.g. from a trajectory generator): `vel` (m/s) is
+ * added to their speed command (then speed-limited), `accel` (m/s^2) to their
+ * acceleration command (the horizontal part then tilt-limited; the vertical
+ * part is not limited).  Healthy mode only: refused (RL_ERR_ARG) once fault
+ * tolerant; rl_report_failure clears both. */
+int rl_set_feedforward(rl_controller* ctl, const rl_real vel[3], const rl_real accel[3]);
 /* Rotor 1..4 has stopped: hand over to the fault-tolerant loops now. */
 int rl_report_failure(rl_controller* ctl, int rotor);
 /* Fly the inner loop only, with references (phi_d, theta_d, r_d) (paper Sec. IV.A). */

@@ -109,8 +109,8 @@ static int config_ok(const rl_world_config* w) {
     if (!isfinite(w->params[i])) return 0;
   if (!(w->ramp_until >= 0.0) || !isfinite(w->ramp_until)) return 0;
   if (!isfinite(w->accel_at)) return 0;
-  for (i = 0; i < 3; ++i)
-    if (!isfinite(w->accel[i])) return 0;
+  for (i = 0; i < 3; ++i) /* finite, and within float range for a float controller */
+    if (!(fabs(w->accel[i]) <= 1e6) || !(fabs(w->ramp_rate[i]) <= 1e6)) return 0;
   for (i = 0; i < 3; ++i)
     if (!isfinite(w->ramp_rate[i]) || !isfinite(w->ramp_from[i])) return 0;
   if (!(w->noise_attitude >= 0.0 && w->noise_rate >= 0.0 && w->noise_position >= 0.0 &&
@@ -135,6 +135,8 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
   int ramping = w->ramp_until > 0.0 && w->has_target;
   int accel_fed = !(w->accel_at >= 0.0) || !w->has_target;
+  int ff_dirty = 0; /* the guidance's feedforward changed this sample */
+  rl_real ff_v[3] = {0, 0, 0}, ff_a[3] = {0, 0, 0};
 
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
@@ -190,19 +192,32 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
       sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
     }
     if (!accel_fed && t + 1e-12 >= w->accel_at) {
-      for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->accel[i];
-      rl_set_accel_feedforward(&ctl, pos);
-      accel_fed = 1;
+      for (i = 0; i < 3; ++i) ff_a[i] = (rl_real)w->accel[i];
+      accel_fed = ff_dirty = 1;
     }
     if (ramping) {
       if (t + 1e-12 < w->ramp_until) {
         for (i = 0; i < 3; ++i) pos[i] = (rl_real)(w->ramp_from[i] + w->ramp_rate[i] * t);
+        if (k == 0) {
+          for (i = 0; i < 3; ++i) ff_v[i] = (rl_real)w->ramp_rate[i];
+          ff_dirty = 1;
+        }
       } else {
         for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->target[i];
+        for (i = 0; i < 3; ++i) ff_v[i] = 0;
         ramping = 0;
+        ff_dirty = 1;
       }
       rl_set_target(&ctl, pos);
     }
+    if (ff_dirty && ctl.mode == RL_MODE_HEALTHY) {
+      /* the guidance's trajectory feedforward (after the hand-over the controller drops it) */
+      if (rl_set_feedforward(&ctl, ff_v, ff_a) != 0) {
+        status = RL_WORLD_BAD_CONFIG;
+        break;
+      }
+    }
+    ff_dirty = 0;
     while (next_wp < w->n_waypoints && t + 1e-12 >= w->waypoint_t[next_wp]) {
       for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->waypoint[3 * next_wp + i];
       rl_set_target(&ctl, pos);

@@ -65,12 +65,13 @@ typedef struct {
   double att_ref[3];
   int seed_thrusts;      /* 1: rl_set_thrust_estimate(f0) after rl_init */
   double window;         /* summary: the last `window` seconds (s) */
-  double ramp_until;     /* > 0: until then the set point moves from ramp_from at ramp_rate
-                          * (a commanded climb or cruise), then rl_set_target(target) */
+  double ramp_until;     /* > 0: until then the set point moves from ramp_from at ramp_rate, fed
+                          * forward as a velocity (a commanded climb or cruise), then
+                          * rl_set_target(target) and no velocity feedforward */
   double ramp_from[3];   /* m */
   double ramp_rate[3];   /* m/s */
   double accel_at;       /* >= 0: from then on the guidance feeds accel forward
-                          * (rl_set_accel_feedforward, once; a manoeuvre); < 0: never */
+                          * (rl_set_feedforward; a manoeuvre); < 0: never */
   double accel[3];       /* m/s^2, Earth frame */
   int n_waypoints;       /* position steps: rl_set_target(waypoint[i]) at waypoint_t[i] */
   double waypoint_t[RL_WORLD_MAX_WAYPOINTS];
