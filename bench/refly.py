@@ -45,6 +45,7 @@ def main(argv=None):
                    help="override a scenario value of every flight (e.g. climb=1.0, dz=3.5)")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args(argv)
+    from rotorloss.campaign import dispersions as dsp
     for kv in a.set:
         key, eq, value = kv.partition("=")
         try:
@@ -53,6 +54,9 @@ def main(argv=None):
             eq = ""
         if not key or not eq:
             p.error(f"--set takes KEY=NUMBER, got {kv!r}")
+        if key not in dsp.SCENARIO_KEYS or key in ("speed", "tilt"):
+            p.error(f"--set: {key!r} is not a scenario value this re-flight can change "
+                    f"(speed and tilt change how the healthy phase is flown: draw them in a campaign)")
     from rotorloss.campaign.plan import Plan
     from rotorloss.campaign.store import Store
     rows = list(csv.DictReader(open(Path(a.campaign) / "flights.csv")))

@@ -268,3 +268,34 @@ def test_wilson_interval_always_holds_the_rate():
         for m in range(n + 1):
             lo, hi = wilson(m, n)
             assert 0.0 <= lo <= m / n <= hi <= 1.0, (m, n, lo, hi)
+
+
+def test_a_campaign_resumes_and_replays_only_with_its_own_controller(tmp_path, capfd):
+    """The plan stores what the named controller was (outer loop, healthy law,
+    detector); a campaign flown by another build's controller of the same
+    name is not resumed (one line, exit 2), and its replay says so."""
+    import json
+    from dataclasses import asdict
+    from rotorloss.campaign.store import Store
+    from rotorloss.outer_design import OuterLoopDesign
+    plan = small_plan(n=1, rotors=[1])
+    out = tmp_path / "c"
+    run_campaign(plan, out, workers=1, progress=False, figures=False)
+    with Store(out) as st:
+        stored = st.plan_json()
+    # what is stored is this build's controller, field by field (independently: asdict)
+    assert stored["controller_designs"]["outer"] == json.loads(json.dumps(asdict(OuterLoopDesign())))
+    stored["controller_designs"]["outer"]["w_xy"] = 0.25      # as an older build flew it
+    with sqlite3.connect(out / "campaign.sqlite") as c:
+        c.execute("UPDATE meta SET value = ? WHERE key = 'plan'", (json.dumps(stored),))
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1
+    assert "another 'robust' controller" in p.stderr and "outer.w_xy" in p.stderr
+    capfd.readouterr()
+    replay(out, 0)
+    assert "is not the one the campaign was flown with" in capfd.readouterr().err
+    # unchanged: no note
+    run_campaign(plan, tmp_path / "d", workers=1, progress=False, figures=False)
+    replay(tmp_path / "d", 0)
+    assert "flown with" not in capfd.readouterr().err

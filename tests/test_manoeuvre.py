@@ -37,8 +37,7 @@ def test_a_banked_flight_reaches_its_failure_point_banked(tmp_path):
         # banked by the drawn tilt (the attitude loop has settled within the 1 s manoeuvre)
         assert tilt == pytest.approx(s["tilt"], abs=2e-3)
         # toward the drawn direction: small-angle a = g R(psi) (theta, -phi), at psi = 0
-        assert math.atan2(-phi, theta) == pytest.approx(s["tilt_heading"] - 2 * math.pi * (s["tilt_heading"] > math.pi),
-                                                        abs=0.02)
+        assert abs(math.remainder(math.atan2(-phi, theta) - s["tilt_heading"], 2 * math.pi)) < 0.02
         # at the drawn velocity and the failure point.  The start is computed with the
         # attitude loop's critically damped step response (its ramp lag, 2 / w_att =
         # 0.13 s, would otherwise leave the vehicle 0.13 a short of v_fail)
@@ -59,6 +58,20 @@ def test_a_banked_flight_reaches_its_failure_point_banked(tmp_path):
         j = int(np.argmax(r.t + 1e-12 >= s["t_fail"] + 0.09))
         assert r["mode"][j] == 0 and math.hypot(r["phi_ref"][j], r["theta_ref"][j]) == pytest.approx(s["tilt"], abs=1e-9)
         assert r["mode"][-1] == 1
+
+
+def test_a_bank_without_speed_and_a_manoeuvre_longer_than_the_healthy_phase(tmp_path):
+    """A bank alone (no drawn speed) still coasts with the horizontal loop
+    open, and a manoeuvre longer than t_fail starts at t = 0: the vehicle is
+    at rest on the failure point at the failure, banked as drawn."""
+    plan = _plan(tmp_path, "[scenario]\nt_fail = 1.5\ntilt = 0.1\nmanoeuvre = 3.0\ndetect_delay = 0.1\n", n=1)
+    spec = plan.spec(0)
+    s = spec["scenario_values"]
+    assert s["coast"] and "speed" not in spec["drawn"]
+    r = fl.simulate(spec, log=True)
+    i = int(np.argmax(r.t + 1e-12 >= s["t_fail"]))
+    assert math.acos(math.cos(r["phi"][i]) * math.cos(r["theta"][i])) == pytest.approx(0.1, abs=2e-3)
+    assert math.hypot(r["vx"][i], r["vy"][i]) < 0.01 and math.hypot(r["x"][i], r["y"][i]) < 0.01
 
 
 @pytest.mark.parametrize("text, match", [

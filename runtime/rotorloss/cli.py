@@ -386,9 +386,11 @@ def _print_flight(summary, case, scen, fail_at, delay):
             if scen == "healthy":
                 print(f"  healthy flight with position steps: {how}")
             else:
+                rec = summary['time_to_recover_s']
+                rec = "not recovered" if rec is None else f"recovered after {rec:.3f} s"
                 print(f"  failure at {fail_at:g} s, {how}: max tilt "
                       f"{summary['max_tilt_after_failure_rad']:.3f} rad, altitude lost "
-                      f"{summary['altitude_lost_m']:.2f} m, recovered after {summary['time_to_recover_s']} s")
+                      f"{summary['altitude_lost_m']:.2f} m, {rec}")
     for j in range(1, 5):
         sj = summary["saturation_s"][f"f{j}"]
         tag = " (failed)" if sj.get("failed_rotor") else ""

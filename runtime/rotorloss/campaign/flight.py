@@ -124,8 +124,10 @@ def _case_and_sim(spec):
 def initial_state(spec, case):
     """x0 of the flight: the scenario's default state plus the drawn offsets; for a
     coasting failure flight, the start that reaches the failure point (the default
-    start plus dx, dy) at t_fail with the drawn horizontal velocity; with a drawn
-    climb, the start below (or above) it by climb * t_fail, climbing at it."""
+    start plus dx, dy) at t_fail with the drawn horizontal velocity, after the
+    banked manoeuvre of the last ``manoeuvre`` seconds when a ``tilt`` is drawn;
+    with a drawn climb, the start below (or above) it by climb * t_fail, climbing
+    at it."""
     from .. import scenarios as sc
     scen = spec["scenario_values"]
     if spec["scenario"] in ("failure", "healthy"):
@@ -228,8 +230,7 @@ def _world_metrics(spec, s):
         m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"])
         m["drop_below_failure_altitude_m"] = max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
         m["vertical_speed_at_failure_mps"] = float(s["vz_at_fail"])
-        if "tilt_at_fail" in s:
-            m["tilt_at_failure_rad"] = float(s["tilt_at_fail"])
+        m["tilt_at_failure_rad"] = float(s["tilt_at_fail"])
         reported["declared_rotor"] = int(s["declared_rotor"]) or None
         reported["detection_time_s"] = (None if s["declared_at"] < 0
                                         else float(s["declared_at"]) - t_fail)

@@ -29,6 +29,7 @@ CLIMB_START_MIN_Z = 0.5  # m: the lowest start of a commanded climb to its failu
 
 # a drawn direction (uniform in [0, 2 pi)) follows each of these quantities
 _DIRECTIONS = {"speed": "heading", "tilt": "tilt_heading"}
+_DIRECTION_OF = {v: k for k, v in _DIRECTIONS.items()}
 
 
 class CampaignError(ValueError):
@@ -83,17 +84,16 @@ class Plan:
             if t_fail + delay >= self.duration:
                 raise CampaignError(f"failure scenario: t_fail up to {t_fail:g} s + detect_delay up to "
                                     f"{delay:g} s is not before the end of the flight ({self.duration:g} s)")
+        from ..outer_design import controller_designs
+        outer, nominal = controller_designs(self.controller)
         if "failure" in self.scenarios and "tilt" in hi:
-            from ..outer_design import controller_designs
-            lim = controller_designs(self.controller)[0].tilt_ref_max  # the healthy law's too
+            lim = outer.tilt_ref_max  # the healthy law's too
             if hi["tilt"] > lim:
                 raise CampaignError(f"failure scenario: a bank of up to {hi['tilt']:g} rad is more than "
                                     f"the healthy law's tilt limit ({lim:g} rad)")
             if hi["tilt"] > 0 and not lo.get("manoeuvre", dsp.SCENARIO_KEYS["manoeuvre"][0]) > 0:
                 raise CampaignError("failure scenario: a bank needs a manoeuvre of positive duration")
         if "failure" in self.scenarios and "climb" in hi:
-            from ..outer_design import controller_designs
-            nominal = controller_designs(self.controller)[1]
             for what, v, v_max in (("climb", hi["climb"], nominal.v_up),
                                    ("descent", -lo["climb"], nominal.v_down)):
                 if v_max > 0 and v > v_max:
@@ -230,7 +230,8 @@ class Plan:
                 "seed": self.seed, "duration": self.duration,
                 "dispersions": dsp.to_json(self.dispersions),
                 "grid": [[k, list(v)] for k, v in self.grid], "design": dict(self.design),
-                "controller": self.controller}
+                "controller": self.controller,
+                "controller_designs": controller_designs_json(self.controller)}
 
     @classmethod
     def from_json(cls, data):
@@ -241,9 +242,21 @@ class Plan:
                    controller=data.get("controller", "robust"))
 
 
+def controller_designs_json(name):
+    """What the named controller is in this build (its outer-loop, healthy-law
+    and detector designs), as stored with a campaign: a campaign is resumed,
+    and its flights replay, only with the controller it was flown with."""
+    import json
+    from dataclasses import asdict
+    from ..outer_design import DetectorDesign, controller_designs
+    outer, nominal = controller_designs(name)
+    return json.loads(json.dumps({"outer": asdict(outer), "nominal": asdict(nominal),
+                                  "detector": asdict(DetectorDesign())}))
+
+
 def applies(key, scenario):
     """Whether quantity ``key`` takes part in ``scenario`` (t_fail only in failure, ...)."""
-    base = {v: k for k, v in _DIRECTIONS.items()}.get(key, key)
+    base = _DIRECTION_OF.get(key, key)
     if base in dsp.SCENARIO_KEYS:
         return scenario in dsp.SCENARIO_KEYS[base][2]
     return True

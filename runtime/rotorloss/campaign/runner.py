@@ -44,6 +44,14 @@ def open_campaign(plan, out, resume=False):
                 raise CampaignError(f"--resume: the options differ from the stored campaign in "
                                     f"{', '.join(diff)}")
         plan = Plan.from_json(stored)
+        diff = _differences(plan.to_json()["controller_designs"], stored.get("controller_designs"))
+        if diff:
+            store.close()
+            what = (", ".join(diff) if stored.get("controller_designs") is not None
+                    else "not recorded by the build that began it")
+            raise CampaignError(f"--resume: the campaign was flown with another '{plan.controller}' "
+                                f"controller than this build's ({what}); finish it with the build "
+                                "that began it")
     else:
         store.save_plan(plan.to_json())
     return store, plan
@@ -109,10 +117,15 @@ def replay(directory, k):
     if not path.exists():
         raise CampaignError(f"--replay: {directory} holds no campaign ({DB_NAME} not found)")
     with Store(directory) as store:
-        plan = Plan.from_json(store.plan_json())
+        stored = store.plan_json()
+        plan = Plan.from_json(stored)
         if not (isinstance(k, int) and 0 <= k < plan.n_flights):
             raise CampaignError(f"--flight {k} is not in this campaign (flights 0..{plan.n_flights - 1})")
         row = store.flight(k)
     spec = row["spec"] if row else plan.spec(k)
+    if _differences(plan.to_json()["controller_designs"], stored.get("controller_designs")):
+        import sys
+        print(f"rotorloss: note: this build's '{plan.controller}' controller is not the one the "
+              "campaign was flown with; the replay may differ from its row", file=sys.stderr)
     return spec, fl.simulate(spec, log=True)
 
