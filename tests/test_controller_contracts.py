@@ -279,3 +279,12 @@ def test_the_vertical_feedforward_enters_the_altitude_loop(design):
     kd = 2 * n.w_pos + n.w_int
     assert f_on.sum() == pytest.approx(v.m * (v.g + 0.5) + v.kt * 0.8, rel=1e-12)
     assert f_off.sum() == pytest.approx(v.m * (v.g + 0.5 - kd * 0.8) + v.kt * 0.8, rel=1e-12)
+    # 0.5 m above a set point climbing at 3 m/s, at 3 m/s: the speed command
+    # pv e + v_ff = 3 - 0.5 pv is upwards, so the climb limit (3 m/s) applies, not
+    # the descent limit (1 m/s) that the sign of e alone would pick
+    kp = n.w_pos ** 2 + 2 * n.w_pos * n.w_int
+    x[8], x[11] = 2.5, 3.0
+    up = OnboardController(design, position=(0.0, 0.0, 2.0), yaw=0.0)
+    up.set_feedforward(vel=(0.0, 0.0, 3.0))
+    w3 = kd * (kp / kd * -0.5 + 3.0 - 3.0)
+    assert up.step(x)[1].sum() == pytest.approx(v.m * (v.g + w3) + v.kt * 3.0, rel=1e-12)
