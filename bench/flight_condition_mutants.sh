@@ -20,7 +20,7 @@ muts=(
 'the climb rate not fed forward|runtime/rotorloss/csrc/world.c|          for (i = 0; i < 3; ++i) ff_v[i] = (rl_real)w->ramp_rate[i];\n||tests/test_climb.py'
 'the vertical acceleration feedforward dropped|runtime/rotorloss/csrc/rotorloss.c|                    &sz) + ctl->acc_ff[2];|                    &sz);|tests/test_controller_contracts.py'
 'the climb limit chosen by the position error alone|runtime/rotorloss/csrc/rotorloss.c|d->pv_alt * e[2] + ctl->vel_ff[2] > RL_C(0.0)|e[2] > RL_C(0.0)|tests/test_climb.py tests/test_controller_contracts.py'
-'tilt_at_fail not taken at the failure|runtime/rotorloss/csrc/world.c|      sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));\n    }|    }|tests/test_manoeuvre.py'
+'tilt_at_fail not taken at the failure|runtime/rotorloss/csrc/world.c|  sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));\n|  sm->tilt_at_fail = 0.0;\n|tests/test_manoeuvre.py'
 'the manoeuvre start without the attitude lag|runtime/rotorloss/campaign/flight.py|np.exp(c * t) * (1.0 - (1.0 + w * t) * np.exp(-w * t))|np.exp(c * t)|tests/test_manoeuvre.py'
 'the horizontal bandwidth back at 0.25 rad/s|runtime/rotorloss/outer_design.py|    w_xy: float = 0.2 |    w_xy: float = 0.25 |tests/test_documented_defaults.py'
 '--controller fixed climbing at 3 m/s|runtime/rotorloss/outer_design.py|OuterLoopDesign.fixed(), NominalDesign.fixed()|OuterLoopDesign.fixed(), NominalDesign()|tests/test_climb.py'

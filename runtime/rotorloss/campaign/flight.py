@@ -140,13 +140,13 @@ def initial_state(spec, case):
         # level coast: x'' = -(k_t/m) x' (Eq. 5 drag, true vehicle), so v(t) = v0 e^{-c t}
         tv = spec["true_vehicle"]
         c, T = tv["kt"] / tv["m"], scen["t_fail"]
-        v_fail = scen.get("speed", 0.0) * np.array([math.cos(scen["heading"]), math.sin(scen["heading"])])
+        v_fail = scen.get("speed", 0.0) * _unit(scen["heading"])
         travel = np.zeros(2)
         if scen.get("tilt"):
             v_fail, travel, T_m = _manoeuvre_start(spec, v_fail, c)
             T -= T_m
         v0 = v_fail * math.exp(c * T)
-        travel = travel + v0 * (-math.expm1(-c * T) / c if c > 0 else T)
+        travel = travel + v0 * _way(c, T)
         x0[6:8] -= travel
         x0[9:11] = v0
     if spec["scenario"] == "failure" and scen.get("climb"):
@@ -154,6 +154,16 @@ def initial_state(spec, case):
         x0[8] -= scen["climb"] * scen["t_fail"]
         x0[11] = scen["climb"]
     return x0
+
+
+def _unit(psi):
+    """The horizontal unit vector of heading psi (rad)."""
+    return np.array([math.cos(psi), math.sin(psi)])
+
+
+def _way(c, T):
+    """int_0^T e^{-c t} dt: the way a unit speed decaying with drag c covers in T."""
+    return -math.expm1(-c * T) / c if c > 0 else T
 
 
 def _manoeuvre_start(spec, v_fail, c):
@@ -170,16 +180,14 @@ def _manoeuvre_start(spec, v_fail, c):
     scen, tv = spec["scenario_values"], spec["true_vehicle"]
     T_m = min(scen["manoeuvre"], scen["t_fail"])
     w = controller_designs(spec.get("controller", "robust"))[1].w_att
-    a = tv["g"] * math.tan(scen["tilt"]) * np.array(
-        [math.cos(scen["tilt_heading"]), math.sin(scen["tilt_heading"])])
+    a = tv["g"] * math.tan(scen["tilt"]) * _unit(scen["tilt_heading"])
     t = np.linspace(0.0, T_m, max(2, int(round(T_m / 1e-3)) + 1))
     integrand = np.exp(c * t) * (1.0 - (1.0 + w * t) * np.exp(-w * t))
     cum = np.concatenate(([0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(t))))
     J = np.exp(-c * t) * cum
     v_m = (v_fail - a * J[-1]) * math.exp(c * T_m)
-    way_of_vm = -math.expm1(-c * T_m) / c if c > 0 else T_m   # int_0^T e^{-c t} dt
     way_of_a = float(np.sum(0.5 * (J[1:] + J[:-1]) * np.diff(t)))
-    return v_m, v_m * way_of_vm + a * way_of_a, T_m
+    return v_m, v_m * _way(c, T_m) + a * way_of_a, T_m
 
 
 def simulate(spec, log=True):
@@ -201,9 +209,7 @@ def simulate(spec, log=True):
         # the guidance feeds the acceleration of the bank forward, from the
         # manoeuvre's start on; the hand-over clears it (rl_report_failure).
         # g tilt: the healthy law's set points are small-angle, a / g
-        g = spec["design_vehicle"]["g"]
-        psi = scen["tilt_heading"]
-        accel = (g * scen["tilt"] * math.cos(psi), g * scen["tilt"] * math.sin(psi), 0.0)
+        accel = (*(spec["design_vehicle"]["g"] * scen["tilt"] * _unit(scen["tilt_heading"])), 0.0)
         run_kw["manoeuvre"] = (accel, max(0.0, scen["t_fail"] - scen["manoeuvre"]))
     return sc.run_scenario(spec["scenario"], case, sim, duration=duration, x0=x0,
                            fail_at=scen.get("t_fail"), detect_delay=delay, **run_kw)

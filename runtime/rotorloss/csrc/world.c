@@ -98,6 +98,13 @@ static int flying(const rl_world_config* w, const double* x, int* status) {
   return 1;
 }
 
+/* the summary's state at the failure (at the start until the rotor fails) */
+static void at_failure(rl_world_summary* sm, const double* x) {
+  sm->z_at_fail = x[8];
+  sm->vz_at_fail = x[11];
+  sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
+}
+
 static int config_ok(const rl_world_config* w) {
   int i;
   if (!(w->dt > 0.0) || w->steps_per_sample < 1 || w->n_samples < 0 || w->latency_samples < 0 ||
@@ -109,10 +116,9 @@ static int config_ok(const rl_world_config* w) {
     if (!isfinite(w->params[i])) return 0;
   if (!(w->ramp_until >= 0.0) || !isfinite(w->ramp_until)) return 0;
   if (!isfinite(w->accel_at)) return 0;
-  for (i = 0; i < 3; ++i) /* finite, and within float range for a float controller */
-    if (!(fabs(w->accel[i]) <= 1e6) || !(fabs(w->ramp_rate[i]) <= 1e6)) return 0;
-  for (i = 0; i < 3; ++i)
-    if (!isfinite(w->ramp_rate[i]) || !isfinite(w->ramp_from[i])) return 0;
+  for (i = 0; i < 3; ++i) /* the feedforwards finite and within float range (a float controller) */
+    if (!(fabs(w->accel[i]) <= 1e6) || !(fabs(w->ramp_rate[i]) <= 1e6) || !isfinite(w->ramp_from[i]))
+      return 0;
   if (!(w->noise_attitude >= 0.0 && w->noise_rate >= 0.0 && w->noise_position >= 0.0 &&
         w->noise_velocity >= 0.0))
     return 0;
@@ -169,9 +175,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   sm->status = RL_WORLD_OK;
   sm->max_error = 0.0;
   sm->min_z = x[8];
-  sm->z_at_fail = x[8];
-  sm->vz_at_fail = x[11];
-  sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
+  at_failure(sm, x);
   if (!flying(w, x, &status)) {
     sm->status = status;
     memcpy(sm->x_end, x, sizeof x);
@@ -187,9 +191,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     }
     if (w->fail_rotor && !failed && t + 1e-12 >= w->t_fail) {
       failed = 1;
-      sm->z_at_fail = x[8];
-      sm->vz_at_fail = x[11];
-      sm->tilt_at_fail = acos(cos(x[0]) * cos(x[1]));
+      at_failure(sm, x);
     }
     if (!accel_fed && t + 1e-12 >= w->accel_at) {
       for (i = 0; i < 3; ++i) ff_a[i] = (rl_real)w->accel[i];
