@@ -236,11 +236,91 @@ def _put(arr, M, capacity_name, cap):
     arr[:M.size] = M.ravel().tolist()
 
 
+# what an inner-loop image depends on besides its arguments: the design code,
+# the struct layout, the generated laws (their manifest) and the numerics' versions
+_IMAGE_SOURCES = ("design.py", "inner_design.py", "loopshaping.py", "failure_case.py", "vehicle.py",
+                  "defaults.py", "csrc/rotorloss.h")
+_IMAGE_MAGIC = b"RLIMG1\0\0"
+
+
+def _image_path(args):
+    """The disk-cache file of one inner-loop image: keyed by a sha256 of the
+    arguments (their exact reprs), the sources that compute it, the generated
+    laws' manifest and the numpy / scipy / python-control versions."""
+    import hashlib
+    import importlib.metadata as md
+    from pathlib import Path
+    from .native import cache_dir, generated_dir
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256(repr(args).encode() + b"\0")
+    for name in _IMAGE_SOURCES:
+        h.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
+    manifest = generated_dir() / "manifest.json"
+    h.update(manifest.read_bytes() if manifest.is_file() else b"no manifest")
+    for pkg in ("numpy", "scipy", "control"):
+        h.update(f"{pkg}={md.version(pkg)}\0".encode())
+    return cache_dir() / "designs" / f"inner-{h.hexdigest()[:32]}.bin"
+
+
+def _read_image(path, size):
+    """(image, r_bar) from a cache file, or None if it is missing, of another
+    size or altered (its own sha256 is stored in it)."""
+    import hashlib
+    import struct
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    head = len(_IMAGE_MAGIC) + 8 + 32
+    if len(data) != head + size or not data.startswith(_IMAGE_MAGIC):
+        return None
+    body = data[len(_IMAGE_MAGIC):]
+    r_bar, digest, image = struct.unpack("<d", body[:8])[0], body[8:40], body[40:]
+    if hashlib.sha256(body[:8] + image).digest() != digest:
+        return None
+    return image, r_bar
+
+
+def _write_image(path, image, r_bar):
+    """Store an image atomically (a temporary file renamed into place); a cache
+    that cannot be written is skipped."""
+    import hashlib
+    import os
+    import struct
+    import tempfile
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        packed = struct.pack("<d", r_bar)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
+        with os.fdopen(fd, "wb") as f:
+            f.write(_IMAGE_MAGIC + packed + hashlib.sha256(packed + image).digest() + image)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
 @lru_cache(maxsize=64)
 def _inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, weights, sched, home):
     """(bytes of the filled rl_inner_design, r_bar of the home design) of one
-    rotor (cached: the modal realizations and their checks cost ~2 ms a rotor,
-    and a campaign builds one design per flight)."""
+    rotor, cached in memory and on disk beside the compiled libraries: the
+    design (python-control, SciPy) costs ~1 s of imports in a fresh campaign
+    worker and ~2 ms a rotor after, and every campaign flight builds one.
+    A disk entry is used only if its key (arguments, design sources, generated
+    laws, library versions), size and own hash all match."""
+    from .native import flight_library
+    size = ctypes.sizeof(flight_library(precision).structs["rl_inner_design"])
+    path = _image_path((precision, vehicle, rotor, inner, crossover, rate_hz, weights, sched, home))
+    cached = _read_image(path, size)
+    if cached is not None:
+        return cached
+    image, r_bar = _compute_inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, weights,
+                                        sched, home)
+    _write_image(path, image, r_bar)
+    return image, r_bar
+
+
+def _compute_inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, weights, sched, home):
+    """The image of :func:`_inner_image`, designed and discretized."""
     from .native import flight_library
     flown = [discretized_inner_loop(scheduled_vehicle(vehicle, rho), rotor, inner, crossover,
                                     rate_hz, weights) for rho in sched]

@@ -31,7 +31,7 @@ import numpy as np
 from .failure_case import FailureCase
 from .loopshaping import NcfsynResult, _loop, hinfnorm, ncfmargin, ncfsyn
 
-from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE  # noqa: F401  (re-exported)
+from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE, INNER_LOOP_NAMES  # noqa: F401  (re-exported)
 
 s = control.tf("s")
 
@@ -88,7 +88,7 @@ class InnerLoopDesign:
     ncf: NcfsynResult
     factor: float = 1.1
     _report: dict = field(default=None, repr=False)
-    name = "glover-mcfarlane"
+    name = INNER_LOOP_NAMES["full"]
 
     @property
     def K(self):
@@ -249,7 +249,7 @@ class ParkedRotorDesign:
     G: control.StateSpace
     ncf: NcfsynResult
     crossover: float          # rad/s: the Tustin prewarp frequency of this design
-    name = "parked-rotor"
+    name = INNER_LOOP_NAMES["parked"]
 
     @property
     def K(self):

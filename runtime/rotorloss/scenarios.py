@@ -86,7 +86,7 @@ def outer_simulator(case: FailureCase, rate_hz=None, dt=5e-4, **kw):
     """A simulator of the outer and failure scenarios (parked-rotor inner
     loop, docs/outer_loop.md); ``kw``: Simulator's true_vehicle, precision,
     world, outer_design, nominal_design."""
-    from .inner_design import DEFAULT_RATE
+    from .defaults import DEFAULT_RATE
     return Simulator(case, rate_hz=rate_hz or DEFAULT_RATE, dt=dt, inner="parked", **kw)
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .defaults import DEFAULT_RATE
+from .defaults import DEFAULT_RATE, INNER_LOOP_NAMES
 from .failure_case import FailureCase
 from .metrics import settled_after
 
@@ -202,9 +202,11 @@ class Simulator:
                                         weights=inner_weights, detector=detector_design,
                                         **({} if tau_motor_model is None else
                                            {"tau_motor_model": tau_motor_model}))
-            _case, self.design, self.controller = discretized_inner_loop(
-                self.vehicle, case.rotor, inner, crossover, float(rate_hz),
-                tuple(sorted((inner_weights or {}).items())))
+            # the Python-side design (python-control) only when asked for: a
+            # campaign worker flies the onboard struct alone (docs/robustness.md)
+            self._inner_args = (self.vehicle, case.rotor, inner, crossover, float(rate_hz),
+                                tuple(sorted((inner_weights or {}).items())))
+            self._inner_loop = None
             self._flight = flight_library(precision)
         except GeneratedCodeError as e:
             raise ConfigError(str(e)) from None
@@ -362,11 +364,27 @@ class Simulator:
             r_bar=case.r_bar, vehicle=tv, design_vehicle=self.vehicle, summary=sm,
             measurements=None if meas is None else meas[:rows].copy(),
             settings={"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
-                      "inner_loop": self.design.name, "crossover": self.onboard.crossover,
+                      "inner_loop": INNER_LOOP_NAMES[self.inner], "crossover": self.onboard.crossover,
                       "outer": bool(outer), "precision": self.precision,
                       "design_vehicle": self.vehicle.name, "true_vehicle": tv.name,
                       "world": dict(self.world),
                       "failure": dict(failure) if failure else None})
+
+    def _discretized(self):
+        if self._inner_loop is None:
+            from .design import discretized_inner_loop
+            self._inner_loop = discretized_inner_loop(*self._inner_args)
+        return self._inner_loop
+
+    @property
+    def design(self):
+        """The inner-loop design on the design vehicle (inner_design.py)."""
+        return self._discretized()[1]
+
+    @property
+    def controller(self):
+        """Its discretization (DiscreteInnerController)."""
+        return self._discretized()[2]
 
     def _call(self, W, x0, f0, log_arr, meas, summ):
         """rl_world_run in a worker thread, so that Ctrl-C (and SIGTERM turned
