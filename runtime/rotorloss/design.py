@@ -243,22 +243,31 @@ _IMAGE_SOURCES = ("design.py", "inner_design.py", "loopshaping.py", "failure_cas
 _IMAGE_MAGIC = b"RLIMG1\0\0"
 
 
-def _image_path(args):
-    """The disk-cache file of one inner-loop image: keyed by a sha256 of the
-    arguments (their exact reprs), the sources that compute it, the generated
-    laws' manifest and the numpy / scipy / python-control versions."""
+@lru_cache(maxsize=None)
+def _image_code_digest(gen_dir):
+    """sha256 of what every image depends on in this process: the sources that
+    compute it, the generated laws' manifest (in ``gen_dir``) and the numpy /
+    scipy / python-control versions (read once, not per image)."""
     import hashlib
     import importlib.metadata as md
     from pathlib import Path
-    from .native import cache_dir, generated_dir
     here = Path(__file__).resolve().parent
-    h = hashlib.sha256(repr(args).encode() + b"\0")
+    h = hashlib.sha256()
     for name in _IMAGE_SOURCES:
         h.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
-    manifest = generated_dir() / "manifest.json"
+    manifest = Path(gen_dir) / "manifest.json"
     h.update(manifest.read_bytes() if manifest.is_file() else b"no manifest")
     for pkg in ("numpy", "scipy", "control"):
         h.update(f"{pkg}={md.version(pkg)}\0".encode())
+    return h.digest()
+
+
+def _image_path(args):
+    """The disk-cache file of one inner-loop image: keyed by a sha256 of the
+    arguments (their exact reprs) and :func:`_image_code_digest`."""
+    import hashlib
+    from .native import cache_dir, generated_dir
+    h = hashlib.sha256(repr(args).encode() + b"\0" + _image_code_digest(str(generated_dir())))
     return cache_dir() / "designs" / f"inner-{h.hexdigest()[:32]}.bin"
 
 
@@ -282,19 +291,16 @@ def _read_image(path, size):
 
 
 def _write_image(path, image, r_bar):
-    """Store an image atomically (a temporary file renamed into place); a cache
-    that cannot be written is skipped."""
+    """Store an image atomically (outputs.atomic_path); a cache that cannot be
+    written is skipped."""
     import hashlib
-    import os
     import struct
-    import tempfile
+    from .outputs import atomic_path
+    packed = struct.pack("<d", r_bar)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        packed = struct.pack("<d", r_bar)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
-        with os.fdopen(fd, "wb") as f:
-            f.write(_IMAGE_MAGIC + packed + hashlib.sha256(packed + image).digest() + image)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(_IMAGE_MAGIC + packed + hashlib.sha256(packed + image).digest() + image)
     except OSError:
         pass
 

@@ -168,7 +168,7 @@ class Simulator:
                  tilt_limit=1.2, inner=None, true_vehicle=None, precision="double", world=None,
                  outer_design=None, nominal_design=None, inner_weights=None, detector_design=None,
                  tau_motor_model=None):
-        from .design import build_design, discretized_inner_loop
+        from .design import build_design
         from .native import GeneratedCodeError, flight_library
         dt = _finite("integration step", dt)
         rate_hz = _finite("controller rate", rate_hz)
