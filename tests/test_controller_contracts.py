@@ -182,6 +182,7 @@ def outer_step(case, x, e, **fields):
     D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
     D.v_max_xy = D.v_max_z = 0.0
     D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
+    D.pitch_frame = 0  # the failed rotor's own law: Eqs. 29b and 31 in the vehicle's angles
     oi = fields.pop("oi", None)
     for k, v in fields.items():
         setattr(D, k, v)

@@ -15,14 +15,17 @@ def case(request, clib):
     return FailureCase(request.param, library=clib)
 
 
-def outer_references(case, x, accel):
+def outer_references(case, x, accel, pitch_frame=0):
     """The onboard controller's outer loop (Eqs. 29b, 31), through its public
     API, with a pure proportional loop of gain 1 so that the commanded
     Earth-frame acceleration is exactly ``accel``: one rl_step in the fault-
-    tolerant mode, then read the references it set."""
+    tolerant mode, then read the references it set.  Every failed rotor flies
+    its own law (pitch_frame 0: the equations in the vehicle's angles);
+    pitch_frame 1: the references of the law that flies, in its frame."""
     v = case.vehicle
     design = build_design(v)
     D = design.struct
+    D.pitch_frame = pitch_frame
     # a = kd (pv e - v) + ki int(e) with kd = pv = 1, ki = 0, no speed limit: a = e at rest
     D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
     D.v_max_xy = D.v_max_z = 0.0
@@ -34,7 +37,7 @@ def outer_references(case, x, accel):
     # at rest: the drag compensation (kt/m v) is zero
     code, _f = ctl.step(x)
     assert code == 1
-    phi_d, theta_d, r_d = ctl.references
+    phi_d, theta_d, r_d = ctl.references if not pitch_frame else ctl.state.ref[:3]
     return np.array([phi_d, theta_d, r_d - case.r_bar])
 
 
@@ -126,6 +129,7 @@ def test_drag_is_compensated_per_axis_with_its_own_velocity(clib, rotor):
     D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
     D.v_max_xy = D.v_max_z = 0.0
     D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
+    D.pitch_frame = 0   # the vehicle's own angles (the reflected frame: test_reflected_outer_loop)
     ctl = OnboardController(design, position=x[6:9], yaw=x[2])
     ctl.set_target(x[6:9] + e)
     ctl.report_failure(case.rotor)

@@ -3,7 +3,7 @@
 For tests, harnesses and replays: the same compiled controller the world
 flies, through its public C API (rl_init_design, rl_set_target,
 rl_set_feedforward, rl_report_failure, rl_set_attitude_reference,
-rl_set_thrust_estimate, rl_step).  Flights are flown by the world in C (rotorloss.simulator), not
+rl_set_thrust_estimate, rl_step, rl_references).  Flights are flown by the world in C (rotorloss.simulator), not
 through this per-call path.
 """
 from __future__ import annotations
@@ -37,7 +37,7 @@ class OnboardController:
         self.state = self._fl.structs["rl_controller"]()
         lib = self._fl.lib
         for name in ("rl_init_design", "rl_set_target", "rl_set_feedforward", "rl_report_failure",
-                     "rl_set_attitude_reference", "rl_set_thrust_estimate", "rl_step"):
+                     "rl_set_attitude_reference", "rl_set_thrust_estimate", "rl_step", "rl_references"):
             getattr(lib, name).restype = ctypes.c_int
         self._lib = lib
         self._meas = (self._real * 12)()
@@ -93,5 +93,8 @@ class OnboardController:
 
     @property
     def references(self):
-        """(phi_d, theta_d, r_d) in use."""
-        return np.array(self.state.ref[:], dtype=float)
+        """(phi_d, theta_d, r_d) in use, in the vehicle's own ZYX angles (the
+        reflected frame's references mapped back, see rl_references)."""
+        out = (self._real * 3)()
+        self._check(self._lib.rl_references(ctypes.byref(self.state), out), "rl_references")
+        return np.array(out[:], dtype=float)

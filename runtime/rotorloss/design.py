@@ -158,6 +158,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         setattr(D, k, og[k])
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
     D.torque_priority = int(bool(outer.torque_priority))
+    D.pitch_frame = int(bool(outer.pitch_frame))
     D.f_pair_max = vehicle.f_max * (1.0 - outer.thrust_margin)
     for k in ("pos", "alt", "xy", "z"):
         pv = getattr(D, f"pv_{k}")

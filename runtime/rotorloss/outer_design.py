@@ -63,6 +63,10 @@ class OuterLoopDesign:
     # pair keeps the kept torque, not the collective, above (1 - thrust_margin) f_max
     torque_priority: bool = False
     thrust_margin: float = 0.1
+    # rotors 2 and 4 flown in the frame reflected across y = -x by the loops of
+    # rotors 1 and 3, where the lost axis is the pitch, the middle ZYX angle,
+    # as it is for rotors 1 and 3 (docs/robustness.md, "The lost axis as the pitch")
+    pitch_frame: bool = True
 
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
@@ -85,7 +89,8 @@ class OuterLoopDesign:
         spin band, the spin set point stepping at the hand-over, the
         horizontal integrators running everywhere."""
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
-                   v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False)
+                   v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
+                   pitch_frame=False)
 
     @classmethod
     def fixed(cls):
@@ -93,8 +98,9 @@ class OuterLoopDesign:
         without the propellers' gyroscopic moment, with the 1 m/s descent
         throughout and the spin band of 0.3: the controller before the
         hover-spin scheduling (docs/robustness.md), with its 0.25 rad/s
-        horizontal loop."""
-        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25)
+        horizontal loop, every failed rotor flown by its own law."""
+        return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
+                   pitch_frame=False)
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,13 @@
 #define RL_COS cosf
 #define RL_FABS fabsf
 #define RL_SQRT sqrtf
+#define RL_ATAN2 atan2f
 #else
 #define RL_SIN sin
 #define RL_COS cos
 #define RL_FABS fabs
 #define RL_SQRT sqrt
+#define RL_ATAN2 atan2
 #endif
 
 typedef int (*rl_law_fn)(const rl_real*, const rl_real*, rl_real*, rl_real*);
@@ -204,6 +206,7 @@ int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]) {
     if (!isfinite(ref[i])) return RL_ERR_NONFINITE;
   for (i = 0; i < 3; ++i) ctl->att_ref[i] = ref[i];
   ctl->attitude_only = 1;
+  ctl->law_rotor = ctl->failed; /* references in the vehicle's own angles: no reflection */
   return 0;
 }
 
@@ -225,6 +228,9 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   if (ctl->mode == RL_MODE_FAULT_TOLERANT) return ctl->failed == rotor ? 0 : RL_ERR_ARG;
   ctl->mode = RL_MODE_FAULT_TOLERANT;
   ctl->failed = rotor;
+  ctl->law_rotor = rotor;
+  if (ctl->design->pitch_frame && !ctl->attitude_only && (rotor == 2 || rotor == 4))
+    ctl->law_rotor = rotor - 1; /* the reflection: 2 <-> 1, 4 <-> 3 */
   ctl->samples_ft = 0;
   memset(ctl->vel_ff, 0, sizeof ctl->vel_ff);
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
@@ -291,15 +297,17 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
 
 /* Outer loop (Sec. III.C.2): PID on the Earth-frame accelerations of Eqs.
  * (32a-b) and (30f), rotated by the measured yaw (Eq. 31), inverted through
- * Eq. (29b).  Sets ctl->ref = (phi_d, theta_d, r_d); h: its period (s). */
-static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar, rl_real h) {
+ * Eq. (29b).  Sets ctl->ref = (phi_d, theta_d, r_d); h: its period (s);
+ * x, hold and the yaw's (sp, cp) = (sin psi, cos psi) in the frame the loops fly. */
+static void outer_references(rl_controller* ctl, const rl_real* x, const rl_real* hold, rl_real sp,
+                             rl_real cp, rl_real r_bar, rl_real h) {
   const rl_design* d = ctl->design;
   const rl_real g = d->params[1];
-  rl_real e[3], a[3], ut3, psi, sp, cp, u1, u2;
+  rl_real e[3], a[3], ut3, u1, u2;
   const rl_real lim = d->tilt_ref_max;
   rl_real sx, sy, sz;
   int i, sat_xy, sat_z;
-  for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
+  for (i = 0; i < 3; ++i) e[i] = hold[i] - x[6 + i];
   a[0] = axis_accel(e[0], x[9], RL_C(0.0), ctl->oi[0], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
                     &sx) + d->kt_over_m * x[9];
   a[1] = axis_accel(e[1], x[10], RL_C(0.0), ctl->oi[1], d->pv_xy, d->ipv_xy, d->kd_xy, d->ki_xy, d->v_max_xy,
@@ -338,10 +346,7 @@ static void outer_references(rl_controller* ctl, const rl_real* x, rl_real r_bar
     }
     if (ut3 < RL_C(0.1) * g) ut3 = RL_C(0.1) * g;
   }
-  /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2) */
-  psi = wrap_pi(x[2]);
-  sp = RL_SIN(psi);
-  cp = RL_COS(psi);
+  /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2), (sp, cp) = (sin psi, cos psi) */
   u1 = (sp * a[0] - cp * a[1]) / ut3;
   u2 = (cp * a[0] + sp * a[1]) / ut3;
   /* Eq. 29b: phi_d = u~1 / u~3, theta_d = u~2 / u~3 (bounded) */
@@ -415,12 +420,83 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
   for (i = 0; i < in->nks; ++i) ctl->ks_x[i] = x[i];
 }
 
+/* The reflected frame (rl_design.pitch_frame).  The reflection M: (x, y, z)
+ * -> (-y, -x, z) across the line y = -x, applied to the Earth and body frames
+ * alike, maps the vehicle onto itself with rotors 1 <-> 2 and 3 <-> 4
+ * exchanged and, being improper, every propeller's spin onto the opposite
+ * one, which is how the real rotors spin: a vehicle that lost rotor 2 (4) is,
+ * seen in the reflected frame, exactly one that lost rotor 1 (3), and the
+ * loops of rotor 1 (3) fly it.  Why: the laws track the ZYX angles (phi,
+ * theta), and the lost axis is theta, the middle angle, for rotors 1 and 3
+ * but phi for rotors 2 and 4 (docs/robustness.md: flights that lose rotor 2
+ * with a slow motor fail where the mirror-image rotor-1 flights do not).
+ *
+ * The attitude there is M R M = Rz(-psi_zxy) Ry(b) Rx(a) for the vehicle's
+ * Z-X-Y angles R = Rz(psi_zxy) Rx(a) Ry(b), so its ZYX angles are
+ *   phi' = b = atan2(sin theta, cos theta cos phi),
+ *   theta' = a = asin(cos theta sin phi)                     (R32 = cos theta sin phi)
+ * and the yaw psi' = atan2(R12, R22) (needed by the outer loop only: its sine
+ * and cosine are (R12, R22) / cos theta').  The body rates, a pseudovector,
+ * become -M (p, q, r) = (q, p, -r); positions and velocities M x. */
+typedef struct {
+  rl_real x[12];   /* the measurement, reflected (the yaw x[2] left out) */
+  rl_real hold[3]; /* the position set point, reflected */
+  rl_real trig[4]; /* sin phi, cos phi, sin theta of the measured attitude, cos theta' */
+} rl_reflected;
+
+/* (phi', theta') of the reflected attitude from (phi, theta); the map is its
+ * own inverse.  theta' = asin(R32) as atan2(R32, cos theta'), cos theta' =
+ * sqrt(R31^2 + R33^2) (no cancellation, and no asin: newlib's sets errno,
+ * which links a kilobyte of reentrancy data into the firmware).
+ * trig: (sin phi, cos phi, sin theta, cos theta'). */
+static void reflect_attitude(rl_real phi, rl_real theta, rl_real* out, rl_real* trig) {
+  const rl_real sf = RL_SIN(phi), cf = RL_COS(phi), st = RL_SIN(theta), ct = RL_COS(theta);
+  const rl_real r33 = ct * cf, ctr = RL_SQRT(st * st + r33 * r33);
+  out[0] = RL_ATAN2(st, r33);
+  out[1] = RL_ATAN2(ct * sf, ctr);
+  trig[0] = sf;
+  trig[1] = cf;
+  trig[2] = st;
+  trig[3] = ctr;
+}
+
+static void reflect(const rl_real* x, const rl_real* hold, rl_reflected* m) {
+  reflect_attitude(x[0], x[1], m->x, m->trig);
+  m->x[2] = RL_C(0.0);
+  m->x[3] = x[4];
+  m->x[4] = x[3];
+  m->x[5] = -x[5];
+  m->x[6] = -x[7];
+  m->x[7] = -x[6];
+  m->x[8] = x[8];
+  m->x[9] = -x[10];
+  m->x[10] = -x[9];
+  m->x[11] = x[11];
+  m->hold[0] = -hold[1];
+  m->hold[1] = -hold[0];
+  m->hold[2] = hold[2];
+}
+
+/* Rotors 1 <-> 2 and 3 <-> 4 exchanged (the reflection's permutation). */
+static void swap_pairs(rl_real* f) {
+  rl_real t = f[0];
+  f[0] = f[1];
+  f[1] = t;
+  t = f[2];
+  f[2] = f[3];
+  f[3] = t;
+}
+
 /* One fault-tolerant sample: outer loop, inner loop, robust law, allocation,
  * and the Hanus update from the predicted realized input. */
-static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
+static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real* f_cmd) {
   const rl_design* d = ctl->design;
-  const int j = ctl->failed;
+  const int j = ctl->law_rotor;
+  const int reflected = j != ctl->failed;
   const rl_inner_design* in = &d->inner[j - 1];
+  rl_reflected m;
+  const rl_real* x = meas;
+  const rl_real* hold = ctl->hold;
   rl_real r_bar;
   const rl_real* k_law;
   const int* ks_row;
@@ -428,10 +504,26 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
   rl_real w[RL_NW_MAX], alpha[3], beta[9], u[3], u_real[3];
   rl_real dv[3], v_real[3];
   int i, s;
+  if (reflected) {
+    reflect(meas, ctl->hold, &m);
+    x = m.x;
+    hold = m.hold;
+    swap_pairs(ctl->f_est); /* the actuator model in the reflected rotors' order */
+  }
   if (ctl->attitude_only) {
     for (i = 0; i < 3; ++i) ctl->ref[i] = ctl->att_ref[i];
   } else if (ctl->samples_ft % d->outer_every == 0) {
-    outer_references(ctl, x, in->r_bar, d->Ts * (rl_real)d->outer_every);
+    const rl_real psi = wrap_pi(meas[2]);
+    rl_real sp = RL_SIN(psi), cp = RL_COS(psi);
+    if (reflected) {
+      /* (sin psi', cos psi') = (R12, R22) / cos theta' */
+      const rl_real sf = m.trig[0], cf = m.trig[1], st = m.trig[2];
+      const rl_real r12 = cp * st * sf - sp * cf, r22 = sp * st * sf + cp * cf;
+      const rl_real inv = RL_C(1.0) / m.trig[3];
+      sp = r12 * inv;
+      cp = r22 * inv;
+    }
+    outer_references(ctl, x, hold, sp, cp, in->r_bar, d->Ts * (rl_real)d->outer_every);
     /* an outer loop at the full rate (below 150 Hz): every sample is an outer one */
     if (d->outer_every == 1 && d->nsched > 1) schedule(ctl, in);
   } else if (d->nsched > 1) {
@@ -529,6 +621,10 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* x, rl_real* f
     sparse_rows(in->w1_row, in->nw1, in->w1, ctl->w1_x, out);
     for (i = 0; i < in->nw1; ++i) ctl->w1_x[i] = out[i];
   }
+  if (reflected) {
+    swap_pairs(ctl->f_est);
+    swap_pairs(f_cmd);
+  }
   ++ctl->samples_ft;
 }
 
@@ -615,6 +711,19 @@ static int detect(rl_controller* ctl, const rl_real* x) {
   } else {
     ctl->det_candidate = best;
     ctl->det_count = best ? 1 : 0;
+  }
+  return 0;
+}
+
+int rl_references(const rl_controller* ctl, rl_real ref[3]) {
+  int i;
+  if (ctl == 0 || ref == 0) return RL_ERR_ARG;
+  if (ctl->mode == RL_MODE_FAULT_TOLERANT && ctl->law_rotor != ctl->failed) {
+    rl_real trig[4];
+    reflect_attitude(ctl->ref[0], ctl->ref[1], ref, trig);
+    ref[2] = -ctl->ref[2];
+  } else {
+    for (i = 0; i < 3; ++i) ref[i] = ctl->ref[i];
   }
   return 0;
 }

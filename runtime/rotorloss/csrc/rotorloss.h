@@ -7,7 +7,9 @@
  *
  *   healthy (4 rotors): derived feedback linearization of (phi, theta, psi, z)
  *     with a position loop;
- *   fault tolerant (after rl_report_failure or the onboard detector): the
+ *   fault tolerant (after rl_report_failure or the onboard detector; with
+ *     pitch_frame, a loss of rotor 2 or 4 flown in the frame reflected across
+ *     y = -x, where it is a loss of rotor 1 or 3): the
  *     outer loop (Eqs. 29b, 31) -> (phi_d, theta_d, r_d); the inner loop
  *     (loop-shaping blocks W2, Ks, W1 in Hanus form) -> v; the robust
  *     feedback-linearizing law u = u_eq + alpha(x_hat) + beta(x_hat) v
@@ -181,6 +183,8 @@ typedef struct {
   rl_real int_zone_xy;  /* m: the horizontal integrators run only within this of the target, per axis (0: always) */
   int outer_every;      /* the outer loop runs every outer_every samples */
   int torque_priority;  /* 1: a saturating working pair keeps its difference (the kept torque) */
+  int pitch_frame;      /* 1: the lost axis is always the middle (pitch) angle: rotors 2 and 4 are
+                         * flown in the reflected frame by the loops of rotors 1 and 3 (rotorloss.c) */
   rl_real f_pair_max;   /* N: ... above this thrust (f_max less the margin the model may overstate) */
   /* onboard failure detection (healthy mode): the body-rate change over the
    * last det_window samples against the change the model predicts from the
@@ -213,6 +217,7 @@ typedef struct {
   const rl_design* design;
   int mode;          /* RL_MODE_HEALTHY or RL_MODE_FAULT_TOLERANT */
   int failed;        /* 0: none; 1..4: the rotor handed over to */
+  int law_rotor;     /* the failure case whose loops fly: failed, or its reflection (pitch_frame) */
   int attitude_only; /* 1: inner loop only, references att_ref (paper Sec. IV.A) */
   long samples;      /* rl_step calls since rl_init */
   long samples_ft;   /* rl_step calls since the hand-over */
@@ -221,11 +226,12 @@ typedef struct {
   rl_real acc_ff[3]; /* ... and acceleration (m/s^2), Earth frame */
   rl_real yaw_hold;  /* healthy yaw set point (rad) */
   rl_real att_ref[3];  /* attitude-only references: phi_d, theta_d, r_d (rad, rad, rad/s) */
-  rl_real ref[3];      /* inner references in use: phi_d, theta_d, r_d (absolute) */
+  rl_real ref[3];      /* inner references in use: phi_d, theta_d, r_d (absolute; in the
+                        * reflected frame while law_rotor != failed) */
   rl_real oi[3];       /* outer-loop integrators */
   rl_real hi[3];       /* healthy position-loop integrators */
   int att_boost;       /* 1: the stiff attitude gains are in use */
-  rl_real v[3];        /* last linearizing-law input v */
+  rl_real v[3];        /* last linearizing-law input v (in the frame the law flies) */
   rl_real r_cmd;       /* slewed spin set point (rad/s) */
   int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r, 2 done */
   rl_real xw2[RL_NW2_MAX];
@@ -263,10 +269,14 @@ int rl_set_target(rl_controller* ctl, const rl_real target[3]);
 int rl_set_feedforward(rl_controller* ctl, const rl_real vel[3], const rl_real accel[3]);
 /* Rotor 1..4 has stopped: hand over to the fault-tolerant loops now. */
 int rl_report_failure(rl_controller* ctl, int rotor);
-/* Fly the inner loop only, with references (phi_d, theta_d, r_d) (paper Sec. IV.A). */
+/* Fly the inner loop only, with references (phi_d, theta_d, r_d) (paper Sec. IV.A): the
+ * vehicle's own angles, so the failed rotor's own law flies (no reflection). */
 int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]);
 /* Seed the actuator model with known thrusts (N), e.g. from ESC telemetry at start-up. */
 int rl_set_thrust_estimate(rl_controller* ctl, const rl_real f[4]);
+/* The inner references in use, (phi_d, theta_d, r_d), in the vehicle's own
+ * ZYX angles (ctl->ref holds them in the frame the loops fly). */
+int rl_references(const rl_controller* ctl, rl_real ref[3]);
 /* One controller period: meas = (phi, theta, psi, p, q, r, x, y, z, vx, vy, vz),
  * thrust_cmd in N within [f_min, f_max].  Returns the mode the command was
  * computed in, or a negative RL_ERR_* with a safe command (the last finite

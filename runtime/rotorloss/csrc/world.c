@@ -264,9 +264,11 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
       row[0] = t;
       memcpy(row + 1, x, sizeof x);
       memcpy(row + 13, fd, sizeof fd);
-      row[17] = (double)ctl.ref[0];
-      row[18] = (double)ctl.ref[1];
-      row[19] = flown == RL_MODE_FAULT_TOLERANT ? (double)ctl.ref[2] : 0.0;
+      rl_real ref[3];
+      rl_references(&ctl, ref); /* in the vehicle's angles */
+      row[17] = (double)ref[0];
+      row[18] = (double)ref[1];
+      row[19] = flown == RL_MODE_FAULT_TOLERANT ? (double)ref[2] : 0.0;
       memcpy(row + 20, cmd, sizeof cmd);
       for (i = 0; i < 3; ++i) row[24 + i] = (double)ctl.v[i];
       row[27] = (double)flown;

@@ -1,0 +1,181 @@
+"""The lost axis as the pitch (OuterLoopDesign.pitch_frame, csrc/rotorloss.c).
+
+A loss of rotor 2 or 4 is flown by the loops of rotor 1 or 3 in the frame
+reflected across the line y = -x.  The expected values here come from rotation
+matrices in numpy (the reflection M R M, its ZYX angles by arctan2/arcsin),
+never from the controller's own trigonometric formulas.
+"""
+import numpy as np
+import pytest
+
+from rotorloss import FailureCase
+from rotorloss.controller import OnboardController
+from rotorloss.design import build_design
+from rotorloss.outer_design import OuterLoopDesign
+from rotorloss.scenarios import run_failure
+
+M = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # (x, y, z) -> (-y, -x, z)
+SWAP = [1, 0, 3, 2]                                                  # rotors 1 <-> 2, 3 <-> 4
+
+
+def rot(phi, theta, psi):
+    """R = Rz(psi) Ry(theta) Rx(phi) as a product of the three elementary rotations."""
+    c, s = np.cos, np.sin
+    Rx = np.array([[1, 0, 0], [0, c(phi), -s(phi)], [0, s(phi), c(phi)]])
+    Ry = np.array([[c(theta), 0, s(theta)], [0, 1, 0], [-s(theta), 0, c(theta)]])
+    Rz = np.array([[c(psi), -s(psi), 0], [s(psi), c(psi), 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def zyx(R):
+    """(phi, theta, psi) of R = Rz(psi) Ry(theta) Rx(phi)."""
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), -np.arcsin(R[2, 0]), np.arctan2(R[1, 0], R[0, 0])])
+
+
+def reflected(meas):
+    """The measurement a vehicle in the reflected frame would give: attitude M R M,
+    body rates -M w (a pseudovector under an improper map), positions and
+    velocities M x."""
+    m = np.asarray(meas, dtype=float)
+    out = np.empty(12)
+    out[0:3] = zyx(M @ rot(*m[0:3]) @ M)
+    out[3:6] = -M @ m[3:6]
+    out[6:9] = M @ m[6:9]
+    out[9:12] = M @ m[9:12]
+    return out
+
+
+def measurements(n):
+    """A spinning, tilting, drifting sequence with attitudes well past small angles."""
+    k = np.arange(n)[:, None]
+    m = np.zeros((n, 12))
+    m[:, 0:1], m[:, 1:2] = 0.3 * np.sin(0.05 * k), -0.25 * np.cos(0.04 * k)
+    m[:, 2:3] = 0.4 + 0.02 * k                 # the yaw turns
+    m[:, 3:4], m[:, 4:5] = 0.3 * np.cos(0.07 * k), 0.2 * np.sin(0.09 * k)
+    m[:, 5:6] = 19.0 + 0.5 * np.sin(0.03 * k)
+    m[:, 6:9] = np.hstack([0.01 * k, -0.02 * k, 2.0 + 0.003 * k])
+    m[:, 9:12] = np.hstack([0.1 + 0 * k, -0.2 + 0 * k, 0.05 + 0 * k])
+    return m
+
+
+@pytest.mark.parametrize("rotor", [2, 4])
+def test_a_loss_of_rotor_2_or_4_is_flown_as_the_reflected_loss_of_1_or_3(rotor):
+    """Every command of the rotor-2 (4) controller equals, rotors exchanged, the
+    command the rotor-1 (3) controller gives on the reflected measurements and
+    set point, over 150 samples (15 outer-loop samples, the yaw turning, tilts
+    up to 0.3 rad, off-target), to 1e-11 N."""
+    d = build_design()
+    assert d.struct.pitch_frame == 1
+    target = np.array([1.0, -2.5, 4.0])
+    a = OnboardController(d, position=(0, 0, 2), yaw=0.4)
+    b = OnboardController(d, position=M @ np.array([0.0, 0.0, 2.0]), yaw=-0.4)
+    a.set_target(target)
+    b.set_target(M @ target)
+    a.report_failure(rotor)
+    b.report_failure(rotor - 1)
+    assert a.state.law_rotor == rotor - 1 and b.state.law_rotor == rotor - 1
+    worst = 0.0
+    for m in measurements(150):
+        ca, fa = a.step(m)
+        cb, fb = b.step(reflected(m))
+        assert ca == cb == 1
+        assert fa[rotor - 1] == 0.0
+        worst = max(worst, np.max(np.abs(fa - fb[SWAP])))
+    assert worst < 1e-11
+    # and the references, mapped back to the vehicle's angles: the reflection of b's
+    ra, rb = a.references, b.references
+    R = M @ rot(rb[0], rb[1], 0.0) @ M
+    np.testing.assert_allclose(ra[:2], zyx(R)[:2], atol=1e-12)
+    assert ra[2] == pytest.approx(-rb[2], abs=1e-12)
+
+
+@pytest.mark.parametrize("rotor", [2, 4])
+def test_without_the_pitch_frame_rotor_2_or_4_flies_its_own_law(rotor):
+    """pitch_frame 0 (the fixed and legacy controllers): the failed rotor's own
+    loops, whose commands on the same sequence are not the reflected rotor-1 ones."""
+    d = build_design(outer=OuterLoopDesign.fixed())
+    assert d.struct.pitch_frame == 0
+    a = OnboardController(d, position=(0, 0, 2), yaw=0.4)
+    b = OnboardController(d, position=M @ np.array([0.0, 0.0, 2.0]), yaw=-0.4)
+    a.report_failure(rotor)
+    b.report_failure(rotor - 1)
+    assert a.state.law_rotor == rotor
+    diff = 0.0
+    for m in measurements(100):
+        _, fa = a.step(m)
+        _, fb = b.step(reflected(m))
+        diff = max(diff, np.max(np.abs(fa - fb[SWAP])))
+    assert diff > 1e-3
+
+
+def test_attitude_only_flight_keeps_the_vehicles_own_law():
+    """References given in the vehicle's angles (paper Sec. IV.A): no reflection."""
+    d = build_design()
+    c = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    c.set_attitude_reference((0.05, -0.02, 19.0))
+    c.report_failure(2)
+    assert c.state.law_rotor == 2
+    c.step(measurements(1)[0])
+    np.testing.assert_array_equal(c.references, [0.05, -0.02, 19.0])
+
+
+@pytest.mark.parametrize("psi", [0.0, 0.9, 2.5, -2.0])
+def test_reflected_outer_loop_gives_the_commanded_acceleration(psi):
+    """The rotor-2 controller's outer loop works in the reflected frame: its own
+    references (ctl.state.ref) and the reflected yaw psi' (numpy, from M R M)
+    give back, through Eqs. 28d-e and 29b, the reflected Earth-frame
+    acceleration M a, at a tilted attitude (psi' is then not simply -psi)."""
+    case, law = FailureCase(2), FailureCase(1)
+    v = case.vehicle
+    d = build_design(v)
+    D = d.struct
+    D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
+    D.v_max_xy = D.v_max_z = 0.0
+    D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
+    x = np.zeros(12)
+    x[0], x[1], x[2], x[5], x[6:9] = 0.2, -0.3, psi, case.r_bar, (1.0, -2.0, 3.0)
+    a = np.array([0.4, -0.7, 1.1])
+    ctl = OnboardController(d, position=x[6:9], yaw=psi)
+    ctl.set_target(x[6:9] + a)
+    ctl.report_failure(2)
+    assert ctl.step(x)[0] == 1
+    phi_d, theta_d, r_d = ctl.state.ref[:3]
+    psi_r = zyx(M @ rot(*x[0:3]) @ M)[2]
+    ar, ut3 = M @ a, a[2] + v.g
+    np.testing.assert_allclose([(theta_d * np.cos(psi_r) + phi_d * np.sin(psi_r)) * ut3,
+                                (theta_d * np.sin(psi_r) - phi_d * np.cos(psi_r)) * ut3], ar[:2],
+                               atol=1e-12)
+    # the spin set point with the law's (rotor 1's) spin direction, Eq. 29b
+    assert np.sign(r_d) == np.sign(law.r_bar) == -np.sign(case.r_bar)
+    assert abs(r_d) == pytest.approx(ut3 * v.d * v.m / v.kr, rel=1e-12)
+
+
+def _mirror_gap(outer):
+    """Largest attitude (deg) and position (m) difference over a 60 s ideal-world
+    failure flight between the rotor-2 flight and the reflection of the rotor-1 one."""
+    logs = []
+    for rotor in (1, 2):
+        r, _ = run_failure(FailureCase(rotor), outer_design=outer)
+        logs.append(r)
+    a, b = logs
+    gap_att = gap_pos = 0.0
+    for k in range(0, len(a["t"]), 20):
+        Ra = M @ rot(a["phi"][k], a["theta"][k], a["psi"][k]) @ M
+        Rb = rot(b["phi"][k], b["theta"][k], b["psi"][k])
+        c = np.clip((np.trace(Ra.T @ Rb) - 1.0) / 2.0, -1.0, 1.0)
+        gap_att = max(gap_att, np.degrees(np.arccos(c)))
+        pa = M @ np.array([a["x"][k], a["y"][k], a["z"][k]])
+        gap_pos = max(gap_pos, np.linalg.norm(pa - np.array([b["x"][k], b["y"][k], b["z"][k]])))
+    return gap_att, gap_pos
+
+
+def test_the_rotor_2_flight_is_the_mirror_image_of_the_rotor_1_flight():
+    """The plant is mirror-symmetric (the reflection maps rotor 1's loss onto
+    rotor 2's, spins included): with the pitch frame the two ideal-world failure
+    flights stay mirror images (0.027 deg, 8.6 mm measured: the healthy law's own
+    ZYX angles before the failure); flown by their own laws they part by 1.3 deg
+    and 0.55 m."""
+    att, pos = _mirror_gap(OuterLoopDesign())
+    assert att < 0.05 and pos < 0.015
+    att0, pos0 = _mirror_gap(OuterLoopDesign(pitch_frame=False))
+    assert att0 > 0.5 and pos0 > 0.2
