@@ -76,7 +76,10 @@ def instruction_counts(bundle, flight, tc, elf="build/m4/replay.elf", profile=Fa
     if len(c_all) != n + SWITCH_PROBES:
         sys.exit(f"counted {len(c_all)} steps of {n} + {SWITCH_PROBES} schedule moves")
     c, moves = c_all[:n], c_all[n:]
-    healthy, ft = c[:flight.fail_sample], c[flight.fail_sample:]
+    # by the mode each recorded call flew in (the onboard detector hands over
+    # before the recording's own report at fail_sample)
+    ft_calls = np.asarray(flight.mode) == 1
+    healthy, ft = c[~ft_calls], c[ft_calls]
     return {"instr_worst": int(c_all.max()), "instr_median": int(np.median(c)),
             "instr_worst_step": int(c_all.argmax()),
             "instr_flight_worst": int(c.max()),

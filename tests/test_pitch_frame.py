@@ -179,3 +179,52 @@ def test_the_rotor_2_flight_is_the_mirror_image_of_the_rotor_1_flight():
     assert att < 0.05 and pos < 0.015
     att0, pos0 = _mirror_gap(OuterLoopDesign(pitch_frame=False))
     assert att0 > 0.5 and pos0 > 0.2
+
+
+@pytest.fixture(scope="module")
+def kernels(cc, tmp_path_factory):
+    """tests/c/math_kernels.c: the float build's sin_cos and atan_ratio, compiled strictly."""
+    import ctypes
+    import subprocess
+    from conftest import GCC_STRICT, REPO
+    out = tmp_path_factory.mktemp("kernels") / "kernels.so"
+    subprocess.run([cc, *GCC_STRICT, "-Wdouble-promotion", "-O2", "-fPIC", "-shared", "-DRL_FLOAT",
+                    f"-I{REPO / 'runtime/rotorloss/csrc'}", f"-I{REPO / 'generated/onboard/float'}",
+                    str(REPO / "tests/c/math_kernels.c"), str(REPO / "generated/onboard/float/rl_laws.c"),
+                    "-o", str(out), "-lm"], check=True)
+    lib = ctypes.CDLL(str(out))
+    lib.rl_test_atan_ratio.restype = ctypes.c_float
+    lib.rl_test_atan_ratio.argtypes = [ctypes.c_float, ctypes.c_float]
+    lib.rl_test_sin_cos.argtypes = [ctypes.c_float, ctypes.POINTER(ctypes.c_float),
+                                    ctypes.POINTER(ctypes.c_float)]
+    return lib
+
+
+def test_the_float_sine_and_cosine_are_within_their_bound(kernels):
+    """sin_cos over [-4, 4] (wrapped yaws and tilts up to tilt_max_law), every
+    quadrant and its edges, against numpy's double sine and cosine of the
+    same float argument: within 2.5e-7 (two float ulps of 1)."""
+    import ctypes
+    xs = np.concatenate([np.linspace(-4.0, 4.0, 20001),
+                         np.array([k * np.pi / 4 for k in range(-5, 6)])]).astype(np.float32)
+    s, c = ctypes.c_float(), ctypes.c_float()
+    worst = 0.0
+    for x in xs:
+        kernels.rl_test_sin_cos(float(x), ctypes.byref(s), ctypes.byref(c))
+        xd = float(x)
+        worst = max(worst, abs(s.value - np.sin(xd)), abs(c.value - np.cos(xd)))
+    assert worst < 2.5e-7
+
+
+def test_the_float_arctangent_is_within_its_bound(kernels):
+    """atan_ratio(y, x), x > 0, for ratios from 1e-6 to 1e6 of either sign and
+    across the reductions' edges (2 - sqrt 3, 1), against numpy's arctan2 of
+    the same float arguments: within 2.5e-7."""
+    t = np.concatenate([np.geomspace(1e-6, 1e6, 4001), [2 - np.sqrt(3), 1.0, 1 / (2 - np.sqrt(3))]])
+    worst = 0.0
+    for x in (1.0, 0.37, 2.5):
+        for y in np.concatenate([t, -t]) * x:
+            yf, xf = np.float32(y), np.float32(x)
+            got = kernels.rl_test_atan_ratio(float(yf), float(xf))
+            worst = max(worst, abs(got - np.arctan2(float(yf), float(xf))))
+    assert worst < 2.5e-7

@@ -9,17 +9,11 @@
 #include "rotorloss.h"
 
 #ifdef RL_FLOAT
-#define RL_SIN sinf
-#define RL_COS cosf
 #define RL_FABS fabsf
 #define RL_SQRT sqrtf
-#define RL_ATAN2 atan2f
 #else
-#define RL_SIN sin
-#define RL_COS cos
 #define RL_FABS fabs
 #define RL_SQRT sqrt
-#define RL_ATAN2 atan2
 #endif
 
 typedef int (*rl_law_fn)(const rl_real*, const rl_real*, rl_real*, rl_real*);
@@ -32,6 +26,66 @@ static const rl_alloc_fn ALLOCATION[4] = {rl_rotor1_allocation_eval, rl_rotor2_a
                                           rl_rotor3_allocation_eval, rl_rotor4_allocation_eval};
 
 static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+#ifdef RL_FLOAT
+/* Single precision: sine and cosine of one angle together, and the arctangent
+ * of a ratio, as Taylor polynomials after an exact reduction, for the
+ * reflected frame and the yaw rotations (newlib's sinf, cosf and atan2f
+ * execute about 35, 45 and 95 instructions a call on the Cortex-M4, these
+ * about 25 and 30; docs/embedded.md).  Truncation below 3e-9; the float
+ * results within 2.5e-7 of the exact ones (tests/test_pitch_frame.py). */
+static void sin_cos(rl_real x, rl_real* s, rl_real* c) {
+  /* x = n pi/2 + r, |r| <= pi/4, for |x| <= 4 (the callers: a wrapped yaw,
+   * angles within tilt_max_law); pi/2 = P1 + P2 with n P1 exact */
+  const rl_real P1 = RL_C(1.57079637050628662109375), P2 = RL_C(-4.37113900018624283e-8);
+  const int n = (int)(x * RL_C(0.636619772367581343) + (x > RL_C(0.0) ? RL_C(0.5) : RL_C(-0.5)));
+  const rl_real r = (x - (rl_real)n * P1) - (rl_real)n * P2, z = r * r;
+  /* sin r to r^9, cos r to r^10: the next terms at pi/4 are 1.7e-9 and 1.2e-10 */
+  const rl_real sr =
+      r + r * z * (RL_C(-1.0) / RL_C(6.0) + z * (RL_C(1.0) / RL_C(120.0) + z * (RL_C(-1.0) / RL_C(5040.0) +
+                                                                          z * (RL_C(1.0) / RL_C(362880.0)))));
+  const rl_real cr =
+      RL_C(1.0) +
+      z * (RL_C(-0.5) + z * (RL_C(1.0) / RL_C(24.0) +
+                             z * (RL_C(-1.0) / RL_C(720.0) +
+                                  z * (RL_C(1.0) / RL_C(40320.0) + z * (RL_C(-1.0) / RL_C(3628800.0))))));
+  switch (n & 3) {
+    case 0: *s = sr; *c = cr; break;
+    case 1: *s = cr; *c = -sr; break;
+    case 2: *s = -sr; *c = -cr; break;
+    default: *s = -cr; *c = sr; break;
+  }
+}
+
+/* atan(y / x) for x > 0: |y / x| <= 1 (else pi/2 - atan(x / |y|)), then
+ * atan t = pi/6 + atan((sqrt3 t - 1) / (t + sqrt3)) above 2 - sqrt3, so
+ * that the series runs on |u| <= 0.268 (to u^13: the next term 1.7e-10). */
+static rl_real atan_ratio(rl_real y, rl_real x) {
+  const rl_real sqrt3 = RL_C(1.73205080756887729), pi_6 = RL_C(0.523598775598298873),
+                pi_2 = RL_C(1.57079632679489662);
+  const rl_real ay = y < RL_C(0.0) ? -y : y;
+  const int flip = ay > x;
+  rl_real t = flip ? x / ay : ay / x, base = RL_C(0.0), w, a;
+  if (t > RL_C(0.267949192431122706)) {
+    t = (sqrt3 * t - RL_C(1.0)) / (t + sqrt3);
+    base = pi_6;
+  }
+  w = t * t;
+  a = base + t + t * w * (RL_C(-1.0) / RL_C(3.0) +
+                          w * (RL_C(1.0) / RL_C(5.0) +
+                               w * (RL_C(-1.0) / RL_C(7.0) +
+                                    w * (RL_C(1.0) / RL_C(9.0) +
+                                         w * (RL_C(-1.0) / RL_C(11.0) + w * (RL_C(1.0) / RL_C(13.0)))))));
+  if (flip) a = pi_2 - a;
+  return y < RL_C(0.0) ? -a : a;
+}
+#else
+static void sin_cos(rl_real x, rl_real* s, rl_real* c) {
+  *s = sin(x);
+  *c = cos(x);
+}
+static rl_real atan_ratio(rl_real y, rl_real x) { return atan2(y, x); }
+#endif
 
 /* An angle moved into [-pi, pi] by whole turns.  Keeps the yaw error of the
  * healthy loop the short way round, and the argument of sin/cos small: a
@@ -249,11 +303,11 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
  * the derived feedback linearization of (phi, theta, psi, z). */
 static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   const rl_design* d = ctl->design;
-  rl_real y[4], dy[4], w[4], e[3], ax, ay;
-  const rl_real psi = wrap_pi(x[2]), sp = RL_SIN(psi), cp = RL_COS(psi);
+  rl_real y[4], dy[4], w[4], e[3], ax, ay, sp, cp;
   const rl_real lim = d->tilt_ref_max_healthy;
   rl_real sx, sy, sz;
   int i;
+  sin_cos(wrap_pi(x[2]), &sp, &cp);
   rl_nominal_outputs_eval(x, d->k, y, dy);
   for (i = 0; i < 3; ++i) e[i] = ctl->hold[i] - x[6 + i];
   ax = axis_accel(e[0], x[9], ctl->vel_ff[0], ctl->hi[0], d->pv_pos, d->ipv_pos, d->kd_pos, d->ki_pos,
@@ -450,10 +504,13 @@ typedef struct {
  * which links a kilobyte of reentrancy data into the firmware).
  * trig: (sin phi, cos phi, sin theta, cos theta'). */
 static void reflect_attitude(rl_real phi, rl_real theta, rl_real* out, rl_real* trig) {
-  const rl_real sf = RL_SIN(phi), cf = RL_COS(phi), st = RL_SIN(theta), ct = RL_COS(theta);
-  const rl_real r33 = ct * cf, ctr = RL_SQRT(st * st + r33 * r33);
-  out[0] = RL_ATAN2(st, r33);
-  out[1] = RL_ATAN2(ct * sf, ctr);
+  rl_real sf, cf, st, ct, r33, ctr;
+  sin_cos(phi, &sf, &cf);
+  sin_cos(theta, &st, &ct);
+  r33 = ct * cf; /* > 0: |phi|, |theta| < pi / 2 */
+  ctr = RL_SQRT(st * st + r33 * r33);
+  out[0] = atan_ratio(st, r33);
+  out[1] = atan_ratio(ct * sf, ctr);
   trig[0] = sf;
   trig[1] = cf;
   trig[2] = st;
@@ -513,8 +570,8 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
   if (ctl->attitude_only) {
     for (i = 0; i < 3; ++i) ctl->ref[i] = ctl->att_ref[i];
   } else if (ctl->samples_ft % d->outer_every == 0) {
-    const rl_real psi = wrap_pi(meas[2]);
-    rl_real sp = RL_SIN(psi), cp = RL_COS(psi);
+    rl_real sp, cp;
+    sin_cos(wrap_pi(meas[2]), &sp, &cp);
     if (reflected) {
       /* (sin psi', cos psi') = (R12, R22) / cos theta' */
       const rl_real sf = m.trig[0], cf = m.trig[1], st = m.trig[2];
