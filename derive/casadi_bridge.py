@@ -86,6 +86,11 @@ class SympyToCasadi:
             # x / c, a division per use).  2 / (2 cos) is bitwise the same
             # value (scaling by 2 is exact) and is not folded.
             return 2 / (2 * ca.cos(self(e.args[0])))
+        if type(e).__name__ == "sec_of":   # derive/trig_normal.py: sec from a given cos (as sec)
+            return 2 / (2 * self(e.args[0]))
+        if type(e).__name__ == "versin_of":   # 1 - c from given (s, c), no cancellation
+            s, c = self(e.args[0]), self(e.args[1])
+            return s ** 2 / (1 + c)
         if type(e).__name__ == "versin":   # derive/trig_normal.py: 1 - cos, no cancellation
             x = self(e.args[0])
             return ca.sin(x) ** 2 / (1 + ca.cos(x))

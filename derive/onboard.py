@@ -15,6 +15,13 @@ derive/trig_normal.py, sum_i c_i(params) s_i(x): the exact cancellations
 (sin^2 + cos^2 = 1, -1/d + 1/d) happen there, symbolically; each distinct
 coefficient c_i (up to sign) becomes one entry of k; the only divisions left
 are sec(phi), sec(theta) = 1 / cos, once per function.
+
+The fault-tolerant laws take the sines and cosines of phi and theta as
+inputs (``xt``: x_hat, then sin phi, cos phi, sin theta, cos theta; the
+angles themselves enter the laws polynomially too): the same arithmetic, with the four
+trigonometric calls left to the caller, which computes them once per sample
+and, for the reflected frame of csrc/rotorloss.c, exactly from those of the
+measured attitude without any call at all.
 """
 from __future__ import annotations
 
@@ -27,7 +34,7 @@ from .failure import ROTORS
 from .functions import GeneratedFunction, PARAMS_IN, Signal
 from .linearization import InnerLinearization
 from .nominal import nominal_linearization
-from .trig_normal import normal_form
+from .trig_normal import normal_form, with_trig_inputs
 
 ONBOARD_UNIT = "rl_laws"
 CONSTANTS_UNIT = "law_constants"
@@ -96,14 +103,20 @@ def _onboard_specs(table):
         il = InnerLinearization(j)
         fq = il.vehicle
         alpha, beta, _coords = il.robust_linearizing_law
-        xh = Signal("xh", il.states, "[phi, theta, p, q, r - r_bar]")
+        phi, theta, *rates = il.states
+        trig = {phi: TRIG_SYMBOLS[:2], theta: TRIG_SYMBOLS[2:]}
+        xt = Signal("xt", (phi, theta, *rates, *TRIG_SYMBOLS),
+                    "[phi, theta, p, q, r - r_bar, sin phi, cos phi, sin theta, cos theta]")
         u_in = Signal("u", fq.inputs, "[" + ", ".join(fq.input_names) + "]")
         def rewrite(mat, variables):
             return mat.applyfunc(lambda e: with_constants(e, variables, table))
+        def law(mat):
+            # the caller hands in the sines and cosines (it has them: the
+            # reflected frame of csrc/rotorloss.c computes them exactly)
+            return rewrite(mat, il.states).applyfunc(lambda e: with_trig_inputs(e, trig))
         specs.append(("law", j, f"rl_rotor{j}_law",
                       f"rotor {j} failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v",
-                      (xh,), (Signal("alpha", rewrite(alpha, il.states)),
-                              Signal("beta", rewrite(beta, il.states)))))
+                      (xt,), (Signal("alpha", law(alpha)), Signal("beta", law(beta)))))
         specs.append(("allocation", j, f"rl_rotor{j}_allocation",
                       f"rotor {j} failed: thrusts from u, f_{j} = 0 (Eq. 9 and analogues)",
                       (u_in,), (Signal("f", rewrite(fq.thrusts, fq.inputs)),)))
@@ -122,6 +135,9 @@ def _onboard_specs(table):
                              lambda e: with_constants(e, model.STATE, table))))))
     return specs
 
+
+# inputs of the fault-tolerant laws: sin phi, cos phi, sin theta, cos theta
+TRIG_SYMBOLS = tuple(sp.Symbol(n, real=True) for n in ("s_phi", "c_phi", "s_theta", "c_theta"))
 
 _CACHE = {}
 

@@ -42,6 +42,34 @@ class versin(sp.Function):
         return 1 - sp.cos(a)
 
 
+class sec_of(sp.Function):
+    """sec(a) = 1 / c from c = cos(a) handed in as a value (the onboard laws' trig inputs)."""
+
+    nargs = 1
+
+
+class versin_of(sp.Function):
+    """versin(a) = 1 - c from s = sin(a), c = cos(a) handed in: s^2 / (1 + c) (no cancellation)."""
+
+    nargs = 2
+
+
+def with_trig_inputs(expr, trig):
+    """``expr`` (a normal form's terms) with sin, cos, sec and versin of each angle
+    replaced by functions of given values: ``trig`` {angle: (s, c)} with symbols
+    s = sin(angle), c = cos(angle).  The same arithmetic, the trigonometric
+    functions evaluated by the caller (who may have them already); the
+    angles themselves may remain as polynomial variables."""
+    mapping = {}
+    for a, (s, c) in trig.items():
+        mapping.update({sp.sin(a): s, sp.cos(a): c, sp.sec(a): sec_of(c), versin(a): versin_of(s, c)})
+    out = expr.xreplace(mapping)
+    left = [f for f in out.atoms(sp.Function) if f.free_symbols & set(trig)]
+    if left:
+        raise ValueError(f"trigonometric functions left after the trig inputs: {left}")
+    return out
+
+
 class TrigPolynomial:
     """dict {exponent tuple: coefficient} over generators (polys, sin, cos per angle)."""
 

@@ -83,6 +83,7 @@ class Reference:
     def __init__(self, symbols, outputs):
         from derive import model
         self.fns = [sp.lambdify([*symbols, *model.PARAMS], o, modules="mpmath") for o in outputs]
+        self.n_inputs = len(symbols)
         self.shapes = [o.shape for o in outputs]
 
     def __call__(self, values, params):
@@ -110,7 +111,7 @@ def references():
 
 
 SIGNATURES = {  # wrapper: (input sizes before k, output sizes)
-    **{f"rl_rotor{j}_law": ((5,), (3, 9)) for j in (1, 2, 3, 4)},
+    **{f"rl_rotor{j}_law": ((9,), (3, 9)) for j in (1, 2, 3, 4)},
     **{f"rl_rotor{j}_allocation": ((3,), (4,)) for j in (1, 2, 3, 4)},
     "rl_nominal_law": ((12, 4), (4,)),
     "rl_nominal_outputs": ((12,), (4, 4)),
@@ -120,7 +121,10 @@ SIGNATURES = {  # wrapper: (input sizes before k, output sizes)
 def random_point(name, rng):
     """A realistic flight state (|phi|, |theta| <= 0.5 rad) and input of ``name``."""
     if name.endswith("_law") and name.startswith("rl_rotor"):
-        return [np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-3, 3, 3)])]
+        # x_hat, then sin phi, cos phi, sin theta, cos theta (the caller's trig, numpy's here)
+        phi, theta = rng.uniform(-0.5, 0.5, 2)
+        return [np.array([phi, theta, *rng.uniform(-3, 3, 3),
+                          np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)])]
     if name.endswith("_allocation"):
         return [np.array([rng.uniform(0, 10), rng.uniform(-0.3, 0.3), rng.uniform(-0.05, 0.05)])]
     x = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-np.pi, np.pi, 1),
@@ -134,7 +138,7 @@ def test_contract_signatures_and_layout():
     assert f"#define RL_LAW_NK {nk}\n" in header
     assert len(MANIFEST["onboard"]["k"]) == nk
     for j in (1, 2, 3, 4):
-        assert (f"int rl_rotor{j}_law_eval(const casadi_real xh[5], const casadi_real k[RL_LAW_NK], "
+        assert (f"int rl_rotor{j}_law_eval(const casadi_real xt[9], const casadi_real k[RL_LAW_NK], "
                 "casadi_real alpha[3], casadi_real beta[9])") in header
         assert (f"int rl_rotor{j}_allocation_eval(const casadi_real u[3], "
                 "const casadi_real k[RL_LAW_NK], casadi_real f[4])") in header
@@ -192,7 +196,7 @@ def test_onboard_laws_match_sympy(onboard, constants_lib, references, rng):
         for _ in range(n):
             vals = [v.astype(dtype).astype(np.float64) for v in random_point(name, rng)]
             got = call(lib, name, dtype, [*vals, k], out_sizes)
-            exact = ref(np.concatenate(vals), params)
+            exact = ref(np.concatenate(vals)[:ref.n_inputs], params)   # (the law's trig inputs left out)
             for g_, e_ in zip(got, exact):
                 if precision == "double":   # the README's standard, as for the regular units
                     scale = max(np.max(np.abs(e_)), 1e-300)

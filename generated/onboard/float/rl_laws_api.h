@@ -80,18 +80,18 @@
 #endif
 
 /* rl_rotor1_law: rotor 1 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 250 (add 54, div 3, mul 189, trig 4)
- *   in  xh[5]: [phi, theta, p, q, r - r_bar]
+ * total ops: 251 (add 54, div 3, mul 194)
+ *   in  xt[9]: [phi, theta, p, q, r - r_bar, sin phi, cos phi, sin theta, cos theta]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
  *   out beta[9] (3x3, column-major)
  */
-ROTORLOSS_API int rl_rotor1_law_eval(const casadi_real xh[5], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
+ROTORLOSS_API int rl_rotor1_law_eval(const casadi_real xt[9], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
   const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rl_rotor1_law_SZ_ARG)] = {0};
   casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rl_rotor1_law_SZ_RES)] = {0};
   casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rl_rotor1_law_SZ_IW)];
   casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rl_rotor1_law_SZ_W)];
-  rl_arg_[0] = xh;
+  rl_arg_[0] = xt;
   rl_arg_[1] = k;
   rl_res_[0] = alpha;
   rl_res_[1] = beta;
@@ -116,18 +116,18 @@ ROTORLOSS_API int rl_rotor1_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_rotor2_law: rotor 2 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 242 (add 52, div 3, mul 183, trig 4)
- *   in  xh[5]: [phi, theta, p, q, r - r_bar]
+ * total ops: 243 (add 52, div 3, mul 188)
+ *   in  xt[9]: [phi, theta, p, q, r - r_bar, sin phi, cos phi, sin theta, cos theta]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
  *   out beta[9] (3x3, column-major)
  */
-ROTORLOSS_API int rl_rotor2_law_eval(const casadi_real xh[5], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
+ROTORLOSS_API int rl_rotor2_law_eval(const casadi_real xt[9], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
   const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rl_rotor2_law_SZ_ARG)] = {0};
   casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rl_rotor2_law_SZ_RES)] = {0};
   casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rl_rotor2_law_SZ_IW)];
   casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rl_rotor2_law_SZ_W)];
-  rl_arg_[0] = xh;
+  rl_arg_[0] = xt;
   rl_arg_[1] = k;
   rl_res_[0] = alpha;
   rl_res_[1] = beta;
@@ -152,18 +152,18 @@ ROTORLOSS_API int rl_rotor2_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_rotor3_law: rotor 3 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 248 (add 52, div 3, mul 189, trig 4)
- *   in  xh[5]: [phi, theta, p, q, r - r_bar]
+ * total ops: 249 (add 52, div 3, mul 194)
+ *   in  xt[9]: [phi, theta, p, q, r - r_bar, sin phi, cos phi, sin theta, cos theta]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
  *   out beta[9] (3x3, column-major)
  */
-ROTORLOSS_API int rl_rotor3_law_eval(const casadi_real xh[5], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
+ROTORLOSS_API int rl_rotor3_law_eval(const casadi_real xt[9], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
   const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rl_rotor3_law_SZ_ARG)] = {0};
   casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rl_rotor3_law_SZ_RES)] = {0};
   casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rl_rotor3_law_SZ_IW)];
   casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rl_rotor3_law_SZ_W)];
-  rl_arg_[0] = xh;
+  rl_arg_[0] = xt;
   rl_arg_[1] = k;
   rl_res_[0] = alpha;
   rl_res_[1] = beta;
@@ -188,18 +188,18 @@ ROTORLOSS_API int rl_rotor3_allocation_eval(const casadi_real u[3], const casadi
 }
 
 /* rl_rotor4_law: rotor 4 failed: robust linearizing law (Eq. 21), u_hat = alpha + beta v.
- * total ops: 240 (add 50, div 3, mul 183, trig 4)
- *   in  xh[5]: [phi, theta, p, q, r - r_bar]
+ * total ops: 241 (add 50, div 3, mul 188)
+ *   in  xt[9]: [phi, theta, p, q, r - r_bar, sin phi, cos phi, sin theta, cos theta]
  *   in  k[RL_LAW_NK]: law_constants(params), RL_LAW_NK entries
  *   out alpha[3]
  *   out beta[9] (3x3, column-major)
  */
-ROTORLOSS_API int rl_rotor4_law_eval(const casadi_real xh[5], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
+ROTORLOSS_API int rl_rotor4_law_eval(const casadi_real xt[9], const casadi_real k[RL_LAW_NK], casadi_real alpha[3], casadi_real beta[9]) {
   const casadi_real* rl_arg_[ROTORLOSS_WORK_SIZE(rl_rotor4_law_SZ_ARG)] = {0};
   casadi_real* rl_res_[ROTORLOSS_WORK_SIZE(rl_rotor4_law_SZ_RES)] = {0};
   casadi_int rl_iw_[ROTORLOSS_WORK_SIZE(rl_rotor4_law_SZ_IW)];
   casadi_real rl_w_[ROTORLOSS_WORK_SIZE(rl_rotor4_law_SZ_W)];
-  rl_arg_[0] = xh;
+  rl_arg_[0] = xt;
   rl_arg_[1] = k;
   rl_res_[0] = alpha;
   rl_res_[1] = beta;

@@ -32,23 +32,33 @@ static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (
  * of a ratio, as Taylor polynomials after an exact reduction, for the
  * reflected frame and the yaw rotations (newlib's sinf, cosf and atan2f
  * execute about 35, 45 and 95 instructions a call on the Cortex-M4, these
- * about 25 and 30; docs/embedded.md).  Truncation below 3e-9; the float
+ * about 25 and 30; docs/embedded.md).  Truncation below 3e-8; the float
  * results within 2.5e-7 of the exact ones (tests/test_pitch_frame.py). */
+/* sin r to r^9, cos r to r^8 for |r| <= pi/4: the next terms at pi/4 are
+ * 1.7e-9 and 2.5e-8 (a fifth of a float's spacing at 1) */
+static void sin_cos_kernel(rl_real r, rl_real* s, rl_real* c) {
+  const rl_real z = r * r;
+  *s = r + r * z * (RL_C(-1.0) / RL_C(6.0) +
+                    z * (RL_C(1.0) / RL_C(120.0) +
+                         z * (RL_C(-1.0) / RL_C(5040.0) + z * (RL_C(1.0) / RL_C(362880.0)))));
+  *c = RL_C(1.0) +
+       z * (RL_C(-0.5) + z * (RL_C(1.0) / RL_C(24.0) +
+                              z * (RL_C(-1.0) / RL_C(720.0) +
+                                   z * (RL_C(1.0) / RL_C(40320.0)))));
+}
+
 static void sin_cos(rl_real x, rl_real* s, rl_real* c) {
   /* x = n pi/2 + r, |r| <= pi/4, for |x| <= 4 (the callers: a wrapped yaw,
    * angles within tilt_max_law); pi/2 = P1 + P2 with n P1 exact */
   const rl_real P1 = RL_C(1.57079637050628662109375), P2 = RL_C(-4.37113900018624283e-8);
-  const int n = (int)(x * RL_C(0.636619772367581343) + (x > RL_C(0.0) ? RL_C(0.5) : RL_C(-0.5)));
-  const rl_real r = (x - (rl_real)n * P1) - (rl_real)n * P2, z = r * r;
-  /* sin r to r^9, cos r to r^10: the next terms at pi/4 are 1.7e-9 and 1.2e-10 */
-  const rl_real sr =
-      r + r * z * (RL_C(-1.0) / RL_C(6.0) + z * (RL_C(1.0) / RL_C(120.0) + z * (RL_C(-1.0) / RL_C(5040.0) +
-                                                                          z * (RL_C(1.0) / RL_C(362880.0)))));
-  const rl_real cr =
-      RL_C(1.0) +
-      z * (RL_C(-0.5) + z * (RL_C(1.0) / RL_C(24.0) +
-                             z * (RL_C(-1.0) / RL_C(720.0) +
-                                  z * (RL_C(1.0) / RL_C(40320.0) + z * (RL_C(-1.0) / RL_C(3628800.0))))));
+  int n;
+  rl_real sr, cr;
+  if (x <= RL_C(0.785398163397448310) && x >= RL_C(-0.785398163397448310)) {
+    sin_cos_kernel(x, s, c); /* n = 0: most tilts */
+    return;
+  }
+  n = (int)(x * RL_C(0.636619772367581343) + (x > RL_C(0.0) ? RL_C(0.5) : RL_C(-0.5)));
+  sin_cos_kernel((x - (rl_real)n * P1) - (rl_real)n * P2, &sr, &cr);
   switch (n & 3) {
     case 0: *s = sr; *c = cr; break;
     case 1: *s = cr; *c = -sr; break;
@@ -59,7 +69,7 @@ static void sin_cos(rl_real x, rl_real* s, rl_real* c) {
 
 /* atan(y / x) for x > 0: |y / x| <= 1 (else pi/2 - atan(x / |y|)), then
  * atan t = pi/6 + atan((sqrt3 t - 1) / (t + sqrt3)) above 2 - sqrt3, so
- * that the series runs on |u| <= 0.268 (to u^13: the next term 1.7e-10). */
+ * that the series runs on |u| <= 0.268 (to u^11: the next term 2.8e-9). */
 static rl_real atan_ratio(rl_real y, rl_real x) {
   const rl_real sqrt3 = RL_C(1.73205080756887729), pi_6 = RL_C(0.523598775598298873),
                 pi_2 = RL_C(1.57079632679489662);
@@ -75,7 +85,7 @@ static rl_real atan_ratio(rl_real y, rl_real x) {
                           w * (RL_C(1.0) / RL_C(5.0) +
                                w * (RL_C(-1.0) / RL_C(7.0) +
                                     w * (RL_C(1.0) / RL_C(9.0) +
-                                         w * (RL_C(-1.0) / RL_C(11.0) + w * (RL_C(1.0) / RL_C(13.0)))))));
+                                         w * (RL_C(-1.0) / RL_C(11.0))))));
   if (flip) a = pi_2 - a;
   return y < RL_C(0.0) ? -a : a;
 }
@@ -180,7 +190,9 @@ static int solve3(const rl_real* M, const rl_real* r, rl_real* z) {
 
 /* The controller's model of its actuators over one sample: first-order lag
  * (motor_lag), rate limit, saturation, the handed-over rotor at 0 (failed:
- * 1..4, or 0). */
+ * 1..4, or 0).  The model stays within [f_min, f_max] without a clamp of its
+ * own: it moves from f (within) toward the saturated command (within) by at
+ * most the difference (motor_lag <= 1), up to the rounding of one step. */
 static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd,
                            const rl_real* f, rl_real* f_next, rl_real h) {
   int i;
@@ -188,7 +200,7 @@ static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd,
   for (i = 0; i < 4; ++i) {
     rl_real target = clamp(f_cmd[i], d->f_min, d->f_max);
     rl_real step = clamp(d->motor_lag * (target - f[i]), -step_max, step_max);
-    f_next[i] = (i == failed - 1) ? RL_C(0.0) : clamp(f[i] + step, d->f_min, d->f_max);
+    f_next[i] = (i == failed - 1) ? RL_C(0.0) : f[i] + step;
   }
 }
 
@@ -495,34 +507,48 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
 typedef struct {
   rl_real x[12];   /* the measurement, reflected (the yaw x[2] left out) */
   rl_real hold[3]; /* the position set point, reflected */
-  rl_real trig[4]; /* sin phi, cos phi, sin theta of the measured attitude, cos theta' */
+  rl_real trig[4]; /* sin phi', cos phi', sin theta', cos theta' (the law's inputs) */
+  rl_real measured[3]; /* sin phi, cos phi, sin theta of the measured attitude (for psi') */
 } rl_reflected;
 
-/* (phi', theta') of the reflected attitude from (phi, theta); the map is its
- * own inverse.  theta' = asin(R32) as atan2(R32, cos theta'), cos theta' =
- * sqrt(R31^2 + R33^2) (no cancellation, and no asin: newlib's sets errno,
- * which links a kilobyte of reentrancy data into the firmware).
- * trig: (sin phi, cos phi, sin theta, cos theta'). */
-static void reflect_attitude(rl_real phi, rl_real theta, rl_real* out, rl_real* trig) {
-  rl_real sf, cf, st, ct, r33, ctr;
+/* (phi', theta') of the reflected attitude from (phi, theta), and their sines
+ * and cosines exactly from those of (phi, theta): with R33 = cos theta cos phi
+ * and cos theta' = sqrt(sin^2 theta + R33^2) (no cancellation),
+ *   sin theta' = R32 = cos theta sin phi,  sin phi' = sin theta / cos theta',
+ *   cos phi' = R33 / cos theta'.
+ * theta' = asin(R32) as atan2(R32, cos theta') (newlib's asin sets errno,
+ * which links a kilobyte of reentrancy data into the firmware).  The map is
+ * its own inverse.  trig: (sin phi', cos phi', sin theta', cos theta');
+ * measured: (sin phi, cos phi, sin theta). */
+static void reflect_attitude(rl_real phi, rl_real theta, rl_real* out, rl_real* trig, rl_real* measured) {
+  rl_real sf, cf, st, ct, r33, ctr, inv;
   sin_cos(phi, &sf, &cf);
   sin_cos(theta, &st, &ct);
   r33 = ct * cf; /* > 0: |phi|, |theta| < pi / 2 */
   ctr = RL_SQRT(st * st + r33 * r33);
+  inv = RL_C(1.0) / ctr;
   out[0] = atan_ratio(st, r33);
   out[1] = atan_ratio(ct * sf, ctr);
-  trig[0] = sf;
-  trig[1] = cf;
-  trig[2] = st;
+  trig[0] = st * inv;
+  trig[1] = r33 * inv;
+  trig[2] = ct * sf;
   trig[3] = ctr;
+  measured[0] = sf;
+  measured[1] = cf;
+  measured[2] = st;
 }
 
-static void reflect(const rl_real* x, const rl_real* hold, rl_reflected* m) {
-  reflect_attitude(x[0], x[1], m->x, m->trig);
-  m->x[2] = RL_C(0.0);
+/* The attitude and the body rates, reflected (every sample). */
+static void reflect_inner(const rl_real* x, rl_reflected* m) {
+  reflect_attitude(x[0], x[1], m->x, m->trig, m->measured);
+  m->x[2] = RL_C(0.0); /* (psi' enters through its sine and cosine only) */
   m->x[3] = x[4];
   m->x[4] = x[3];
   m->x[5] = -x[5];
+}
+
+/* The positions, velocities and the set point, reflected (outer-loop samples). */
+static void reflect_outer(const rl_real* x, const rl_real* hold, rl_reflected* m) {
   m->x[6] = -x[7];
   m->x[7] = -x[6];
   m->x[8] = x[8];
@@ -557,12 +583,12 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
   rl_real r_bar;
   const rl_real* k_law;
   const int* ks_row;
-  rl_real xh[5], y[RL_NY_MAX], yref[RL_NY_MAX], zw[RL_NY_MAX], *z;
+  rl_real xh[9], y[RL_NY_MAX], yref[RL_NY_MAX], zw[RL_NY_MAX], *z; /* x_hat, then its trig */
   rl_real w[RL_NW_MAX], alpha[3], beta[9], u[3], u_real[3];
   rl_real dv[3], v_real[3];
   int i, s;
   if (reflected) {
-    reflect(meas, ctl->hold, &m);
+    reflect_inner(meas, &m);
     x = m.x;
     hold = m.hold;
     swap_pairs(ctl->f_est); /* the actuator model in the reflected rotors' order */
@@ -573,8 +599,9 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
     rl_real sp, cp;
     sin_cos(wrap_pi(meas[2]), &sp, &cp);
     if (reflected) {
+      reflect_outer(meas, ctl->hold, &m);
       /* (sin psi', cos psi') = (R12, R22) / cos theta' */
-      const rl_real sf = m.trig[0], cf = m.trig[1], st = m.trig[2];
+      const rl_real sf = m.measured[0], cf = m.measured[1], st = m.measured[2];
       const rl_real r12 = cp * st * sf - sp * cf, r22 = sp * st * sf + cp * cf;
       const rl_real inv = RL_C(1.0) / m.trig[3];
       sp = r12 * inv;
@@ -594,6 +621,12 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
   xh[2] = x[3];
   xh[3] = x[4];
   xh[4] = x[5] - r_bar;
+  if (reflected) {
+    for (i = 0; i < 4; ++i) xh[5 + i] = m.trig[i];
+  } else {
+    sin_cos(x[0], &xh[5], &xh[6]);
+    sin_cos(x[1], &xh[7], &xh[8]);
+  }
   if (in->ny == 5) {
     /* state feedback: an Earth-fixed tilt spins with p = q = 0 */
     for (i = 0; i < 5; ++i) y[i] = xh[i];
@@ -776,13 +809,25 @@ int rl_references(const rl_controller* ctl, rl_real ref[3]) {
   int i;
   if (ctl == 0 || ref == 0) return RL_ERR_ARG;
   if (ctl->mode == RL_MODE_FAULT_TOLERANT && ctl->law_rotor != ctl->failed) {
-    rl_real trig[4];
-    reflect_attitude(ctl->ref[0], ctl->ref[1], ref, trig);
+    rl_real trig[4], measured[3];
+    reflect_attitude(ctl->ref[0], ctl->ref[1], ref, trig, measured);
     ref[2] = -ctl->ref[2];
   } else {
     for (i = 0; i < 3; ++i) ref[i] = ctl->ref[i];
   }
   return 0;
+}
+
+/* 1 if all n entries are finite.  0 * x is NaN for an infinite or NaN x and
+ * +-0 otherwise (IEEE 754; the compiler may not fold it without
+ * -ffinite-math-only, which no build of this file uses), so the sum is zero
+ * iff every entry is finite: one comparison instead of a classification per
+ * entry (7 instructions each on the Cortex-M4). */
+static int all_finite(const rl_real* v, int n) {
+  rl_real acc = RL_C(0.0);
+  int i;
+  for (i = 0; i < n; ++i) acc += RL_C(0.0) * v[i];
+  return acc == RL_C(0.0);
 }
 
 int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
@@ -791,9 +836,7 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   int i, mode, declared = 0;
   if (ctl == 0 || ctl->design == 0 || meas == 0 || thrust_cmd == 0) return RL_ERR_ARG;
   d = ctl->design;
-  for (i = 0; i < 12; ++i)
-    if (!isfinite(meas[i])) break;
-  if (i < 12 || !(RL_FABS(meas[2]) < RL_YAW_MAX)) {
+  if (!all_finite(meas, 12) || !(RL_FABS(meas[2]) < RL_YAW_MAX)) {
     for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
     return RL_ERR_NONFINITE;
   }
@@ -808,11 +851,9 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
     healthy_step(ctl, meas, f);
     if (d->det_enable) declared = detect(ctl, meas);
   }
-  for (i = 0; i < 4; ++i) {
-    if (!isfinite(f[i])) { /* cannot happen for finite measurements within tilt_max_law */
-      for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
-      return RL_ERR_NONFINITE;
-    }
+  if (!all_finite(f, 4)) { /* cannot happen for finite measurements within tilt_max_law */
+    for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+    return RL_ERR_NONFINITE;
   }
   for (i = 0; i < 4; ++i) {
     f[i] = (i == ctl->failed - 1) ? RL_C(0.0) : clamp(f[i], d->f_min, d->f_max);
