@@ -15,17 +15,17 @@ def case(request, clib):
     return FailureCase(request.param, library=clib)
 
 
-def outer_references(case, x, accel, pitch_frame=0):
+def outer_references(case, x, accel):
     """The onboard controller's outer loop (Eqs. 29b, 31), through its public
     API, with a pure proportional loop of gain 1 so that the commanded
     Earth-frame acceleration is exactly ``accel``: one rl_step in the fault-
     tolerant mode, then read the references it set.  Every failed rotor flies
-    its own law (pitch_frame 0: the equations in the vehicle's angles);
-    pitch_frame 1: the references of the law that flies, in its frame."""
+    its own law here (pitch_frame 0: the equations in the vehicle's angles;
+    the reflected frame of rotors 2 and 4: tests/test_pitch_frame.py)."""
     v = case.vehicle
     design = build_design(v)
     D = design.struct
-    D.pitch_frame = pitch_frame
+    D.pitch_frame = 0
     # a = kd (pv e - v) + ki int(e) with kd = pv = 1, ki = 0, no speed limit: a = e at rest
     D.kd_xy, D.pv_xy, D.ki_xy, D.kd_z, D.pv_z, D.ki_z = 1.0, 1.0, 0.0, 1.0, 1.0, 0.0
     D.v_max_xy = D.v_max_z = 0.0
@@ -37,7 +37,7 @@ def outer_references(case, x, accel, pitch_frame=0):
     # at rest: the drag compensation (kt/m v) is zero
     code, _f = ctl.step(x)
     assert code == 1
-    phi_d, theta_d, r_d = ctl.references if not pitch_frame else ctl.state.ref[:3]
+    phi_d, theta_d, r_d = ctl.references
     return np.array([phi_d, theta_d, r_d - case.r_bar])
 
 

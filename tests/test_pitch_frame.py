@@ -228,3 +228,106 @@ def test_the_float_arctangent_is_within_its_bound(kernels):
             got = kernels.rl_test_atan_ratio(float(yf), float(xf))
             worst = max(worst, abs(got - np.arctan2(float(yf), float(xf))))
     assert worst < 2.5e-7
+
+
+def test_the_reflected_tilt_is_guarded_like_the_measured_one():
+    """Within the measured box |phi|, |theta| <= tilt_max_law (1.45 rad) the
+    reflected phi' = atan2(sin theta, cos theta cos phi) reaches 1.556 rad; the
+    law would fly near its singularity there.  rl_step refuses it
+    (RL_ERR_SINGULAR, the last command) and moves nothing; a reflected tilt
+    inside the limit flies."""
+    d = build_design()
+    c = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    c.report_failure(2)
+    m = np.zeros(12)
+    m[5], m[8] = 19.0, 2.0
+    m[0] = m[1] = 1.45
+    assert abs(zyx(M @ rot(1.45, 1.45, 0.0) @ M)[0]) > 1.5     # the reflected phi'
+    before = (list(c.state.f_est), c.state.samples_ft, list(c.state.ks_x))
+    code, f = c.step(m)
+    assert code == -2
+    assert (list(c.state.f_est), c.state.samples_ft, list(c.state.ks_x)) == before
+    np.testing.assert_array_equal(f, list(c.state.f_cmd))
+    assert f[1] == 0.0                              # the safe command leaves the stopped rotor at 0
+    m[0], m[1] = 0.3, 0.2
+    assert c.step(m)[0] == 1
+
+
+def test_the_references_are_the_vehicles_right_after_the_hand_over():
+    """Between the hand-over and the first fault-tolerant sample rl_references
+    still gives the healthy law's references (here a 0.15 rad pitch toward
+    the feedforward), not their reflection."""
+    d = build_design()
+    c = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    c.set_feedforward(accel=(9.81 * 0.15, 0.0, 0.0))
+    m = np.zeros(12)
+    m[8] = 2.0
+    assert c.step(m)[0] == 0
+    healthy = c.references
+    assert healthy[1] == pytest.approx(0.15, abs=1e-12) and healthy[0] == pytest.approx(0.0, abs=1e-12)
+    c.report_failure(2)
+    np.testing.assert_allclose(c.references, healthy, atol=1e-15)
+
+
+def test_an_attitude_reference_is_refused_once_the_reflected_loops_fly():
+    """The loops' states live in the reflected frame after a rotor-2 hand-over:
+    references in the vehicle's angles would switch the law mid-flight."""
+    from rotorloss.controller import ControllerError
+    d = build_design()
+    c = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    c.report_failure(2)
+    with pytest.raises(ControllerError, match="rl_set_attitude_reference"):
+        c.set_attitude_reference((0.0, 0.0, 19.0))
+    assert c.state.law_rotor == 1 and c.state.attitude_only == 0
+    c3 = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+    c3.report_failure(3)                            # its own law: allowed
+    c3.set_attitude_reference((0.0, 0.0, 19.0))
+
+
+def test_the_float_build_flies_the_reflection_to_its_own_precision():
+    """The float controller: rotor 2 against rotor 1 on the reflected
+    measurements (both rounded to float), to 1e-5 N over 150 samples."""
+    d = build_design(precision="float")
+    a = OnboardController(d, position=(0, 0, 2), yaw=0.4)
+    b = OnboardController(d, position=(0, 0, 2), yaw=-0.4)
+    a.report_failure(2)
+    b.report_failure(1)
+    worst = 0.0
+    for m in measurements(150):
+        mf = m.astype(np.float32).astype(float)
+        _, fa = a.step(mf)
+        _, fb = b.step(reflected(mf).astype(np.float32).astype(float))
+        worst = max(worst, np.max(np.abs(fa - fb[SWAP])))
+    assert 0.0 < worst < 1e-5
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_every_non_finite_measurement_is_refused(precision):
+    """NaN, +inf and -inf at each of the 12 measurement slots, healthy and
+    fault tolerant: RL_ERR_NONFINITE and the last command."""
+    d = build_design(precision=precision)
+    for failed in (None, 2):
+        c = OnboardController(d, position=(0, 0, 2), yaw=0.0)
+        if failed:
+            c.report_failure(failed)
+        good = np.zeros(12)
+        good[8], good[5] = 2.0, (19.0 if failed else 0.0)
+        _, last = c.step(good)
+        for i in range(12):
+            for bad in (np.nan, np.inf, -np.inf):
+                m = good.copy()
+                m[i] = bad
+                code, f = c.step(m)
+                assert code == -1, (failed, i, bad)
+                np.testing.assert_array_equal(f, last)
+
+
+def test_the_actuator_models_preconditions_are_checked():
+    """rl_init_design refuses a motor model its actuator model cannot keep
+    within [f_min, f_max]: motor_lag outside (0, 1], f_min > f_max, a negative rate limit."""
+    from rotorloss.controller import ControllerError
+    for field, value in (("motor_lag", 0.0), ("motor_lag", 1.5), ("f_min", 10.0), ("rate_limit", -1.0)):
+        d = build_design()
+        setattr(d.struct, field, value)
+        with pytest.raises(ControllerError, match="rl_init_design"):
+            OnboardController(d, position=(0, 0, 2), yaw=0.0)

@@ -232,7 +232,9 @@ def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor, to, m):
         k += 1
     assert a.state.sched == 1
     a.state.oi[2] = (rho + (0.01 if to else -0.01) - 1.0) * d.vehicle.g / d.struct.ki_z
-    I = d.struct.inner[a.state.law_rotor - 1]   # (rotor 2 flies rotor 1's loops, reflected)
+    law = {1: 1, 2: 1}[rotor]                     # rotor 2 flies rotor 1's loops, reflected
+    assert a.state.law_rotor == law
+    I = d.struct.inner[law - 1]
     n = I.nks
     M = _block(I, "map", m, n, 0, 0)
 

@@ -8,6 +8,10 @@
 
 #include "rotorloss.h"
 
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "rotorloss.c checks its inputs for NaN and inf: do not compile it with -ffinite-math-only (-ffast-math)"
+#endif
+
 #ifdef RL_FLOAT
 #define RL_FABS fabsf
 #define RL_SQRT sqrtf
@@ -32,8 +36,9 @@ static rl_real clamp(rl_real v, rl_real lo, rl_real hi) { return v < lo ? lo : (
  * of a ratio, as Taylor polynomials after an exact reduction, for the
  * reflected frame and the yaw rotations (newlib's sinf, cosf and atan2f
  * execute about 35, 45 and 95 instructions a call on the Cortex-M4, these
- * about 25 and 30; docs/embedded.md).  Truncation below 3e-8; the float
- * results within 2.5e-7 of the exact ones (tests/test_pitch_frame.py). */
+ * about 25 and 50; docs/embedded.md).  Truncation below 3e-8; the float
+ * results within 2.5e-7 of the exact ones (tests/test_pitch_frame.py:
+ * 1.6e-7 and 2.0e-7 measured). */
 /* sin r to r^9, cos r to r^8 for |r| <= pi/4: the next terms at pi/4 are
  * 1.7e-9 and 2.5e-8 (a fifth of a float's spacing at 1) */
 static void sin_cos_kernel(rl_real r, rl_real* s, rl_real* c) {
@@ -48,13 +53,20 @@ static void sin_cos_kernel(rl_real r, rl_real* s, rl_real* c) {
 }
 
 static void sin_cos(rl_real x, rl_real* s, rl_real* c) {
-  /* x = n pi/2 + r, |r| <= pi/4, for |x| <= 4 (the callers: a wrapped yaw,
-   * angles within tilt_max_law); pi/2 = P1 + P2 with n P1 exact */
+  /* x = n pi/2 + r, |r| <= pi/4, for |x| <= 3.9 (the callers: a wrapped yaw,
+   * angles within tilt_max_law); pi/2 = P1 + P2 with n P1 exact for |n| <= 2.
+   * Beyond (a float wrap_pi of a yaw of ~1e8 rad and more leaves up to
+   * tens of rad), newlib's sinf and cosf, which the healthy law links anyway. */
   const rl_real P1 = RL_C(1.57079637050628662109375), P2 = RL_C(-4.37113900018624283e-8);
   int n;
   rl_real sr, cr;
   if (x <= RL_C(0.785398163397448310) && x >= RL_C(-0.785398163397448310)) {
     sin_cos_kernel(x, s, c); /* n = 0: most tilts */
+    return;
+  }
+  if (!(x <= RL_C(3.9) && x >= RL_C(-3.9))) {
+    *s = sinf(x);
+    *c = cosf(x);
     return;
   }
   n = (int)(x * RL_C(0.636619772367581343) + (x > RL_C(0.0) ? RL_C(0.5) : RL_C(-0.5)));
@@ -98,9 +110,11 @@ static rl_real atan_ratio(rl_real y, rl_real x) { return atan2(y, x); }
 #endif
 
 /* An angle moved into [-pi, pi] by whole turns.  Keeps the yaw error of the
- * healthy loop the short way round, and the argument of sin/cos small: a
- * spinning vehicle's unwrapped yaw grows by ~20 rad/s, and single-precision
- * sine and cosine of large arguments take a slow, long argument reduction. */
+ * healthy loop the short way round, and the argument of sin_cos small: a
+ * spinning vehicle's unwrapped yaw grows by ~20 rad/s.  In float, the
+ * product turns * 2 pi is itself rounded: beyond |a| ~ 1e6 rad the result
+ * may leave [-pi, pi] (by up to tens of rad at 6e8), which sin_cos hands to
+ * newlib's routines. */
 static rl_real wrap_pi(rl_real a) {
   const rl_real pi = RL_C(3.14159265358979323846), two_pi = RL_C(6.28318530717958647692);
   if (a >= -pi && a <= pi) return a;
@@ -212,10 +226,96 @@ static void inputs_from_thrusts(int rotor, const rl_real* p, const rl_real* f, r
   u[2] = dd * (f[0] - f[1] + f[2] - f[3]);
 }
 
+/* The reflected frame (rl_design.pitch_frame).  The reflection M: (x, y, z)
+ * -> (-y, -x, z) across the line y = -x, applied to the Earth and body frames
+ * alike, maps the vehicle onto itself with rotors 1 <-> 2 and 3 <-> 4
+ * exchanged and, being improper, every propeller's spin onto the opposite
+ * one, which is how the real rotors spin: a vehicle that lost rotor 2 (4) is,
+ * seen in the reflected frame, exactly one that lost rotor 1 (3), and the
+ * loops of rotor 1 (3) fly it.  Why: the laws track the ZYX angles (phi,
+ * theta), and the lost axis is theta, the middle angle, for rotors 1 and 3
+ * but phi for rotors 2 and 4 (docs/robustness.md: flights that lose rotor 2
+ * with a slow motor fail where the mirror-image rotor-1 flights do not).
+ *
+ * The attitude there is M R M = Rz(-psi_zxy) Ry(b) Rx(a) for the vehicle's
+ * Z-X-Y angles R = Rz(psi_zxy) Rx(a) Ry(b), so its ZYX angles are
+ *   phi' = b = atan2(sin theta, cos theta cos phi),
+ *   theta' = a = asin(cos theta sin phi)                     (R32 = cos theta sin phi)
+ * and the yaw psi' = atan2(R12, R22) (needed by the outer loop only: its sine
+ * and cosine are (R12, R22) / cos theta').  The body rates, a pseudovector,
+ * become -M (p, q, r) = (q, p, -r); positions and velocities M x. */
+typedef struct {
+  rl_real x[12];   /* the measurement, reflected (the yaw x[2] and rates x[3], x[4] left out) */
+  rl_real hold[3]; /* the position set point, reflected */
+  rl_real trig[4]; /* sin phi', cos phi', sin theta', cos theta' (the law's inputs) */
+  rl_real measured[3]; /* sin phi, cos phi, sin theta of the measured attitude (for psi') */
+} rl_reflected;
+
+/* (phi', theta') of the reflected attitude from (phi, theta), and their sines
+ * and cosines exactly from those of (phi, theta): with R33 = cos theta cos phi
+ * and cos theta' = sqrt(sin^2 theta + R33^2) (no cancellation),
+ *   sin theta' = R32 = cos theta sin phi,  sin phi' = sin theta / cos theta',
+ *   cos phi' = R33 / cos theta'.
+ * theta' = asin(R32) as atan2(R32, cos theta') (newlib's asin sets errno,
+ * which links a kilobyte of reentrancy data into the firmware).  The map is
+ * its own inverse.  trig: (sin phi', cos phi', sin theta', cos theta');
+ * measured: (sin phi, cos phi, sin theta). */
+static void reflect_attitude(rl_real phi, rl_real theta, rl_real* out, rl_real* trig, rl_real* measured) {
+  rl_real sf, cf, st, ct, r33, ctr, inv;
+  sin_cos(phi, &sf, &cf);
+  sin_cos(theta, &st, &ct);
+  r33 = ct * cf; /* > 0: |phi|, |theta| < pi / 2 */
+  ctr = RL_SQRT(st * st + r33 * r33);
+  inv = RL_C(1.0) / ctr;
+  out[0] = atan_ratio(st, r33);
+  out[1] = atan_ratio(ct * sf, ctr);
+  trig[0] = st * inv;
+  trig[1] = r33 * inv;
+  trig[2] = ct * sf;
+  trig[3] = ctr;
+  measured[0] = sf;
+  measured[1] = cf;
+  measured[2] = st;
+}
+
+/* The attitude, reflected (every sample; the body rates go straight into
+ * x_hat, the yaw psi' enters through its sine and cosine only). */
+static void reflect_inner(const rl_real* x, rl_reflected* m) {
+  reflect_attitude(x[0], x[1], m->x, m->trig, m->measured);
+}
+
+/* The spin, positions, velocities and the set point, reflected (outer-loop samples). */
+static void reflect_outer(const rl_real* x, const rl_real* hold, rl_reflected* m) {
+  m->x[5] = -x[5];
+  m->x[6] = -x[7];
+  m->x[7] = -x[6];
+  m->x[8] = x[8];
+  m->x[9] = -x[10];
+  m->x[10] = -x[9];
+  m->x[11] = x[11];
+  m->hold[0] = -hold[1];
+  m->hold[1] = -hold[0];
+  m->hold[2] = hold[2];
+}
+
+/* Rotors 1 <-> 2 and 3 <-> 4 exchanged (the reflection's permutation). */
+static void swap_pairs(rl_real* f) {
+  rl_real t = f[0];
+  f[0] = f[1];
+  f[1] = t;
+  t = f[2];
+  f[2] = f[3];
+  f[3] = t;
+}
+
 int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real position[3], rl_real yaw) {
   int i;
   if (ctl == 0 || d == 0 || position == 0) return RL_ERR_ARG;
   if (!(d->Ts > RL_C(0.0)) || d->outer_every < 1) return RL_ERR_ARG;
+  /* the actuator model's preconditions (it stays within [f_min, f_max] by them) */
+  if (!(d->f_min <= d->f_max) || !(d->rate_limit >= RL_C(0.0)) || !(d->motor_lag > RL_C(0.0)) ||
+      !(d->motor_lag <= RL_C(1.0)))
+    return RL_ERR_ARG;
   /* the schedule: 1..RL_NSCHED_MAX designs, a home among them, and each
    * threshold pair ordered (a move up cannot be undone by the same trim) */
   if (d->nsched < 1 || d->nsched > RL_NSCHED_MAX || d->sched_home < 0 || d->sched_home >= d->nsched)
@@ -268,11 +368,13 @@ int rl_set_feedforward(rl_controller* ctl, const rl_real vel[3], const rl_real a
 int rl_set_attitude_reference(rl_controller* ctl, const rl_real ref[3]) {
   int i;
   if (ctl == 0 || ref == 0) return RL_ERR_ARG;
+  /* references in the vehicle's own angles fly the failed rotor's own law:
+   * not once its loops fly (and hold their states) in the reflected frame */
+  if (ctl->mode == RL_MODE_FAULT_TOLERANT && ctl->law_rotor != ctl->failed) return RL_ERR_ARG;
   for (i = 0; i < 3; ++i)
     if (!isfinite(ref[i])) return RL_ERR_NONFINITE;
   for (i = 0; i < 3; ++i) ctl->att_ref[i] = ref[i];
   ctl->attitude_only = 1;
-  ctl->law_rotor = ctl->failed; /* references in the vehicle's own angles: no reflection */
   return 0;
 }
 
@@ -295,8 +397,16 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->mode = RL_MODE_FAULT_TOLERANT;
   ctl->failed = rotor;
   ctl->law_rotor = rotor;
-  if (ctl->design->pitch_frame && !ctl->attitude_only && (rotor == 2 || rotor == 4))
-    ctl->law_rotor = rotor - 1; /* the reflection: 2 <-> 1, 4 <-> 3 */
+  if (ctl->design->pitch_frame && !ctl->attitude_only && (rotor == 2 || rotor == 4)) {
+    /* the reflection: 2 <-> 1, 4 <-> 3; ctl->ref is kept in the frame the
+     * loops fly (the first fault-tolerant sample sets it anew) */
+    rl_real trig[4], measured[3], r[2];
+    ctl->law_rotor = rotor - 1;
+    reflect_attitude(ctl->ref[0], ctl->ref[1], r, trig, measured);
+    ctl->ref[0] = r[0];
+    ctl->ref[1] = r[1];
+    ctl->ref[2] = -ctl->ref[2];
+  }
   ctl->samples_ft = 0;
   memset(ctl->vel_ff, 0, sizeof ctl->vel_ff);
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
@@ -308,6 +418,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->sched = ctl->design->sched_home;
   memset(ctl->w1_x, 0, sizeof ctl->w1_x);
   ctl->f_est[rotor - 1] = RL_C(0.0);
+  ctl->f_cmd[rotor - 1] = RL_C(0.0); /* the safe command, too, leaves the stopped rotor at 0 */
   return 0;
 }
 
@@ -486,93 +597,9 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
   for (i = 0; i < in->nks; ++i) ctl->ks_x[i] = x[i];
 }
 
-/* The reflected frame (rl_design.pitch_frame).  The reflection M: (x, y, z)
- * -> (-y, -x, z) across the line y = -x, applied to the Earth and body frames
- * alike, maps the vehicle onto itself with rotors 1 <-> 2 and 3 <-> 4
- * exchanged and, being improper, every propeller's spin onto the opposite
- * one, which is how the real rotors spin: a vehicle that lost rotor 2 (4) is,
- * seen in the reflected frame, exactly one that lost rotor 1 (3), and the
- * loops of rotor 1 (3) fly it.  Why: the laws track the ZYX angles (phi,
- * theta), and the lost axis is theta, the middle angle, for rotors 1 and 3
- * but phi for rotors 2 and 4 (docs/robustness.md: flights that lose rotor 2
- * with a slow motor fail where the mirror-image rotor-1 flights do not).
- *
- * The attitude there is M R M = Rz(-psi_zxy) Ry(b) Rx(a) for the vehicle's
- * Z-X-Y angles R = Rz(psi_zxy) Rx(a) Ry(b), so its ZYX angles are
- *   phi' = b = atan2(sin theta, cos theta cos phi),
- *   theta' = a = asin(cos theta sin phi)                     (R32 = cos theta sin phi)
- * and the yaw psi' = atan2(R12, R22) (needed by the outer loop only: its sine
- * and cosine are (R12, R22) / cos theta').  The body rates, a pseudovector,
- * become -M (p, q, r) = (q, p, -r); positions and velocities M x. */
-typedef struct {
-  rl_real x[12];   /* the measurement, reflected (the yaw x[2] left out) */
-  rl_real hold[3]; /* the position set point, reflected */
-  rl_real trig[4]; /* sin phi', cos phi', sin theta', cos theta' (the law's inputs) */
-  rl_real measured[3]; /* sin phi, cos phi, sin theta of the measured attitude (for psi') */
-} rl_reflected;
-
-/* (phi', theta') of the reflected attitude from (phi, theta), and their sines
- * and cosines exactly from those of (phi, theta): with R33 = cos theta cos phi
- * and cos theta' = sqrt(sin^2 theta + R33^2) (no cancellation),
- *   sin theta' = R32 = cos theta sin phi,  sin phi' = sin theta / cos theta',
- *   cos phi' = R33 / cos theta'.
- * theta' = asin(R32) as atan2(R32, cos theta') (newlib's asin sets errno,
- * which links a kilobyte of reentrancy data into the firmware).  The map is
- * its own inverse.  trig: (sin phi', cos phi', sin theta', cos theta');
- * measured: (sin phi, cos phi, sin theta). */
-static void reflect_attitude(rl_real phi, rl_real theta, rl_real* out, rl_real* trig, rl_real* measured) {
-  rl_real sf, cf, st, ct, r33, ctr, inv;
-  sin_cos(phi, &sf, &cf);
-  sin_cos(theta, &st, &ct);
-  r33 = ct * cf; /* > 0: |phi|, |theta| < pi / 2 */
-  ctr = RL_SQRT(st * st + r33 * r33);
-  inv = RL_C(1.0) / ctr;
-  out[0] = atan_ratio(st, r33);
-  out[1] = atan_ratio(ct * sf, ctr);
-  trig[0] = st * inv;
-  trig[1] = r33 * inv;
-  trig[2] = ct * sf;
-  trig[3] = ctr;
-  measured[0] = sf;
-  measured[1] = cf;
-  measured[2] = st;
-}
-
-/* The attitude and the body rates, reflected (every sample). */
-static void reflect_inner(const rl_real* x, rl_reflected* m) {
-  reflect_attitude(x[0], x[1], m->x, m->trig, m->measured);
-  m->x[2] = RL_C(0.0); /* (psi' enters through its sine and cosine only) */
-  m->x[3] = x[4];
-  m->x[4] = x[3];
-  m->x[5] = -x[5];
-}
-
-/* The positions, velocities and the set point, reflected (outer-loop samples). */
-static void reflect_outer(const rl_real* x, const rl_real* hold, rl_reflected* m) {
-  m->x[6] = -x[7];
-  m->x[7] = -x[6];
-  m->x[8] = x[8];
-  m->x[9] = -x[10];
-  m->x[10] = -x[9];
-  m->x[11] = x[11];
-  m->hold[0] = -hold[1];
-  m->hold[1] = -hold[0];
-  m->hold[2] = hold[2];
-}
-
-/* Rotors 1 <-> 2 and 3 <-> 4 exchanged (the reflection's permutation). */
-static void swap_pairs(rl_real* f) {
-  rl_real t = f[0];
-  f[0] = f[1];
-  f[1] = t;
-  t = f[2];
-  f[2] = f[3];
-  f[3] = t;
-}
-
 /* One fault-tolerant sample: outer loop, inner loop, robust law, allocation,
  * and the Hanus update from the predicted realized input. */
-static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real* f_cmd) {
+static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real* f_cmd) {
   const rl_design* d = ctl->design;
   const int j = ctl->law_rotor;
   const int reflected = j != ctl->failed;
@@ -589,6 +616,9 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
   int i, s;
   if (reflected) {
     reflect_inner(meas, &m);
+    /* the law flies at (phi', theta'): |theta'| <= |phi| always, but |phi'|
+     * may pass tilt_max_law within the measured box (up to 1.556 rad) */
+    if (RL_FABS(m.x[0]) > d->tilt_max_law) return RL_ERR_SINGULAR;
     x = m.x;
     hold = m.hold;
     swap_pairs(ctl->f_est); /* the actuator model in the reflected rotors' order */
@@ -618,14 +648,18 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
   ks_row = in->ks_row + ctl->sched * (in->nks + in->nw + 1);
   xh[0] = x[0];
   xh[1] = x[1];
-  xh[2] = x[3];
-  xh[3] = x[4];
-  xh[4] = x[5] - r_bar;
   if (reflected) {
+    /* the body rates, a pseudovector: -M (p, q, r) = (q, p, -r) */
+    xh[2] = meas[4];
+    xh[3] = meas[3];
+    xh[4] = -meas[5] - r_bar;
     for (i = 0; i < 4; ++i) xh[5 + i] = m.trig[i];
   } else {
-    sin_cos(x[0], &xh[5], &xh[6]);
-    sin_cos(x[1], &xh[7], &xh[8]);
+    xh[2] = meas[3];
+    xh[3] = meas[4];
+    xh[4] = meas[5] - r_bar;
+    sin_cos(meas[0], &xh[5], &xh[6]);
+    sin_cos(meas[1], &xh[7], &xh[8]);
   }
   if (in->ny == 5) {
     /* state feedback: an Earth-fixed tilt spins with p = q = 0 */
@@ -658,11 +692,12 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
   }
   {
     /* [x_Ks+; u_s] = [A B; C D] [x_Ks; z], then w = C1 x_W1 + D1 u_s (Eq. 27's blocks) */
-    rl_real out[RL_NK_MAX + RL_NW_MAX];
+    rl_real out[RL_NK_MAX];
     const int nks = in->nks, nw1 = in->nw1;
-    sparse_rows(ks_row, nks + in->nw, in->ks + ks_row[0], ctl->ks_x, out);
+    sparse_rows(ks_row, nks, in->ks + ks_row[0], ctl->ks_x, out); /* Ks's next state */
+    /* u_s straight into W1's input (read before the state moves on) */
+    sparse_rows(ks_row + nks, in->nw, in->ks + ks_row[nks], ctl->ks_x, ctl->w1_x + nw1);
     for (i = 0; i < nks; ++i) ctl->ks_x[i] = out[i];
-    for (i = 0; i < in->nw; ++i) ctl->w1_x[nw1 + i] = out[nks + i];
     sparse_rows(in->w1_row + nw1, in->nw, in->w1 + in->w1_row[nw1], ctl->w1_x, w);
   }
   for (i = 0; i < 3; ++i) {
@@ -716,6 +751,7 @@ static void fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real
     swap_pairs(f_cmd);
   }
   ++ctl->samples_ft;
+  return 0;
 }
 
 /* The failure detector (healthy mode), once per sample with the measured
@@ -846,7 +882,10 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   }
   mode = ctl->mode;
   if (mode == RL_MODE_FAULT_TOLERANT) {
-    fault_tolerant_step(ctl, meas, f);
+    if (fault_tolerant_step(ctl, meas, f)) { /* the reflected tilt too close to pi/2: nothing moved */
+      for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+      return RL_ERR_SINGULAR;
+    }
   } else {
     healthy_step(ctl, meas, f);
     if (d->det_enable) declared = detect(ctl, meas);
