@@ -324,9 +324,12 @@ def test_every_non_finite_measurement_is_refused(precision):
 
 def test_the_actuator_models_preconditions_are_checked():
     """rl_init_design refuses a motor model its actuator model cannot keep
-    within [f_min, f_max]: motor_lag outside (0, 1], f_min > f_max, a negative rate limit."""
+    within [f_min, f_max]: motor_lag outside (0, 1], f_min > f_max, a negative
+    rate limit; and tilt limits the reflected frame's arctangents cannot take:
+    the law's limit at or beyond 1.5 rad, a set-point limit at or beyond the law's."""
     from rotorloss.controller import ControllerError
-    for field, value in (("motor_lag", 0.0), ("motor_lag", 1.5), ("f_min", 10.0), ("rate_limit", -1.0)):
+    for field, value in (("motor_lag", 0.0), ("motor_lag", 1.5), ("f_min", 10.0), ("rate_limit", -1.0),
+                         ("tilt_max_law", 1.55), ("tilt_ref_max", 1.45), ("tilt_ref_max_healthy", 1.5)):
         d = build_design()
         setattr(d.struct, field, value)
         with pytest.raises(ControllerError, match="rl_init_design"):

@@ -316,6 +316,11 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
   if (!(d->f_min <= d->f_max) || !(d->rate_limit >= RL_C(0.0)) || !(d->motor_lag > RL_C(0.0)) ||
       !(d->motor_lag <= RL_C(1.0)))
     return RL_ERR_ARG;
+  /* tilts: the law's limit below pi/2 (its cosines stay positive, as the
+   * reflected frame's arctangents assume), the set points' within it */
+  if (!(d->tilt_max_law > RL_C(0.0)) || !(d->tilt_max_law < RL_C(1.5)) ||
+      !(d->tilt_ref_max < d->tilt_max_law) || !(d->tilt_ref_max_healthy < d->tilt_max_law))
+    return RL_ERR_ARG;
   /* the schedule: 1..RL_NSCHED_MAX designs, a home among them, and each
    * threshold pair ordered (a move up cannot be undone by the same trim) */
   if (d->nsched < 1 || d->nsched > RL_NSCHED_MAX || d->sched_home < 0 || d->sched_home >= d->nsched)
