@@ -6,8 +6,11 @@ what a change to the controller, or a different flight condition at the
 failure, does to exactly those flights (docs/robustness.md, "What is left").
 
 Usage:
-    python bench/refly.py CAMPAIGN_DIR [--rotor J] [--tau-min S] [--only-failed]
+    python bench/refly.py CAMPAIGN_DIR [--rotor J] [--tau-min S] [--rho-min R] [--only-failed]
                           [--limit N] [--set KEY=VALUE ...] [--workers N]
+
+(``--rho-min``: only flights whose true hover spin over the design's, rho =
+(m d / k_r)_true / (m d / k_r)_design, is at least R.)
 
 Prints the successes before (the campaign's) and now, and how many flights
 changed outcome either way.
@@ -39,6 +42,7 @@ def main(argv=None):
     p.add_argument("campaign")
     p.add_argument("--rotor", type=int, choices=(1, 2, 3, 4))
     p.add_argument("--tau-min", type=float, default=None, help="only flights with tau_motor >= S")
+    p.add_argument("--rho-min", type=float, default=None, help="only flights with rho >= R")
     p.add_argument("--only-failed", action="store_true")
     p.add_argument("--limit", type=int)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -64,6 +68,11 @@ def main(argv=None):
         rows = [r for r in rows if int(r["rotor"]) == a.rotor]
     if a.tau_min is not None:
         rows = [r for r in rows if float(r["tau_motor"] or 0.0) >= a.tau_min]
+    if a.rho_min is not None:
+        import json
+        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
+        rho0 = design["m"] * design["d"] / design["kr"]
+        rows = [r for r in rows if float(r["m"]) * float(r["d"]) / float(r["kr"]) / rho0 >= a.rho_min]
     if a.only_failed:
         rows = [r for r in rows if r["success"] == "0"]
     rows = rows[:a.limit] if a.limit else rows

@@ -20,7 +20,10 @@ oracle: no onboard controller knows rho_true.  It tells how much a design
 that follows the hover spin can recover at best, and which grid is enough.
 
 Usage: python bench/schedule_oracle.py CAMPAIGN_DIR [--limit N] [--variants a,b,...] [--successful]
-(``--successful``: re-fly the successful flights instead, to count what breaks).
+                                      [--rotor J] [--coupling-min C] [--coupling-max C]
+(``--successful``: re-fly the successful flights instead, to count what breaks;
+``--coupling-*``: only flights whose true net gyroscopic coupling c / c_design
+lies within, bench/spin_ratio_envelope.py's net_coupling).
 """
 from __future__ import annotations
 
@@ -86,6 +89,9 @@ def main(argv=None):
     p.add_argument("--variants", default=",".join(VARIANTS))
     p.add_argument("--successful", action="store_true")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--rotor", choices=("1", "2", "3", "4"))
+    p.add_argument("--coupling-min", type=float, default=None, help="only c / c_design >= C")
+    p.add_argument("--coupling-max", type=float, default=None, help="only c / c_design < C")
     a = p.parse_args(argv)
     from rotorloss.campaign.plan import Plan
     from rotorloss.campaign.store import Store
@@ -95,6 +101,18 @@ def main(argv=None):
             p.error(f"unknown variant {v!r} (known: {', '.join(VARIANTS)})")
     want = "1" if a.successful else "0"
     rows = [r for r in csv.DictReader(open(Path(a.campaign) / "flights.csv")) if r["success"] == want]
+    if a.rotor:
+        rows = [r for r in rows if r["rotor"] == a.rotor]
+    if a.coupling_min is not None or a.coupling_max is not None:
+        from spin_ratio_envelope import net_coupling
+        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
+        c0 = net_coupling(design)
+
+        def ratio(r):
+            return net_coupling({k: float(r[k]) for k in ("m", "d", "kr", "Ixx", "Izz", "IR", "b")}) / c0
+        lo = -float("inf") if a.coupling_min is None else a.coupling_min
+        hi = float("inf") if a.coupling_max is None else a.coupling_max
+        rows = [r for r in rows if lo <= ratio(r) < hi]
     rows = rows[:a.limit] if a.limit else rows
     jobs = []
     with Store(a.campaign) as st:
