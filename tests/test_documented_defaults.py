@@ -21,7 +21,7 @@ def test_outer_loop_defaults():
     o = OuterLoopDesign()
     assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.2, 0.15, 1.0)
     assert (o.spin_band, o.trim_band, o.spin_slew) == (0.4, 0.6, 0.5)
-    assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15), 0.02, True)
+    assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15, 1.3), 0.02, True)
     assert (o.descent_accel, o.torque_priority) == (0.3, False)
     assert o.period == 0.01
 

@@ -33,7 +33,7 @@ def _dense_from_struct(I, prefix, n, n_in, n_out, block=0):
 
 
 # the default schedule: designs at these hover-spin ratios, the design vehicle with k_r / rho
-SCHEDULE = (0.85, 1.0, 1.15)
+SCHEDULE = (0.85, 1.0, 1.15, 1.3)
 
 
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])

@@ -56,7 +56,7 @@ class OuterLoopDesign:
     # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
     # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),
     # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design
-    schedule: tuple = (0.85, 1.0, 1.15)
+    schedule: tuple = (0.85, 1.0, 1.15, 1.3)
     schedule_hysteresis: float = 0.02   # rho past the midpoint between two designs by this
     gyroscopic: bool = True
     # off: measured, not landed (docs/robustness.md, "Tried"): a saturating working
