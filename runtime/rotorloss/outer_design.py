@@ -55,7 +55,8 @@ class OuterLoopDesign:
     int_zone_xy: float = 2.0   # m: horizontal integrators run only this close to the target (0: always)
     # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
     # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),
-    # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design
+    # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design.
+    # 1.3 since the heavy side of tolerance20 (docs/robustness.md, the current controller)
     schedule: tuple = (0.85, 1.0, 1.15, 1.3)
     schedule_hysteresis: float = 0.02   # rho past the midpoint between two designs by this
     gyroscopic: bool = True
