@@ -9,6 +9,7 @@ from rotorloss.campaign import dispersions as dsp
 from rotorloss.campaign import flight as fl
 from rotorloss.campaign.plan import CLIMB_START_MIN_Z, CampaignError, Plan
 from rotorloss.failure_case import FailureCase
+from campaign_plans import plan_from_toml
 
 
 def test_the_set_point_ramps_then_becomes_the_target():
@@ -31,10 +32,7 @@ def test_the_set_point_ramps_then_becomes_the_target():
 
 
 def _plan(tmp_path, text, n=4, **kw):
-    f = tmp_path / "d.toml"
-    f.write_text(text)
-    return Plan(scenarios=["failure"], rotors=[2], n=n, seed=3, duration=kw.pop("duration", 12.0),
-                dispersions=dsp.load(f), **kw)
+    return plan_from_toml(tmp_path, text, n=n, seed=3, duration=kw.pop("duration", 12.0), **kw)
 
 
 def test_a_campaign_flight_reaches_its_failure_point_climbing(tmp_path):

@@ -14,14 +14,12 @@ import pytest
 from rotorloss import scenarios as sc
 from rotorloss.campaign import dispersions as dsp
 from rotorloss.campaign import flight as fl
-from rotorloss.campaign.plan import CampaignError, Plan
+from rotorloss.campaign.plan import CampaignError
+from campaign_plans import plan_from_toml
 
 
 def _plan(tmp_path, text, n=3, **kw):
-    f = tmp_path / "d.toml"
-    f.write_text(text)
-    return Plan(scenarios=["failure"], rotors=[2], n=n, seed=11, duration=kw.pop("duration", 8.0),
-                dispersions=dsp.load(f), **kw)
+    return plan_from_toml(tmp_path, text, n=n, seed=11, duration=kw.pop("duration", 8.0), **kw)
 
 
 def test_a_banked_flight_reaches_its_failure_point_banked(tmp_path):
