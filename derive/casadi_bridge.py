@@ -19,6 +19,19 @@ _UNARY = {
 }
 
 
+def _secant(c):
+    """1 / c as one division shared by every use (memoized): 1/c would be an
+    OP_INV node, which CasADi folds into each product (x * inv(c) -> x / c, a
+    division per use).  2 / (2 c) is bitwise the same value (scaling by 2 is
+    exact) and is not folded."""
+    return 2 / (2 * c)
+
+
+def _versine(s, c):
+    """1 - cos from its sine s and cosine c, as s^2 / (1 + c) (no cancellation)."""
+    return s ** 2 / (1 + c)
+
+
 class SympyToCasadi:
     """Memoizing converter bound to a table {sympy.Symbol: casadi.SX}."""
 
@@ -81,19 +94,14 @@ class SympyToCasadi:
                 acc = op(acc, a)
             return acc
         if isinstance(e, sp.sec):
-            # One division, shared by every use (memoized): 1/cos would be an
-            # OP_INV node, which CasADi folds into each product (x * inv(c) ->
-            # x / c, a division per use).  2 / (2 cos) is bitwise the same
-            # value (scaling by 2 is exact) and is not folded.
-            return 2 / (2 * ca.cos(self(e.args[0])))
-        if type(e).__name__ == "sec_of":   # derive/trig_normal.py: sec from a given cos (as sec)
-            return 2 / (2 * self(e.args[0]))
-        if type(e).__name__ == "versin_of":   # 1 - c from given (s, c), no cancellation
-            s, c = self(e.args[0]), self(e.args[1])
-            return s ** 2 / (1 + c)
+            return _secant(ca.cos(self(e.args[0])))
+        if type(e).__name__ == "sec_of":   # derive/trig_normal.py: sec from a given cos
+            return _secant(self(e.args[0]))
         if type(e).__name__ == "versin":   # derive/trig_normal.py: 1 - cos, no cancellation
             x = self(e.args[0])
-            return ca.sin(x) ** 2 / (1 + ca.cos(x))
+            return _versine(ca.sin(x), ca.cos(x))
+        if type(e).__name__ == "versin_of":   # the same from a given (sin, cos)
+            return _versine(self(e.args[0]), self(e.args[1]))
         for fn, cfn in _UNARY.items():
             if isinstance(e, fn):
                 return cfn(self(e.args[0]))
