@@ -82,11 +82,18 @@ def failure_case_functions(rotor):
 
 
 def plant_function():
+    """The verification plant, with tan(theta) written sin(theta) sec(theta).
+
+    sin and cos of theta already appear in Eq. 3 (psi' and the translational
+    lines), so the tangent costs one shared division instead of a libm call:
+    the world evaluates this plant eight times per controller sample.
+    """
     x = Signal("x", model.STATE, "[phi, theta, psi, p, q, r, x, y, z, vx, vy, vz]")
     f = Signal("f", model.THRUSTS, "[f1, f2, f3, f4]")
+    xdot = model.verification_plant().replace(sp.tan, lambda a: sp.sin(a) * sp.sec(a))
     return GeneratedFunction(
         "plant", "12-state verification model with gyroscopic moment (Sec. II.B, Eqs. 3, 5)",
-        (x, f, PARAMS_IN), (Signal("xdot", model.verification_plant()),), "plant")
+        (x, f, PARAMS_IN), (Signal("xdot", xdot),), "plant")
 
 
 def nominal_functions():

@@ -27,7 +27,7 @@
 
 
 /* plant: 12-state verification model with gyroscopic moment (Sec. II.B, Eqs. 3, 5).
- * total ops: 96 (add 30, div 11, minmax 4, mul 39, sqrt 5, trig 7)
+ * total ops: 100 (add 30, div 12, minmax 4, mul 43, sqrt 5, trig 6)
  *   in  x[12]: [phi, theta, psi, p, q, r, x, y, z, vx, vy, vz]
  *   in  f[4]: [f1, f2, f3, f4]
  *   in  params[10]: [m, g, Ixx, Izz, l, d, kr, kt, IR, b]

@@ -6,7 +6,7 @@
   (generated/plant.c through the runtime library).
 * The sensor noise (csrc/world.c draws each sample's noise ahead, while the
   plant integrates) is the stream of its documented generator, splitmix64 +
-  Box-Muller, drawn in the sensors' order, re-implemented here: every
+  a 128-layer ziggurat, drawn in the sensors' order, re-implemented here: every
   measurement handed to the controller equals state + bias + sigma * draw.
 """
 import ctypes
@@ -73,11 +73,29 @@ def test_world_rk4_many_steps_are_the_steps_one_by_one():
 _M64 = (1 << 64) - 1
 
 
+_ZIG_R, _ZIG_V = 3.442619855899, 9.91256303526217e-3  # Marsaglia & Tsang (2000), 128 layers
+
+
+def _ziggurat_layers():
+    """The 128 layers of equal area v under exp(-x^2/2), from Marsaglia & Tsang's r and v."""
+    f = lambda x: math.exp(-0.5 * x * x)
+    xs = [_ZIG_V / f(_ZIG_R), _ZIG_R]
+    for i in range(1, 127):
+        xs.append(math.sqrt(-2.0 * math.log(_ZIG_V / xs[i] + f(xs[i]))))
+    xs.append(0.0)
+    return xs, [f(x) for x in xs[:128]] + [1.0]
+
+
 class _Stream:
-    """splitmix64 (Steele, Lea & Flood 2014) + Box-Muller (cos first, then its sin)."""
+    """splitmix64 (Steele, Lea & Flood 2014) + the 128-layer ziggurat (Marsaglia & Tsang 2000).
+
+    One 64-bit word: bits 0-6 the layer, bit 7 the sign, bits 11-63 the point
+    across the layer; the wedges and the tail draw further (0, 1] uniforms.
+    """
 
     def __init__(self, seed):
-        self.s, self.spare = seed & _M64, None
+        self.s = seed & _M64
+        self.x, self.f = _ziggurat_layers()
 
     def _next(self):
         self.s = (self.s + 0x9E3779B97F4A7C15) & _M64
@@ -90,13 +108,32 @@ class _Stream:
         return (float(self._next() >> 11) + 1.0) * (1.0 / 9007199254740992.0)
 
     def gauss(self):
-        if self.spare is not None:
-            g, self.spare = self.spare, None
-            return g
-        u1, u2 = self._uniform(), self._uniform()
-        rad = math.sqrt(-2.0 * math.log(u1))
-        self.spare = rad * math.sin(6.283185307179586 * u2)
-        return rad * math.cos(6.283185307179586 * u2)
+        while True:
+            u = self._next()
+            i, sign = u & 127, (-1.0 if u & 128 else 1.0)
+            z = float(u >> 11) * (1.0 / 9007199254740992.0) * self.x[i]
+            if z < self.x[i + 1]:
+                return sign * z
+            if i == 0:
+                while True:
+                    a = -math.log(self._uniform()) / _ZIG_R
+                    b = -math.log(self._uniform())
+                    if not b + b < a * a:
+                        return sign * (_ZIG_R + a)
+            if self.f[i] + self._uniform() * (self.f[i + 1] - self.f[i]) < math.exp(-0.5 * z * z):
+                return sign * z
+
+
+def test_the_ziggurat_layers_have_equal_area_and_close_at_the_top():
+    """Each layer's rectangle has area v; the top one (up to f = 1) closes the set."""
+    xs, fs = _ziggurat_layers()
+    assert all(a > b for a, b in zip(xs, xs[1:]))
+    for i in range(1, 127):
+        assert xs[i] * (fs[i + 1] - fs[i]) == pytest.approx(_ZIG_V, rel=1e-12)
+    assert xs[127] * (1.0 - fs[127]) == pytest.approx(_ZIG_V, rel=1e-8)  # r, v to 13 digits
+    # the base layer: r f(r) plus the tail's integral is v as well
+    tail = math.sqrt(math.pi / 2.0) * math.erfc(_ZIG_R / math.sqrt(2.0))
+    assert _ZIG_R * fs[1] + tail == pytest.approx(_ZIG_V, rel=1e-10)
 
 
 @pytest.mark.parametrize("latency", [0, 2])
@@ -125,3 +162,48 @@ def test_measurements_are_state_plus_bias_plus_the_documented_noise_stream(laten
             sensed[k, j] = (states[k, j] + bias[j - 3] + n) if 3 <= j < 6 else states[k, j] + n
     seen = np.array([sensed[max(k - latency, 0)] for k in range(states.shape[0])])
     np.testing.assert_array_equal(r.measurements, seen)
+
+
+def test_the_sensor_noise_is_standard_normal_in_every_layer_wedge_and_tail():
+    """24,012 draws of a two-second flight: the world's stream is the re-implemented one
+    (rectangles, wedges and tails all taken), and it is N(0, 1) by Kolmogorov-Smirnov,
+    by its moments and by the tail mass beyond r."""
+    from scipy import stats
+    from rotorloss import scenarios as sc
+    from rotorloss.failure_case import FailureCase
+    from rotorloss.simulator import Simulator
+    sigma, seed = 1e-3, 20001
+    sim = Simulator(FailureCase(1), world={"noise_attitude": sigma, "noise_rate": sigma,
+                                           "noise_position": sigma, "noise_velocity": sigma,
+                                           "latency_samples": 0, "seed": seed})
+    x0 = sc.failure_initial_state()
+    r = sim.run(2.0, x0=x0, outer={"target": tuple(x0[6:9])}, measurements=True)
+    assert r.status == "ok"
+    draws = ((r.measurements - r.log[:, 1:13]) / sigma).ravel()
+    assert draws.size == 2001 * 12
+
+    paths = {"wedge": 0, "tail": 0}
+    stream = _Stream(seed)
+    uniform = stream._uniform
+    def counted():  # the extra uniforms: two per tail attempt, one per wedge test
+        paths["calls"] = paths.get("calls", 0) + 1
+        return uniform()
+    stream._uniform = counted
+    expected = np.empty(draws.size)
+    for n in range(draws.size):
+        before = paths.get("calls", 0)
+        expected[n] = stream.gauss()
+        extra = paths.get("calls", 0) - before
+        if abs(expected[n]) > _ZIG_R:
+            paths["tail"] += 1
+        elif extra:
+            paths["wedge"] += 1
+    np.testing.assert_allclose(draws, expected, rtol=0, atol=1e-9)  # (x + s n - x) / s
+    assert paths["tail"] >= 5 and paths["wedge"] >= 150
+
+    assert stats.kstest(draws, "norm").pvalue > 0.01
+    assert abs(draws.mean()) < 4.0 / math.sqrt(draws.size)
+    assert abs(draws.std() - 1.0) < 0.02
+    assert abs(stats.skew(draws)) < 0.05 and abs(stats.kurtosis(draws)) < 0.1
+    p_tail = math.erfc(_ZIG_R / math.sqrt(2.0))   # P(|N| > r) = 5.8e-4: 14 expected
+    assert stats.binomtest(int(np.sum(np.abs(draws) > _ZIG_R)), draws.size, p_tail).pvalue > 0.01

@@ -19,48 +19,101 @@ int rl_world_rk4(const double params[10], double x[12], const double f[4], doubl
   return 0;
 }
 
-/* -- sensor noise: splitmix64 + Box-Muller (deterministic per seed) -------- */
+/* -- sensor noise: splitmix64 + a 128-layer ziggurat (deterministic per seed) --
+ *
+ * The normal draws come from the ziggurat method of Marsaglia & Tsang (J. Stat.
+ * Software 5(8), 2000), with their published 128-layer constants r and v: the
+ * area under exp(-x^2/2) is cut into 128 layers of equal area v, the base one
+ * with the tail beyond r.  A draw picks a layer and a point across it from one
+ * 64-bit word; it is accepted at once inside the layer's rectangle (98.8 % of
+ * draws: one multiply and one compare), in the wedges by the density itself,
+ * and in the base layer's tail by Marsaglia's exponential rejection.  Exact in
+ * distribution (the tables are built here, in double, from r and v); about a
+ * quarter of the cost of Box-Muller's log and sincos, which took a fifth of a
+ * noisy flight. */
+#define RL_ZIG_LAYERS 128
+#define RL_ZIG_R 3.442619855899       /* the tail's start (Marsaglia & Tsang, 128 layers) */
+#define RL_ZIG_V 9.91256303526217e-3  /* each layer's area */
+
 typedef struct {
-  unsigned long long s;
-  int has_spare;
-  double spare;
+  double x[RL_ZIG_LAYERS + 1]; /* layer edges, decreasing: x[0] = v / f(r), x[1] = r, x[128] = 0 */
+  double f[RL_ZIG_LAYERS + 1]; /* f(x[i]) = exp(-x[i]^2 / 2) */
+} rl_ziggurat;
+
+typedef struct {
+  unsigned long long s; /* splitmix64's state */
+  rl_ziggurat zig;
 } rl_rng;
 
-static unsigned long long splitmix64(rl_rng* r) {
-  unsigned long long z = (r->s += 0x9E3779B97F4A7C15ULL);
+static unsigned long long splitmix64(unsigned long long* s) {
+  unsigned long long z = (*s += 0x9E3779B97F4A7C15ULL);
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
   z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
   return z ^ (z >> 31);
 }
 
-static double uniform01(rl_rng* r) { /* (0, 1] */
-  return ((double)(splitmix64(r) >> 11) + 1.0) * (1.0 / 9007199254740992.0);
+static double uniform01(unsigned long long* s) { /* (0, 1] */
+  return ((double)(long long)(splitmix64(s) >> 11) + 1.0) * (1.0 / 9007199254740992.0);
 }
 
-static double gauss(rl_rng* r) {
-  double u1, u2, rad;
-  if (r->has_spare) {
-    r->has_spare = 0;
-    return r->spare;
+/* the layers: x[i+1] is where the layer of area v above x[i] ends */
+static void rng_init(rl_rng* r, unsigned long long seed) {
+  rl_ziggurat* z = &r->zig;
+  int i;
+  r->s = seed;
+  z->x[1] = RL_ZIG_R;
+  z->f[1] = exp(-0.5 * RL_ZIG_R * RL_ZIG_R);
+  z->x[0] = RL_ZIG_V / z->f[1];
+  z->f[0] = exp(-0.5 * z->x[0] * z->x[0]);
+  for (i = 1; i < RL_ZIG_LAYERS - 1; ++i) {
+    z->x[i + 1] = sqrt(-2.0 * log(RL_ZIG_V / z->x[i] + z->f[i]));
+    z->f[i + 1] = exp(-0.5 * z->x[i + 1] * z->x[i + 1]);
   }
-  u1 = uniform01(r);
-  u2 = uniform01(r);
-  rad = sqrt(-2.0 * log(u1));
-  r->spare = rad * sin(6.283185307179586 * u2);
-  r->has_spare = 1;
-  return rad * cos(6.283185307179586 * u2);
+  z->x[RL_ZIG_LAYERS] = 0.0;
+  z->f[RL_ZIG_LAYERS] = 1.0;
+}
+
+/* the rare paths, out of line: the base layer's tail and a wedge's test */
+static int gauss_slow(unsigned long long* s, const rl_ziggurat* zg, int i, double z, double* out) {
+  if (i == 0) { /* the tail beyond r */
+    double a, b;
+    do {
+      a = -log(uniform01(s)) / RL_ZIG_R;
+      b = -log(uniform01(s));
+    } while (b + b < a * a);
+    *out = RL_ZIG_R + a;
+    return 1;
+  }
+  *out = z;
+  return zg->f[i] + uniform01(s) * (zg->f[i + 1] - zg->f[i]) < exp(-0.5 * z * z);
+}
+
+static double gauss(unsigned long long* s, const rl_ziggurat* zg) {
+  for (;;) {
+    const unsigned long long u = splitmix64(s);
+    const int i = (int)(u & (RL_ZIG_LAYERS - 1));          /* bits 0-6: the layer */
+    const double sign = (u & RL_ZIG_LAYERS) ? -1.0 : 1.0;  /* bit 7: the sign */
+    const double z = (double)(long long)(u >> 11) * (1.0 / 9007199254740992.0) * zg->x[i]; /* 11-63 */
+    double g;
+    if (z < zg->x[i + 1]) return sign * z; /* inside the rectangle under the curve */
+    if (gauss_slow(s, zg, i, z, &g)) return sign * g;
+  }
 }
 
 /* sigma times a standard normal draw; no draw at all for an ideal sensor */
-static double noise(rl_rng* r, double sigma) { return sigma > 0.0 ? sigma * gauss(r) : 0.0; }
+static double noise(unsigned long long* s, const rl_ziggurat* zg, double sigma) {
+  return sigma > 0.0 ? sigma * gauss(s, zg) : 0.0;
+}
 
-/* one sample's sensor noise, in the order the sensors read it */
+/* one sample's sensor noise, in the order the sensors read it (the state in a local) */
 static void draw_noise(const rl_world_config* w, rl_rng* r, double* nz) {
+  unsigned long long s = r->s;
   int i;
-  for (i = 0; i < 3; ++i) nz[i] = noise(r, w->noise_attitude);
-  for (i = 0; i < 3; ++i) nz[3 + i] = noise(r, w->noise_rate);
-  for (i = 0; i < 3; ++i) nz[6 + i] = noise(r, w->noise_position);
-  for (i = 0; i < 3; ++i) nz[9 + i] = noise(r, w->noise_velocity);
+  for (i = 0; i < 3; ++i) nz[i] = noise(&s, &r->zig, w->noise_attitude);
+  for (i = 0; i < 3; ++i) nz[3 + i] = noise(&s, &r->zig, w->noise_rate);
+  for (i = 0; i < 3; ++i) nz[6 + i] = noise(&s, &r->zig, w->noise_position);
+  for (i = 0; i < 3; ++i) nz[9 + i] = noise(&s, &r->zig, w->noise_velocity);
+  r->s = s;
 }
 
 /* motors over one RK4 step: lag towards the saturated command, rate limit, saturation */
@@ -152,8 +205,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   Ts = w->dt * w->steps_per_sample;
   lag = w->tau_motor > 0.0 ? 1.0 - exp(-w->dt / w->tau_motor) : 1.0;
   t_window = (double)w->n_samples * Ts - w->window;
-  rng.s = (unsigned long long)w->seed;
-  rng.has_spare = 0;
+  rng_init(&rng, (unsigned long long)w->seed);
   memcpy(x, x0, sizeof x);
   memcpy(f, f0, sizeof f);
   for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->hold[i];
