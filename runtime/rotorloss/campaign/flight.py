@@ -22,6 +22,7 @@ from the full log by ``scenarios.summarize``/``summarize_flight``.
 """
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 import time
@@ -52,12 +53,14 @@ def _has(f, *names):
     return set(names) <= set(inspect.signature(f).parameters)
 
 
+@functools.lru_cache(maxsize=None)   # a signature per flight cost ~0.1 ms
 def world_support():
     """Whether the simulator takes a true vehicle and a world (``true_vehicle=``, ``world=``)."""
     from ..simulator import Simulator
     return _has(Simulator.__init__, "true_vehicle", "world")
 
 
+@functools.lru_cache(maxsize=None)
 def metrics_only_support():
     """Whether ``Simulator.run`` can skip the per-sample log (``log=False``)."""
     from ..simulator import Simulator

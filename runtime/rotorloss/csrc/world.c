@@ -105,14 +105,13 @@ static double noise(unsigned long long* s, const rl_ziggurat* zg, double sigma) 
   return sigma > 0.0 ? sigma * gauss(s, zg) : 0.0;
 }
 
-/* one sample's sensor noise, in the order the sensors read it (the state in a local) */
+/* one sample's sensor noise, in the order the sensors read it (the state in a
+ * local; one call site, so that the draw's fast path is inlined) */
 static void draw_noise(const rl_world_config* w, rl_rng* r, double* nz) {
+  const double sigma[4] = {w->noise_attitude, w->noise_rate, w->noise_position, w->noise_velocity};
   unsigned long long s = r->s;
   int i;
-  for (i = 0; i < 3; ++i) nz[i] = noise(&s, &r->zig, w->noise_attitude);
-  for (i = 0; i < 3; ++i) nz[3 + i] = noise(&s, &r->zig, w->noise_rate);
-  for (i = 0; i < 3; ++i) nz[6 + i] = noise(&s, &r->zig, w->noise_position);
-  for (i = 0; i < 3; ++i) nz[9 + i] = noise(&s, &r->zig, w->noise_velocity);
+  for (i = 0; i < 12; ++i) nz[i] = noise(&s, &r->zig, sigma[i / 3]);
   r->s = s;
 }
 
