@@ -25,12 +25,12 @@ int rl_world_rk4(const double params[10], double x[12], const double f[4], doubl
  * Software 5(8), 2000), with their published 128-layer constants r and v: the
  * area under exp(-x^2/2) is cut into 128 layers of equal area v, the base one
  * with the tail beyond r.  A draw picks a layer and a point across it from one
- * 64-bit word; it is accepted at once inside the layer's rectangle (98.8 % of
+ * 64-bit word; it is accepted at once inside the layer's rectangle (97.2 % of
  * draws: one multiply and one compare), in the wedges by the density itself,
  * and in the base layer's tail by Marsaglia's exponential rejection.  Exact in
- * distribution (the tables are built here, in double, from r and v); about a
- * quarter of the cost of Box-Muller's log and sincos, which took a fifth of a
- * noisy flight. */
+ * distribution (the tables are built here, in double, from r and v).  It
+ * executes 40 % of the instructions of the Box-Muller draws it replaced (their
+ * log and sincos were 17 % of a noisy flight's). */
 #define RL_ZIG_LAYERS 128
 #define RL_ZIG_R 3.442619855899       /* the tail's start (Marsaglia & Tsang, 128 layers) */
 #define RL_ZIG_V 9.91256303526217e-3  /* each layer's area */
