@@ -125,15 +125,25 @@ class _Stream:
 
 
 def test_the_ziggurat_layers_have_equal_area_and_close_at_the_top():
-    """Each layer's rectangle has area v; the top one (up to f = 1) closes the set."""
+    """Each layer's rectangle has area v; the base one with its tail too; the top closes."""
     xs, fs = _ziggurat_layers()
     assert all(a > b for a, b in zip(xs, xs[1:]))
+    assert xs[0] * fs[1] == pytest.approx(_ZIG_V, rel=1e-14)  # the base strip, its width v / f(r)
     for i in range(1, 127):
         assert xs[i] * (fs[i + 1] - fs[i]) == pytest.approx(_ZIG_V, rel=1e-12)
     assert xs[127] * (1.0 - fs[127]) == pytest.approx(_ZIG_V, rel=1e-8)  # r, v to 13 digits
     # the base layer: r f(r) plus the tail's integral is v as well
     tail = math.sqrt(math.pi / 2.0) * math.erfc(_ZIG_R / math.sqrt(2.0))
     assert _ZIG_R * fs[1] + tail == pytest.approx(_ZIG_V, rel=1e-10)
+
+
+def _world_draws(seed, n):
+    fn = flight_library("double").lib.rl_world_normal_draws
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_ulonglong, ctypes.c_long, ctypes.c_void_p]
+    out = np.empty(n)
+    assert fn(seed, n, out.ctypes.data) == 0
+    return out
 
 
 @pytest.mark.parametrize("latency", [0, 2])
@@ -164,46 +174,57 @@ def test_measurements_are_state_plus_bias_plus_the_documented_noise_stream(laten
     np.testing.assert_array_equal(r.measurements, seen)
 
 
-def test_the_sensor_noise_is_standard_normal_in_every_layer_wedge_and_tail():
-    """24,012 draws of a two-second flight: the world's stream is the re-implemented one
-    (rectangles, wedges and tails all taken), and it is N(0, 1) by Kolmogorov-Smirnov,
-    by its moments and by the tail mass beyond r."""
-    from scipy import stats
-    from rotorloss import scenarios as sc
-    from rotorloss.failure_case import FailureCase
-    from rotorloss.simulator import Simulator
-    sigma, seed = 1e-3, 20001
-    sim = Simulator(FailureCase(1), world={"noise_attitude": sigma, "noise_rate": sigma,
-                                           "noise_position": sigma, "noise_velocity": sigma,
-                                           "latency_samples": 0, "seed": seed})
-    x0 = sc.failure_initial_state()
-    r = sim.run(2.0, x0=x0, outer={"target": tuple(x0[6:9])}, measurements=True)
-    assert r.status == "ok"
-    draws = ((r.measurements - r.log[:, 1:13]) / sigma).ravel()
-    assert draws.size == 2001 * 12
-
-    paths = {"wedge": 0, "tail": 0}
+def test_the_world_draws_are_the_documented_stream_through_every_path():
+    """The world's first 30,000 draws equal the stream re-implemented here, bit for bit,
+    with rectangles, wedges and tails all taken."""
+    seed = 20001
+    got = _world_draws(seed, 30000)
     stream = _Stream(seed)
+    extra = {"n": 0}
     uniform = stream._uniform
-    def counted():  # the extra uniforms: two per tail attempt, one per wedge test
-        paths["calls"] = paths.get("calls", 0) + 1
+
+    def counted():  # the extra uniforms: one per wedge test, two per tail attempt
+        extra["n"] += 1
         return uniform()
     stream._uniform = counted
-    expected = np.empty(draws.size)
-    for n in range(draws.size):
-        before = paths.get("calls", 0)
-        expected[n] = stream.gauss()
-        extra = paths.get("calls", 0) - before
-        if abs(expected[n]) > _ZIG_R:
-            paths["tail"] += 1
-        elif extra:
-            paths["wedge"] += 1
-    np.testing.assert_allclose(draws, expected, rtol=0, atol=1e-9)  # (x + s n - x) / s
-    assert paths["tail"] >= 5 and paths["wedge"] >= 150
+    expected, tails, wedges = np.empty(got.size), 0, 0
+    for k in range(got.size):
+        before = extra["n"]
+        expected[k] = stream.gauss()
+        if abs(expected[k]) > _ZIG_R:
+            tails += 1
+        elif extra["n"] > before:
+            wedges += 1
+    np.testing.assert_array_equal(got, expected)
+    assert tails >= 8 and wedges >= 500
 
-    assert stats.kstest(draws, "norm").pvalue > 0.01
-    assert abs(draws.mean()) < 4.0 / math.sqrt(draws.size)
-    assert abs(draws.std() - 1.0) < 0.02
-    assert abs(stats.skew(draws)) < 0.05 and abs(stats.kurtosis(draws)) < 0.1
-    p_tail = math.erfc(_ZIG_R / math.sqrt(2.0))   # P(|N| > r) = 5.8e-4: 14 expected
-    assert stats.binomtest(int(np.sum(np.abs(draws) > _ZIG_R)), draws.size, p_tail).pvalue > 0.01
+
+def test_noise_distribution_is_standard_normal():
+    """Two million draws: Kolmogorov-Smirnov, 200 equiprobable bins, moments, sign balance."""
+    from scipy import stats
+    z = _world_draws(7, 2_000_000)
+    assert stats.kstest(z, "norm").pvalue > 1e-3
+    edges = stats.norm.ppf(np.linspace(0.0, 1.0, 201))
+    counts, _ = np.histogram(z, bins=edges)
+    assert stats.chisquare(counts).pvalue > 1e-3
+    assert abs(z.mean()) < 4.0 / math.sqrt(z.size) and abs(z.std() - 1.0) < 3e-3
+    assert abs(stats.skew(z)) < 0.01 and abs(stats.kurtosis(z)) < 0.02
+    assert stats.binomtest(int(np.sum(z > 0)), z.size, 0.5).pvalue > 1e-3
+    assert stats.ks_2samp(z[z > 0], -z[z < 0]).pvalue > 1e-3   # both halves alike
+
+
+def test_noise_distribution_beyond_r_is_the_normal_tail():
+    """The draws beyond r come from the tail routine alone: their mass is P(|N| > r), and
+    their shape the normal's truncated at r (not the exponential it is sampled from)."""
+    from scipy import stats
+    z = _world_draws(11, 10_000_000)
+    t = np.abs(z[np.abs(z) > _ZIG_R])
+    p_tail = math.erfc(_ZIG_R / math.sqrt(2.0))   # 5.8e-4: ~5,800 expected
+    assert stats.binomtest(t.size, z.size, p_tail).pvalue > 1e-3
+    tail = stats.truncnorm(_ZIG_R, np.inf)
+    assert stats.kstest(t, tail.cdf).pvalue > 1e-3
+    # the mean excess over r: 0.2547 for the normal's tail, 0.2905 for the unrejected exponential
+    assert abs(t.mean() - tail.mean()) < 4.0 * tail.std() / math.sqrt(t.size)
+    # and just below r the layers' own draws continue the same density (no step at r)
+    near = np.abs(z[(np.abs(z) > _ZIG_R - 0.3) & (np.abs(z) <= _ZIG_R)])
+    assert stats.kstest(near, stats.truncnorm(_ZIG_R - 0.3, _ZIG_R).cdf).pvalue > 1e-3

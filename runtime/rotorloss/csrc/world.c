@@ -26,7 +26,7 @@ int rl_world_rk4(const double params[10], double x[12], const double f[4], doubl
  * area under exp(-x^2/2) is cut into 128 layers of equal area v, the base one
  * with the tail beyond r.  A draw picks a layer and a point across it from one
  * 64-bit word; it is accepted at once inside the layer's rectangle (97.2 % of
- * draws: one multiply and one compare), in the wedges by the density itself,
+ * draws: two multiplies and a compare), in the wedges by the density itself,
  * and in the base layer's tail by Marsaglia's exponential rejection.  Exact in
  * distribution (the tables are built here, in double, from r and v).  It
  * executes 40 % of the instructions of the Box-Muller draws it replaced (their
@@ -98,6 +98,17 @@ static double gauss(unsigned long long* s, const rl_ziggurat* zg) {
     if (z < zg->x[i + 1]) return sign * z; /* inside the rectangle under the curve */
     if (gauss_slow(s, zg, i, z, &g)) return sign * g;
   }
+}
+
+int rl_world_normal_draws(unsigned long long seed, long n, double* out) {
+  rl_rng rng;
+  unsigned long long s;
+  long k;
+  if (n < 0 || !out) return 1;
+  rng_init(&rng, seed);
+  s = rng.s;
+  for (k = 0; k < n; ++k) out[k] = gauss(&s, &rng.zig);
+  return 0;
 }
 
 /* sigma times a standard normal draw; no draw at all for an ideal sensor */

@@ -114,6 +114,11 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
 /* RK4 with constant thrusts f: `steps` steps of h from x (in place). */
 int rl_world_rk4(const double params[10], double x[12], const double f[4], double h, long steps);
 
+/* The first n standard normal draws of the sensor noise's stream for `seed`
+ * (the sensors scale them by their sigma, in their order): for tests and
+ * tools.  Returns 1 for n < 0 or a NULL out, else 0. */
+int rl_world_normal_draws(unsigned long long seed, long n, double* out);
+
 /* sizeof of the shared structs, in this build (layout check from Python):
  * 0 rl_design, 1 rl_inner_design, 2 rl_controller, 3 rl_world_config,
  * 4 rl_world_summary; -1 otherwise. */
