@@ -4,9 +4,9 @@ The tolerance20 draws whose net gyroscopic coupling of the hover is
 reversed (c < 0, 13 % of them) are the ones the scheduled controller loses:
 its designs assume the body's sign.  c has two terms,
 
-    c = (I_zz - I_xx) r_hover  -  I_R 2 sqrt(m g / (2 b)),
+    c = (I_zz - I_xx) r_hover  -  I_R 2 sqrt(m g / (2 b)),   r_hover = m g d / k_r
 
-and the controller already measures r (the body's term per unit spin,
+(r_hover the hover spin's magnitude), and the controller already measures r (the body's term per unit spin,
 (I_zz - I_xx) / I_xx, is the design's: the presets draw I_zz with I_xx).
 What it does not know is the blades' coefficient kappa = -I_R / (I_xx sqrt(b)).
 This bench asks whether kappa is identifiable onboard, from the lost axis's
@@ -53,15 +53,24 @@ def net_coupling(v):
             - v["IR"] * 2.0 * math.sqrt(v["m"] * g / (2.0 * v["b"])))
 
 
-def onboard_thrusts(cmd, vehicle, tau=0.015, Ts=1e-3):
+def kappa_of(v):
+    """The blades' coefficient of the pitch equation, -I_R / (I_xx sqrt b) (rad/s per sqrt N)."""
+    return -v["IR"] / (v["Ixx"] * math.sqrt(v["b"]))
+
+
+def onboard_thrusts(cmd, vehicle, tau=0.015, Ts=1e-3, stopped=None, stopped_from=None):
     """The controller's thrust estimate: its commands through a first-order lag
-    ``tau`` with the design vehicle's limits and rate limit (design.py's model)."""
+    ``tau`` with the design vehicle's limits and rate limit (design.py's model);
+    rotor ``stopped`` (0-based) held at 0 N from sample ``stopped_from`` on, as
+    the controller's model holds a rotor it has declared lost."""
     lag = 1.0 - math.exp(-Ts / tau)
     c = np.clip(cmd, vehicle.f_min, vehicle.f_max)
     f = np.empty_like(c)
     est = c[0].copy()
     step = vehicle.rate_limit * Ts
     for i in range(len(c)):
+        if stopped is not None and i >= stopped_from:
+            est[stopped] = 0.0
         f[i] = est
         est = est + np.clip(lag * (c[i] - est), -step, step)
     return f
@@ -106,10 +115,11 @@ def one_flight(spec, thrust):
         f = np.clip(log[:, 20:24], 0.0, None)
     else:
         f = onboard_thrusts(log[:, 20:24], Vehicle.paper(**{k: design[k] for k in ("f_min", "f_max", "rate_limit")
-                                                           if k in design}), Ts=dt)
+                                                           if k in design}), Ts=dt,
+                            stopped=spec["rotor"] - 1, stopped_from=ft[0])
     alpha = (design["Izz"] - design["Ixx"]) / design["Ixx"]
     v = spec["true_vehicle"]
-    kappa = -v["IR"] / (v["Ixx"] * math.sqrt(v["b"]))
+    kappa = kappa_of(v)
     c = net_coupling(v)
     out = {"flight": spec["flight"], "c_rel": c / net_coupling(design), "kappa": kappa}
     for w in WINDOWS:
@@ -117,7 +127,7 @@ def one_flight(spec, thrust):
         if i1 > len(log):
             continue
         k_hat = fit_kappa(meas[:, 4], meas[:, 3], meas[:, 5], f, dt, alpha, ft[0], i1)
-        blade = abs(k_hat) * 2.0 * math.sqrt(v["m"] * v.get("g", 9.81) / 2.0)
+        blade = -k_hat * 2.0 * math.sqrt(v["m"] * v.get("g", 9.81) / 2.0)   # the pair at m g / 2 each
         body = (v["Izz"] - v["Ixx"]) * v["m"] * v.get("g", 9.81) * v["d"] / v["kr"] / v["Ixx"]
         out[w] = (k_hat, (body - blade) * v["Ixx"])   # the predicted hover coupling (N m s)
     return out

@@ -63,3 +63,57 @@ def test_the_onboard_motor_model_lags_and_limits():
     assert f[11, 0] == pytest.approx(min(lag * 3.0, 0.1))
     assert np.all(np.diff(f[:, 0]) <= 0.1 + 1e-12) and f[-1, 1] <= 6.0
     assert f[-1, 0] == pytest.approx(3.0, abs=3e-3)
+
+
+def _plant_params(v):
+    from rotorloss.vehicle import PARAM_ORDER
+    return np.array([v[k] for k in PARAM_ORDER], dtype=float)
+
+
+def test_the_pitch_equation_and_its_truth_are_the_generated_plants():
+    """Noise-free pitch rates from the generated verification plant (Eqs. 3, 5), with p, r
+    and the thrusts prescribed: the fit returns kappa_of(true vehicle) to 1e-8, so both the
+    regression model and the truth formula are the plant's."""
+    from rotorloss.native import default_library
+    from rotorloss.vehicle import Vehicle
+    plant = default_library().function("plant")
+    veh = Vehicle.paper(IR=1.9e-5, b=2.6e-5, Ixx=5.5e-3, Izz=5.5e-3 * 0.0122 / 0.0062)
+    v = {k: getattr(veh, k) for k in ("m", "g", "Ixx", "Izz", "l", "d", "kr", "kt", "IR", "b")}
+    params = _plant_params(v)
+    n, dt = 1500, 1e-3
+    t = np.arange(n) * dt
+    p = 0.3 * np.sin(7.0 * t) + 0.1 * np.sin(23.0 * t + 1.0)
+    r = -2.0 + 0.4 * np.cos(3.0 * t)
+    f = np.column_stack([np.zeros(n), 2.4 + 0.3 * np.sin(5.0 * t), 0.2 + 0.2 * np.sin(11.0 * t) ** 2,
+                         2.5 + 0.3 * np.cos(4.0 * t)])
+    q = np.empty(n)
+    q[0] = 0.02
+    x = np.zeros(12)
+    x[0:2] = 0.05, -0.03                         # tilted: the rates are body rates all the same
+    for i in range(n - 1):
+        x[3], x[4], x[5] = p[i], q[i], r[i]
+        q[i + 1] = q[i] + dt * float(np.asarray(plant(x, f[i], params)).ravel()[4])
+    alpha = (v["Izz"] - v["Ixx"]) / v["Ixx"]
+    got = ci.fit_kappa(q, p, r, f, dt, alpha, 0, n)
+    assert got == pytest.approx(ci.kappa_of(v), rel=1e-8)
+
+
+def test_the_net_coupling_is_the_plants_pitch_coupling_at_the_hover():
+    """d q' / d p of the generated plant at rotor 1's spinning hover (the pair at m g / 2,
+    r = r_bar of the generated equilibrium) is -c / I_xx, c = net_coupling."""
+    from rotorloss.failure_case import FailureCase
+    from rotorloss.native import default_library
+    from rotorloss.vehicle import Vehicle
+    plant = default_library().function("plant")
+    for over in ({}, {"IR": 2.6e-5}, {"b": 2.0e-5, "kr": 6.5e-3}):
+        veh = Vehicle.paper(**over)
+        v = {k: getattr(veh, k) for k in ("m", "g", "Ixx", "Izz", "l", "d", "kr", "kt", "IR", "b")}
+        r_bar = FailureCase(1, veh).r_bar
+        assert abs(abs(r_bar) - v["m"] * v["g"] * v["d"] / v["kr"]) < 1e-9 * abs(r_bar)
+        f = np.array([0.0, v["m"] * v["g"] / 2, 0.0, v["m"] * v["g"] / 2])
+        x0, x1 = np.zeros(12), np.zeros(12)
+        x0[5] = x1[5] = r_bar
+        x1[3] = 1.0
+        dq = (float(np.asarray(plant(x1, f, _plant_params(v))).ravel()[4])
+              - float(np.asarray(plant(x0, f, _plant_params(v))).ravel()[4]))
+        assert dq == pytest.approx(-ci.net_coupling(v) / v["Ixx"], rel=1e-9)
