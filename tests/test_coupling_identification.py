@@ -117,3 +117,12 @@ def test_the_net_coupling_is_the_plants_pitch_coupling_at_the_hover():
         dq = (float(np.asarray(plant(x1, f, _plant_params(v))).ravel()[4])
               - float(np.asarray(plant(x0, f, _plant_params(v))).ravel()[4]))
         assert dq == pytest.approx(-ci.net_coupling(v) / v["Ixx"], rel=1e-9)
+
+
+def test_the_onboard_motor_model_holds_a_declared_rotor_at_zero():
+    class V:
+        f_min, f_max, rate_limit = 0.0, 6.0, 100.0
+    cmd = np.full((120, 4), 2.0)
+    f = ci.onboard_thrusts(cmd, V, Ts=1e-3, stopped=0, stopped_from=60)
+    assert f[59, 0] > 1.0 and np.all(f[60:, 0] == 0.0)   # declared: 0 N at once, as rotorloss.c
+    assert np.all(f[60:, 1:] > 1.0)
