@@ -6,11 +6,22 @@ what a change to the controller, or a different flight condition at the
 failure, does to exactly those flights (docs/robustness.md, "What is left").
 
 Usage:
-    python bench/refly.py CAMPAIGN_DIR [--rotor J] [--tau-min S] [--rho-min R] [--only-failed]
-                          [--limit N] [--set KEY=VALUE ...] [--workers N]
+    python bench/refly.py CAMPAIGN_DIR [--rotor J] [--tau-min S] [--rho-min R] [--coupling-max C]
+                          [--only-failed] [--limit N] [--set KEY=VALUE ...] [--oracle-kappa]
+                          [--by-envelope] [--workers N]
 
 (``--rho-min``: only flights whose true hover spin over the design's, rho =
-(m d / k_r)_true / (m d / k_r)_design, is at least R.)
+(m d / k_r)_true / (m d / k_r)_design, is at least R; ``--coupling-max``:
+only those whose net gyroscopic coupling of the true hover over the
+design's, bench/spin_ratio_envelope.py's net_coupling, is below C.)
+
+``--oracle-kappa`` is an oracle, not a controller: each flight's controller
+is designed on the campaign's design vehicle with I_R set so that its
+blades' coefficient kappa = I_R / (I_xx sqrt b) is the true vehicle's
+(everything else as designed): what a controller that had identified
+kappa before the hand-over would fly (bench/coupling_identification.py
+asks whether it can).  ``--by-envelope`` also prints the successes before and
+now by the true draw's net coupling c / c_design and hover-spin ratio rho.
 
 Prints the successes before (the campaign's) and now, and how many flights
 changed outcome either way.
@@ -29,6 +40,20 @@ def _fly(spec):
     return spec["flight"], int(bool(row["success"])), row["status"]
 
 
+def envelope_bin(r, design):
+    """(coupling class, rho class) of a flights.csv row: c / c_design < 0, 0-0.2,
+    0.2-2, > 2; rho < 0.75, 0.75-1.3, > 1.3."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from spin_ratio_envelope import net_coupling
+    v = {k: float(r[k]) for k in ("m", "d", "kr", "Ixx", "Izz", "IR", "b")}
+    c = net_coupling(v) / net_coupling(design)
+    rho = v["m"] * v["d"] / v["kr"] / (design["m"] * design["d"] / design["kr"])
+    cc = "c < 0" if c < 0 else "0 <= c < 0.2" if c < 0.2 else "0.2 <= c <= 2" if c <= 2 else "c > 2"
+    rc = "rho < 0.75" if rho < 0.75 else "rho > 1.3" if rho > 1.3 else "0.75 <= rho <= 1.3"
+    return cc, rc
+
+
 def _override(spec, sets):
     values = dict(spec["scenario_values"])
     for kv in sets:
@@ -37,12 +62,24 @@ def _override(spec, sets):
     return dict(spec, scenario_values=values)
 
 
+def oracle_kappa(spec):
+    """The spec with the design vehicle's I_R giving the true vehicle's kappa."""
+    d, v = dict(spec["design_vehicle"]), spec["true_vehicle"]
+    d["IR"] = v["IR"] / (v["Ixx"] * v["b"] ** 0.5) * d["Ixx"] * d["b"] ** 0.5
+    return dict(spec, design_vehicle=d)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("campaign")
     p.add_argument("--rotor", type=int, choices=(1, 2, 3, 4))
     p.add_argument("--tau-min", type=float, default=None, help="only flights with tau_motor >= S")
     p.add_argument("--rho-min", type=float, default=None, help="only flights with rho >= R")
+    p.add_argument("--coupling-max", type=float, default=None, help="only flights with c / c_design < C")
+    p.add_argument("--oracle-kappa", action="store_true",
+                   help="design each flight's controller with the true blades' coefficient (an oracle)")
+    p.add_argument("--by-envelope", action="store_true",
+                   help="also print successes by the true coupling and hover-spin classes")
     p.add_argument("--only-failed", action="store_true")
     p.add_argument("--limit", type=int)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -73,6 +110,15 @@ def main(argv=None):
         design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
         rho0 = design["m"] * design["d"] / design["kr"]
         rows = [r for r in rows if float(r["m"]) * float(r["d"]) / float(r["kr"]) / rho0 >= a.rho_min]
+    if a.coupling_max is not None:
+        import json
+        import sys
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from spin_ratio_envelope import net_coupling
+        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
+        c0 = net_coupling(design)
+        rows = [r for r in rows if net_coupling({k: float(r[k]) for k in ("m", "d", "kr", "Ixx", "Izz", "IR", "b")})
+                / c0 < a.coupling_max]
     if a.only_failed:
         rows = [r for r in rows if r["success"] == "0"]
     rows = rows[:a.limit] if a.limit else rows
@@ -83,14 +129,30 @@ def main(argv=None):
         for k in before:
             row = st.flight(k)
             spec = row["spec"] if row else plan.spec(k)
-            jobs.append(_override(dict(spec, flight=k), a.set))
+            spec = _override(dict(spec, flight=k), a.set)
+            jobs.append(oracle_kappa(spec) if a.oracle_kappa else spec)
     now = {}
     with Pool(a.workers) as pool:
         for k, ok, _status in pool.imap_unordered(_fly, jobs):
             now[k] = ok
     fixed = sum(1 for k in now if now[k] and not before[k])
     broken = sum(1 for k in now if before[k] and not now[k])
-    print(f"{len(now)} flights of {a.campaign}{' with ' + ', '.join(a.set) if a.set else ''}: "
+    if a.by_envelope:
+        import json
+        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
+        bins = {}
+        for r in rows:
+            b = bins.setdefault(envelope_bin(r, design), [0, 0, 0])
+            k = int(r["flight"])
+            b[0] += 1
+            b[1] += before[k]
+            b[2] += now[k]
+        print(f"{'coupling c / c_design':<23}{'hover spin':<20}{'flights':>8}{'before':>9}{'now':>9}")
+        for key in sorted(bins):
+            n, b0, b1 = bins[key]
+            print(f"{key[0]:<23}{key[1]:<20}{n:>8}{b0:>9}{b1:>9}")
+    changes = a.set + (["the oracle's kappa"] if a.oracle_kappa else [])
+    print(f"{len(now)} flights of {a.campaign}{' with ' + ', '.join(changes) if changes else ''}: "
           f"successes before {sum(before.values())}, now {sum(now.values())} "
           f"({fixed} fixed, {broken} broken)")
 
