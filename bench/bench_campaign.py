@@ -9,6 +9,10 @@ the workers' CPU time, which other jobs on the machine disturb less; then
 the outputs: CSV, summary, figures).
 
 Usage: python bench/bench_campaign.py [--n 1000] [--workers 2] [--preset tolerance10]
+       python bench/bench_campaign.py --profile-flight K   # one flight, for a profiler
+(``--profile-flight K`` flies flight K of the same plan once, metrics only,
+and exits: e.g. ``valgrind --tool=callgrind python bench/bench_campaign.py
+--profile-flight 0``, whose flight thread is start_thread's inclusive count.)
 """
 from __future__ import annotations
 
@@ -51,6 +55,7 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--preset", default="tolerance10")
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--profile-flight", type=int, metavar="K", help="fly flight K once and exit")
     args = ap.parse_args(argv)
 
     from rotorloss.campaign import dispersions as dsp
@@ -64,6 +69,12 @@ def main(argv=None):
     per_rotor = max(1, args.n // 4)
     plan = Plan(scenarios=["failure"], rotors=[1, 2, 3, 4], n=per_rotor, seed=7, duration=args.duration,
                 dispersions=dsp.load(args.preset))
+    if args.profile_flight is not None:
+        if not 0 <= args.profile_flight < plan.n_flights:
+            ap.error(f"--profile-flight takes 0..{plan.n_flights - 1}")
+        m = fly(plan.spec(args.profile_flight))["metrics"]
+        print(f"flight {args.profile_flight}: {m['duration_flown_s']:g} s flown")
+        return
     # a flight that flies the whole minute (lost-control flights end early and are cheaper)
     spec = next(plan.spec(k) for k in range(plan.n_flights)
                 if fly(plan.spec(k))["metrics"]["duration_flown_s"] >= args.duration - 1e-9)
