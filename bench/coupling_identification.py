@@ -39,18 +39,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from spin_ratio_envelope import net_coupling  # noqa: E402  (c of a vehicle dict, N m s)
+
 WINDOWS = (0.5, 1.0, 2.0)   # s after the fault-tolerant loops take over
 BLOCK = 10                  # samples per least-squares block
-
-
-def net_coupling(v):
-    """(I_zz - I_xx) m g d / k_r - I_R 2 sqrt(m g / (2 b)) (N m s), v a dict."""
-    g = v.get("g", 9.81)
-    return ((v["Izz"] - v["Ixx"]) * v["m"] * g * v["d"] / v["kr"]
-            - v["IR"] * 2.0 * math.sqrt(v["m"] * g / (2.0 * v["b"])))
 
 
 def kappa_of(v):
