@@ -17,7 +17,7 @@ design's, bench/spin_ratio_envelope.py's net_coupling, is below C.)
 
 ``--oracle-kappa`` is an oracle, not a controller: each flight's controller
 is designed on the campaign's design vehicle with I_R set so that its
-blades' coefficient kappa = I_R / (I_xx sqrt b) is the true vehicle's
+blades' coefficient kappa = -I_R / (I_xx sqrt b) is the true vehicle's
 (everything else as designed): what a controller that had identified
 kappa before the hand-over would fly (bench/coupling_identification.py
 asks whether it can).  ``--by-envelope`` also prints the successes before and
@@ -30,8 +30,25 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
+import sys
 from multiprocessing import Pool
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from spin_ratio_envelope import net_coupling  # noqa: E402
+
+_PARAMS = ("m", "d", "kr", "Ixx", "Izz", "IR", "b")
+
+
+def _design(campaign):
+    """The campaign's design vehicle (its summary.json)."""
+    return json.loads((Path(campaign) / "summary.json").read_text())["campaign"]["design"]
+
+
+def _coupling(r, design):
+    """c / c_design of a flights.csv row's true vehicle."""
+    return net_coupling({k: float(r[k]) for k in _PARAMS}) / net_coupling(design)
 
 
 def _fly(spec):
@@ -43,12 +60,8 @@ def _fly(spec):
 def envelope_bin(r, design):
     """(coupling class, rho class) of a flights.csv row: c / c_design < 0, 0-0.2,
     0.2-2, > 2; rho < 0.75, 0.75-1.3, > 1.3."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from spin_ratio_envelope import net_coupling
-    v = {k: float(r[k]) for k in ("m", "d", "kr", "Ixx", "Izz", "IR", "b")}
-    c = net_coupling(v) / net_coupling(design)
-    rho = v["m"] * v["d"] / v["kr"] / (design["m"] * design["d"] / design["kr"])
+    c = _coupling(r, design)
+    rho = float(r["m"]) * float(r["d"]) / float(r["kr"]) / (design["m"] * design["d"] / design["kr"])
     cc = "c < 0" if c < 0 else "0 <= c < 0.2" if c < 0.2 else "0.2 <= c <= 2" if c <= 2 else "c > 2"
     rc = "rho < 0.75" if rho < 0.75 else "rho > 1.3" if rho > 1.3 else "0.75 <= rho <= 1.3"
     return cc, rc
@@ -106,19 +119,12 @@ def main(argv=None):
     if a.tau_min is not None:
         rows = [r for r in rows if float(r["tau_motor"] or 0.0) >= a.tau_min]
     if a.rho_min is not None:
-        import json
-        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
+        design = _design(a.campaign)
         rho0 = design["m"] * design["d"] / design["kr"]
         rows = [r for r in rows if float(r["m"]) * float(r["d"]) / float(r["kr"]) / rho0 >= a.rho_min]
     if a.coupling_max is not None:
-        import json
-        import sys
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from spin_ratio_envelope import net_coupling
-        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
-        c0 = net_coupling(design)
-        rows = [r for r in rows if net_coupling({k: float(r[k]) for k in ("m", "d", "kr", "Ixx", "Izz", "IR", "b")})
-                / c0 < a.coupling_max]
+        design = _design(a.campaign)
+        rows = [r for r in rows if _coupling(r, design) < a.coupling_max]
     if a.only_failed:
         rows = [r for r in rows if r["success"] == "0"]
     rows = rows[:a.limit] if a.limit else rows
@@ -138,8 +144,7 @@ def main(argv=None):
     fixed = sum(1 for k in now if now[k] and not before[k])
     broken = sum(1 for k in now if before[k] and not now[k])
     if a.by_envelope:
-        import json
-        design = json.loads((Path(a.campaign) / "summary.json").read_text())["campaign"]["design"]
+        design = _design(a.campaign)
         bins = {}
         for r in rows:
             b = bins.setdefault(envelope_bin(r, design), [0, 0, 0])
