@@ -17,16 +17,19 @@ ci = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(ci)
 
 
-def _pitch_data(kappa, alpha, n=2000, dt=1e-3, seed=3):
-    rng = np.random.default_rng(seed)
+def _excitation(n, dt, phase=0.0):
+    """Prescribed roll rate, spin and thrusts of a rotor-1 failure (rotor 1 at 0 N,
+    the partner near 0 N, the working pair near m g / 2)."""
     t = np.arange(n) * dt
     p = 0.3 * np.sin(7.0 * t) + 0.1 * np.sin(23.0 * t + 1.0)
     r = -2.0 + 0.4 * np.cos(3.0 * t)
-    f = np.empty((n, 4))
-    f[:, 0] = 0.0                                   # the failed rotor
-    f[:, 1] = 2.4 + 0.3 * np.sin(5.0 * t)
-    f[:, 2] = 0.2 + 0.2 * np.sin(11.0 * t) ** 2     # the partner, near 0 N
-    f[:, 3] = 2.5 + 0.3 * np.cos(4.0 * t + rng.uniform())
+    f = np.column_stack([np.zeros(n), 2.4 + 0.3 * np.sin(5.0 * t), 0.2 + 0.2 * np.sin(11.0 * t) ** 2,
+                         2.5 + 0.3 * np.cos(4.0 * t + phase)])
+    return p, r, f
+
+
+def _pitch_data(kappa, alpha, n=2000, dt=1e-3, seed=3):
+    p, r, f = _excitation(n, dt, np.random.default_rng(seed).uniform())
     W = np.sqrt(f[:, 0]) + np.sqrt(f[:, 2]) - np.sqrt(f[:, 1]) - np.sqrt(f[:, 3])
     d, e1, e3, e0 = -0.9, 0.0, -41.0, 0.05
     q = np.empty(n)
@@ -81,11 +84,7 @@ def test_the_pitch_equation_and_its_truth_are_the_generated_plants():
     v = {k: getattr(veh, k) for k in ("m", "g", "Ixx", "Izz", "l", "d", "kr", "kt", "IR", "b")}
     params = _plant_params(v)
     n, dt = 1500, 1e-3
-    t = np.arange(n) * dt
-    p = 0.3 * np.sin(7.0 * t) + 0.1 * np.sin(23.0 * t + 1.0)
-    r = -2.0 + 0.4 * np.cos(3.0 * t)
-    f = np.column_stack([np.zeros(n), 2.4 + 0.3 * np.sin(5.0 * t), 0.2 + 0.2 * np.sin(11.0 * t) ** 2,
-                         2.5 + 0.3 * np.cos(4.0 * t)])
+    p, r, f = _excitation(n, dt)
     q = np.empty(n)
     q[0] = 0.02
     x = np.zeros(12)
