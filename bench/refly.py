@@ -8,6 +8,7 @@ failure, does to exactly those flights (docs/robustness.md, "What is left").
 Usage:
     python bench/refly.py CAMPAIGN_DIR [--rotor J] [--tau-min S] [--rho-min R] [--coupling-max C]
                           [--only-failed] [--limit N] [--set KEY=VALUE ...] [--oracle-kappa]
+                          [--kappa-error SIGMA] [--kappa-levels L1,L2,...]
                           [--by-envelope] [--workers N]
 
 (``--rho-min``: only flights whose true hover spin over the design's, rho =
@@ -20,7 +21,12 @@ is designed on the campaign's design vehicle with I_R set so that its
 blades' coefficient kappa = -I_R / (I_xx sqrt b) is the true vehicle's
 (everything else as designed): what a controller that had identified
 kappa before the hand-over would fly (bench/coupling_identification.py
-asks whether it can).  ``--by-envelope`` also prints the successes before and
+asks whether it can).  ``--kappa-error SIGMA`` gives that design kappa with
+a relative error, (1 + SIGMA z) with z standard normal drawn from the
+flight's index: what an estimate of that rms accuracy would fly.
+``--kappa-levels`` rounds the true kappa / kappa_design to the nearest of a
+few levels (in log): what a schedule over that many kappa designs, with
+the right one chosen, would fly.  ``--by-envelope`` also prints the successes before and
 now by the true draw's net coupling c / c_design and hover-spin ratio rho.
 
 Prints the successes before (the campaign's) and now, and how many flights
@@ -31,11 +37,15 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
 from multiprocessing import Pool
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from coupling_identification import kappa_of  # noqa: E402
 from spin_ratio_envelope import net_coupling  # noqa: E402
 
 _PARAMS = ("m", "d", "kr", "Ixx", "Izz", "IR", "b")
@@ -75,10 +85,17 @@ def _override(spec, sets):
     return dict(spec, scenario_values=values)
 
 
-def oracle_kappa(spec):
-    """The spec with the design vehicle's I_R giving the true vehicle's kappa."""
+def oracle_kappa(spec, error=0.0, levels=None):
+    """The spec with the design vehicle's I_R giving the true vehicle's kappa,
+    times (1 + error z) (z standard normal, drawn from the flight's index), or
+    rounded to the nearest of ``levels`` (ratios to the design's kappa, in log)."""
     d, v = dict(spec["design_vehicle"]), spec["true_vehicle"]
-    d["IR"] = v["IR"] / (v["Ixx"] * v["b"] ** 0.5) * d["Ixx"] * d["b"] ** 0.5
+    ratio = kappa_of(v) / kappa_of(d)
+    if levels:
+        ratio = min(levels, key=lambda lv: abs(math.log(lv / ratio)))
+    if error:
+        ratio *= 1.0 + error * np.random.default_rng(spec["flight"]).standard_normal()
+    d["IR"] = d["IR"] * ratio
     return dict(spec, design_vehicle=d)
 
 
@@ -91,6 +108,10 @@ def main(argv=None):
     p.add_argument("--coupling-max", type=float, default=None, help="only flights with c / c_design < C")
     p.add_argument("--oracle-kappa", action="store_true",
                    help="design each flight's controller with the true blades' coefficient (an oracle)")
+    p.add_argument("--kappa-error", type=float, default=0.0, metavar="SIGMA",
+                   help="with --oracle-kappa: a relative error of rms SIGMA on the design's kappa")
+    p.add_argument("--kappa-levels", default=None, metavar="L1,L2,...",
+                   help="with --oracle-kappa: the nearest of these kappa / kappa_design levels")
     p.add_argument("--by-envelope", action="store_true",
                    help="also print successes by the true coupling and hover-spin classes")
     p.add_argument("--only-failed", action="store_true")
@@ -99,6 +120,18 @@ def main(argv=None):
                    help="override a scenario value of every flight (e.g. climb=1.0, dz=3.5)")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args(argv)
+    levels = None
+    if a.kappa_levels:
+        try:
+            levels = [float(x) for x in a.kappa_levels.split(",")]
+        except ValueError:
+            levels = []
+        if not levels or min(levels) <= 0:
+            p.error(f"--kappa-levels takes positive numbers L1,L2,..., got {a.kappa_levels!r}")
+    if (a.kappa_error or levels) and not a.oracle_kappa:
+        p.error("--kappa-error and --kappa-levels need --oracle-kappa")
+    if a.kappa_error < 0:
+        p.error("--kappa-error must be >= 0")
     from rotorloss.campaign import dispersions as dsp
     for kv in a.set:
         key, eq, value = kv.partition("=")
@@ -136,7 +169,7 @@ def main(argv=None):
             row = st.flight(k)
             spec = row["spec"] if row else plan.spec(k)
             spec = _override(dict(spec, flight=k), a.set)
-            jobs.append(oracle_kappa(spec) if a.oracle_kappa else spec)
+            jobs.append(oracle_kappa(spec, a.kappa_error, levels) if a.oracle_kappa else spec)
     now = {}
     with Pool(a.workers) as pool:
         for k, ok, _status in pool.imap_unordered(_fly, jobs):
@@ -156,7 +189,12 @@ def main(argv=None):
         for key in sorted(bins):
             n, b0, b1 = bins[key]
             print(f"{key[0]:<23}{key[1]:<20}{n:>8}{b0:>9}{b1:>9}")
-    changes = a.set + (["the oracle's kappa"] if a.oracle_kappa else [])
+    oracle = "the oracle's kappa"
+    if a.kappa_error:
+        oracle += f" with a {a.kappa_error:g} rms error"
+    if levels:
+        oracle += f" at the nearest of {','.join(f'{x:g}' for x in levels)}"
+    changes = a.set + ([oracle] if a.oracle_kappa else [])
     print(f"{len(now)} flights of {a.campaign}{' with ' + ', '.join(changes) if changes else ''}: "
           f"successes before {sum(before.values())}, now {sum(now.values())} "
           f"({fixed} fixed, {broken} broken)")

@@ -15,13 +15,15 @@ def test_outer_loop_defaults():
     """robustness.md: horizontal bandwidth 0.2 rad/s, tilt 0.15 rad, vertical speed
     limit 1 m/s, the spin trim outside the +-40 % band (+-0.6 g), the spin set
     point slewing at 0.5 rad/s^2; the inner loop scheduled at rho = 0.85, 1,
-    1.15 with 0.02 of hysteresis and the propellers' gyroscopic moment, the
+    1.15 with 0.02 of hysteresis and the propellers' gyroscopic moment at 1.3
+    times the model's (designing for a weaker coupling), the
     descent far above the target at up to sqrt(2 * 0.3 m/s^2 * e), torque
     priority off; outer_loop.md: the outer loop at 100 Hz."""
     o = OuterLoopDesign()
     assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.2, 0.15, 1.0)
     assert (o.spin_band, o.trim_band, o.spin_slew) == (0.4, 0.6, 0.5)
     assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15, 1.3), 0.02, True)
+    assert o.gyro_scale == 1.3
     assert (o.descent_accel, o.torque_priority) == (0.3, False)
     assert o.period == 0.01
 

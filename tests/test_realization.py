@@ -34,6 +34,7 @@ def _dense_from_struct(I, prefix, n, n_in, n_out, block=0):
 
 # the default schedule: designs at these hover-spin ratios, the design vehicle with k_r / rho
 SCHEDULE = (0.85, 1.0, 1.15, 1.3)
+GYRO_SCALE = 1.3   # the blades' moment designed at 1.3 times the model's (docs/robustness.md)
 
 
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
@@ -50,7 +51,7 @@ def test_flown_ks_is_the_designed_transfer_function(rotor, k):
     assert d.struct.nsched == len(SCHEDULE) and d.struct.sched_home == 1
     I = d.struct.inner[rotor - 1]
     vk = Vehicle.paper(kr=0.006 / SCHEDULE[k])
-    _case, _d, ctl = discretized_inner_loop(vk, rotor, "parked", None, 1000.0, (("gyroscopic", True),))
+    _case, _d, ctl = discretized_inner_loop(vk, rotor, "parked", None, 1000.0, (("gyro_scale", GYRO_SCALE), ("gyroscopic", True)))
     KA, KB, KC, KD = (np.atleast_2d(M) for M in ctl.Ks)
     W2 = ctl.W2[3]
     KB, KD = KB @ W2, KD @ W2                      # the static W2 folded in (z = y - ref)

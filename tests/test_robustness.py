@@ -71,6 +71,33 @@ def test_gyroscopic_design_option_is_off_by_default():
     assert with_gyro.report()["closed_loop_stable"]
 
 
+@pytest.mark.parametrize("scale", [0.0, 1.3, 2.0])
+def test_gyro_scale_scales_the_blades_term_alone(scale):
+    """gyro_scale multiplies the propellers' entries of A_r and nothing else:
+    the design's A_r is the model's plus scale times the blades' term (the
+    term itself is checked against the plant's Jacobian above), and its
+    q' row's p entry is the body's (I_zz - I_xx) r_bar / I_xx less scale
+    times the blades' I_R 2 sqrt(m g / (2 b)) / I_xx, computed here from the
+    vehicle's parameters (past scale = body / blades, 1.33 on the paper's
+    vehicle, the designed coupling reverses)."""
+    case = FailureCase(1)
+    v = case.vehicle
+    d = design_parked_rotor_loop(case, gyroscopic=True, gyro_scale=scale)
+    A0 = case.linearization()[0]
+    assert np.allclose(d.G.A, A0 + scale * propeller_gyroscopic_terms(case), rtol=0, atol=1e-15)
+    blades = v.IR * 2.0 * np.sqrt(v.m * v.g / (2.0 * v.b)) / v.Ixx
+    body = (v.Izz - v.Ixx) * abs(case.r_bar) / v.Ixx
+    assert d.G.A[3, 2] == pytest.approx(A0[3, 2] * (1.0 - scale * blades / body), rel=1e-12)
+    assert abs(A0[3, 2]) == pytest.approx(body, rel=1e-12)
+    assert d.report()["closed_loop_stable"]
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf")])
+def test_gyro_scale_refuses_what_is_not_a_scale(bad):
+    with pytest.raises(ValueError, match="gyro_scale"):
+        design_parked_rotor_loop(FailureCase(1), gyroscopic=True, gyro_scale=bad)
+
+
 # -- the horizontal integrators' zone (OuterLoopDesign.int_zone_xy) --------------
 
 from rotorloss.controller import OnboardController  # noqa: E402

@@ -25,13 +25,14 @@ from rotorloss.vehicle import Vehicle
 from struct_blocks import struct_block as _block
 
 SCHEDULE = (0.85, 1.0, 1.15, 1.3)
+GYRO_SCALE = 1.3   # the blades' moment designed at 1.3 times the model's (docs/robustness.md)
 HYSTERESIS = 0.02
 
 
 def _dense_ks(rotor, rho):
     """Ks of the design at rho, in python-control's realization, W2 folded in."""
     v = Vehicle.paper(kr=0.006 / rho)
-    _c, _d, ctl = discretized_inner_loop(v, rotor, "parked", None, 1000.0, (("gyroscopic", True),))
+    _c, _d, ctl = discretized_inner_loop(v, rotor, "parked", None, 1000.0, (("gyro_scale", GYRO_SCALE), ("gyroscopic", True)))
     A, B, C, D = (np.atleast_2d(M) for M in ctl.Ks)
     W2 = ctl.W2[3]
     return A, B @ W2, C, D @ W2

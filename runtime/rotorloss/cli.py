@@ -142,9 +142,11 @@ def _scheduled_parked_designs(vehicle, rotor):
     from .outer_design import OuterLoopDesign
     o = OuterLoopDesign()
     designs = [(rho, design_parked_rotor_loop(FailureCase(rotor, scheduled_vehicle(vehicle, rho)),
-                                              gyroscopic=o.gyroscopic)) for rho in o.schedule]
+                                              gyroscopic=o.gyroscopic, gyro_scale=o.gyro_scale))
+               for rho in o.schedule]
     home_rho, home = min(designs, key=lambda rd: abs(rd[0] - 1.0))
-    rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic)
+    rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic,
+               gyro_scale=o.gyro_scale)
     rep["scheduled"] = [dict(d.report(), rho=rho, r_bar=d.case.r_bar) for rho, d in designs]
     return home, rep
 

@@ -167,6 +167,8 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     weights = dict(weights or {})
     if inner == "parked" and outer.gyroscopic:
         weights.setdefault("gyroscopic", True)
+        if outer.gyro_scale != 1.0:
+            weights.setdefault("gyro_scale", float(outer.gyro_scale))
     weights = tuple(sorted(weights.items()))
     _fill_schedule(D, vehicle, sched, outer.schedule_hysteresis)
     r_bars = []

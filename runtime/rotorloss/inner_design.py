@@ -23,6 +23,7 @@ near crossover, -40 dB/decade at high frequency):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import control
@@ -315,7 +316,7 @@ def propeller_gyroscopic_terms(case: FailureCase):
 
 
 def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.0, spin_weight=3.0,
-                             integral=0.3, factor=1.1, gyroscopic=False):
+                             integral=0.3, factor=1.1, gyroscopic=False, gyro_scale=1.0):
     """The parked-rotor inner loop used by the outer and failure scenarios.
 
     W2 = diag(tilt, tilt, rate, rate, spin) weights the measured state x_hat,
@@ -325,11 +326,16 @@ def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.
     docs/outer_loop.md.  ``gyroscopic``: design on A_r plus the propellers'
     gyroscopic moment (propeller_gyroscopic_terms); off here, on in the
     controller's default (``OuterLoopDesign.gyroscopic``, with the hover-spin
-    schedule; docs/robustness.md measures both).
+    schedule; docs/robustness.md measures both).  ``gyro_scale``: that
+    moment taken at this multiple of the vehicle's (a design for a weaker net
+    coupling than the model's: the blades' term opposes the body's;
+    ``OuterLoopDesign.gyro_scale``).
     """
+    if not (math.isfinite(gyro_scale) and gyro_scale >= 0.0):
+        raise ValueError(f"gyro_scale must be a finite number >= 0, got {gyro_scale!r}")
     A, B, C = case.linearization()
     if gyroscopic:
-        A = A + propeller_gyroscopic_terms(case)
+        A = A + gyro_scale * propeller_gyroscopic_terms(case)
     S = parked_rotor_directions(case)
     G = control.ss(A, B @ S, np.eye(5), np.zeros((5, 2)))
     # input scaling: each direction in units of the high-frequency gain it drives

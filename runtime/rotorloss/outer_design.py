@@ -60,6 +60,12 @@ class OuterLoopDesign:
     schedule: tuple = (0.85, 1.0, 1.15, 1.3)
     schedule_hysteresis: float = 0.02   # rho past the midpoint between two designs by this
     gyroscopic: bool = True
+    # the propellers' gyroscopic moment designed at this multiple of the design
+    # vehicle's: a design for a weaker net coupling than the model's (on the paper's
+    # vehicle the blades take 75 % of the body's term, so at 1.3 the design at
+    # rho = 1 leans on 2.5 % of it; docs/robustness.md, "Designing for a weaker
+    # coupling"; 1.0 before)
+    gyro_scale: float = 1.3
     # off: measured, not landed (docs/robustness.md, "Tried"): a saturating working
     # pair keeps the kept torque, not the collective, above (1 - thrust_margin) f_max
     torque_priority: bool = False
