@@ -20,14 +20,16 @@ test can tell the two apart.  Measured (double, ideal world):
   (margin 1.65 s to the worst case with it, 3.2 s to the best without it).
 * The mid-flight failure (parked-rotor loop scheduled on the hover spin,
   spin band +-40 %, declared 6 ms after the failure as by the onboard
-  detector, 30 s; the blades' moment designed at 1.3 times the model's):
-  largest distance from the target 17.536-17.538 m with the anti-windup,
-  18.174-18.177 m without it; max tilt after the failure 0.320 rad with
-  it, 0.312-0.314 rad without it.  Bounds: 17.85 m (margin 0.31 m to the
-  worst with it, 0.32 m below the best without it) and a tilt of 0.35 rad
-  with it.  The tilt does not tell the two apart (the anti-windup lets the
-  spin-up tilt 0.006-0.008 rad more), so only the distance is asserted of
-  both.  (With the blades' moment at the model's: 15.95-16.10 m and
+  detector, 30 s; the blades' moment designed at 1.3 times the model's, the
+  1.3 rad/s altitude loop): largest distance from the target
+  17.482-17.485 m with the anti-windup, 18.042-18.044 m without it; max
+  tilt after the failure 0.321 rad with it, 0.314-0.315 rad without it.
+  Bounds: 17.75 m (margin 0.27 m to the worst with it, 0.29 m below the
+  best without it) and a tilt of 0.35 rad with it.  The tilt does not tell
+  the two apart (the anti-windup lets the spin-up tilt 0.006-0.007 rad
+  more), so only the distance is asserted of both.  (With the 1 rad/s
+  altitude loop: 17.536-17.538 m with it, 18.174-18.177 m without; with
+  the blades' moment at the model's as well: 15.95-16.10 m and
   0.395-0.406 rad with it, 16.65-16.83 m without; with one fixed design and
   the +-30 % band: 25.07-25.95 m and 0.312-0.325 rad with it, 28.73-29.67 m
   and 0.337-0.353 rad without.)
@@ -101,6 +103,6 @@ def failure_flight(rotor, anti_windup):
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
 def test_anti_windup_bounds_the_excursion_after_a_failure(rotor):
     tilt, distance = failure_flight(rotor, True)
-    assert tilt <= 0.35 and distance <= 17.85, (tilt, distance)
+    assert tilt <= 0.35 and distance <= 17.75, (tilt, distance)
     _tilt0, distance0 = failure_flight(rotor, False)
-    assert distance0 > 17.85, distance0
+    assert distance0 > 17.75, distance0

@@ -2,11 +2,15 @@
 "The net gyroscopic coupling"): inner_design.propeller_gyroscopic_terms against a
 finite-difference Jacobian of the verification plant, which has Eq. 5 (the
 control model does not)."""
+import control
 import numpy as np
 import pytest
 
+from rotorloss.design import scheduled_vehicle
 from rotorloss.failure_case import FailureCase, plant
 from rotorloss.inner_design import design_parked_rotor_loop, propeller_gyroscopic_terms
+from rotorloss.loopshaping import _loop
+from rotorloss.outer_design import OuterLoopDesign
 from rotorloss.vehicle import Vehicle
 
 
@@ -102,7 +106,6 @@ def test_gyro_scale_refuses_what_is_not_a_scale(bad):
 
 from rotorloss.controller import OnboardController  # noqa: E402
 from rotorloss.design import build_design  # noqa: E402
-from rotorloss.outer_design import OuterLoopDesign  # noqa: E402
 
 
 def commanded_ax(zone, error, outer_updates):
@@ -147,3 +150,66 @@ def test_integrators_stop_outside_the_zone():
 def test_zone_defaults():
     assert OuterLoopDesign().gains()["int_zone_xy"] == 2.0
     assert OuterLoopDesign.legacy().gains()["int_zone_xy"] == 0.0
+
+
+def _stable_with(design, case, blades):
+    """Is ``design``'s K, in positive feedback, stable on ``case``'s A_r plus
+    ``blades`` times the propellers' term (the state-feedback loop of report())?"""
+    A, B, _C = case.linearization()
+    G = control.ss(A + blades * propeller_gyroscopic_terms(case), B @ design.S, np.eye(5), np.zeros((5, 2)))
+    return bool(np.max(np.linalg.eigvals(np.asarray(_loop(G, design.K, +1).A)).real) < 0)
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+def test_weak_coupling_designs_hold_every_linear_hover_of_the_grid(rotor):
+    """docs/robustness.md, "Designing for a weaker coupling": each scheduled
+    design, with the blades' moment at the default 1.3 times the model's,
+    stabilizes the linearized hover of every spin ratio 0.55-1.75 with every
+    blades' term 0-3.5 times the model's (reversed net couplings included);
+    the same designs with the blades' term at the model's (1.0) do not (an
+    interval of unstable couplings at every light hover)."""
+    v = Vehicle.paper()
+    o = OuterLoopDesign()
+    blades = np.arange(0.0, 3.51, 0.25)
+    plants = [FailureCase(rotor, scheduled_vehicle(v, rho)) for rho in (0.55, 0.75, 1.0, 1.3, 1.75)]
+    unstable_before = 0
+    for rho_d in o.schedule:
+        case_d = FailureCase(rotor, scheduled_vehicle(v, rho_d))
+        d = design_parked_rotor_loop(case_d, gyroscopic=True, gyro_scale=o.gyro_scale)
+        before = design_parked_rotor_loop(case_d, gyroscopic=True)
+        for case in plants:
+            assert all(_stable_with(d, case, k) for k in blades), (rho_d, case.r_bar)
+            unstable_before += sum(not _stable_with(before, case, k) for k in blades)
+    assert unstable_before > 0
+
+
+# -- the heavy side (OuterLoopDesign.spin_hold, trim_rise, w_z) -------------------
+
+def _heavy_outer(rho, **changes):
+    """The outer flight from Table 3 (ideal world) of a true vehicle 10 % heavier
+    whose k_r makes it hover at rho times the model's spin; status, error."""
+    import dataclasses
+    from rotorloss import scenarios as sc
+    case = FailureCase(1)
+    true = Vehicle.paper(m=0.55, kr=0.0066 / rho, name="true")
+    sim = sc.outer_simulator(case, true_vehicle=true,
+                             outer_design=dataclasses.replace(OuterLoopDesign(), **changes))
+    r, _ = sc.run_outer(case, sim=sim, log=False)
+    return r.status, r.summary["max_error_last"]
+
+
+@pytest.mark.parametrize("rho, without", [
+    (1.45, {"spin_hold": False}),
+    (1.5, {"spin_hold": False}),
+    (1.5, {"trim_rise": False}),
+    (1.5, {"w_z": 1.0}),
+])
+def test_a_heavy_vehicle_is_caught_only_with_each_of_the_three(rho, without):
+    """docs/robustness.md, "The heavy side": Table 3's spin (-2.70 rad/s) is
+    nearly the hover spin of a vehicle that needs rho = 1.45-1.5 times the
+    model's; the defaults hold it (measured: 0.011 and 0.074 m over the last
+    10 s, no crash), and without the spin hold, the trim's rise or the
+    1.3 rad/s altitude loop it crashes (measured)."""
+    status, err = _heavy_outer(rho)
+    assert status == "ok" and err < 0.1, (status, err)
+    assert _heavy_outer(rho, **without)[0] == "crashed"

@@ -159,6 +159,8 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
     D.torque_priority = int(bool(outer.torque_priority))
     D.pitch_frame = int(bool(outer.pitch_frame))
+    D.spin_hold = int(bool(outer.spin_hold))
+    D.trim_rise = int(bool(outer.trim_rise))
     D.f_pair_max = vehicle.f_max * (1.0 - outer.thrust_margin)
     for k in ("pos", "alt", "xy", "z"):
         pv = getattr(D, f"pv_{k}")

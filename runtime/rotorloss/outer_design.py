@@ -19,7 +19,9 @@ the spin rate (1.96 rad/s): w_xy = 0.2 rad/s (0.4 before the robustness
 campaigns, 0.25 before the weak-coupling finding of docs/robustness.md: a
 true vehicle whose net gyroscopic coupling is a tenth of the design's
 tracks tilt on its lost axis so slowly that 0.25 rad/s ends in a slow
-limit cycle); the altitude loop is faster, w_z = 1.0 rad/s, because the
+limit cycle); the altitude loop is faster, w_z = 1.3 rad/s (1.0 before
+the heavy side of docs/robustness.md: a vehicle heavier than the model
+needs its trim within a second), because the
 spin and the thrust are one input (u_f = tau_r / d at the hover) and braking
 an over-fast spin costs altitude that must be won back quickly (a slower z
 loop crashes from Table 3, docs/outer_loop.md).  Set points are bounded:
@@ -43,12 +45,17 @@ from dataclasses import asdict, dataclass
 @dataclass(frozen=True)
 class OuterLoopDesign:
     w_xy: float = 0.2          # rad/s (0.25 before the weak-coupling finding, 0.4 before the campaigns)
-    w_z: float = 1.0           # rad/s
+    w_z: float = 1.3           # rad/s (1.0 before the heavy side of docs/robustness.md)
     tilt_ref_max: float = 0.15  # rad (0.25 before the robustness campaigns)
     period: float = 0.01       # s (100 Hz)
     spin_band: float = 0.4     # |u~3/g - 1| <= 0.4: spin set point within 40% of r_bar (0.3 before the scheduling)
     trim_band: float = 0.6     # |integral part of u~3| <= 0.6 g: the hover spin's trim range
     spin_slew: float = 0.5     # rad/s^2: braking an over-fast spin at the hand-over (0: a step)
+    # the heavy side (docs/robustness.md, "The heavy side"): while the altitude loop
+    # asks for more lift the slew holds the measured spin instead of braking it, and
+    # below the target the trim rises through the spin band's top (False before)
+    spin_hold: bool = True
+    trim_rise: bool = True
     v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
     v_max_z: float = 1.0       # m/s: vertical speed limit (0: none)
     descent_accel: float = 0.3  # m/s^2: far above the target, descend at up to sqrt(2 a e) (0: none)
@@ -63,7 +70,7 @@ class OuterLoopDesign:
     # the propellers' gyroscopic moment designed at this multiple of the design
     # vehicle's: a design for a weaker net coupling than the model's (on the paper's
     # vehicle the blades take 75 % of the body's term, so at 1.3 the design at
-    # rho = 1 leans on 2.5 % of it; docs/robustness.md, "Designing for a weaker
+    # rho = 1 leans on 2.4 % of it; docs/robustness.md, "Designing for a weaker
     # coupling"; 1.0 before)
     gyro_scale: float = 1.3
     # off: measured, not landed (docs/robustness.md, "Tried"): a saturating working
@@ -97,7 +104,7 @@ class OuterLoopDesign:
         horizontal integrators running everywhere."""
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
                    v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
-                   pitch_frame=False)
+                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0)
 
     @classmethod
     def fixed(cls):
@@ -107,7 +114,7 @@ class OuterLoopDesign:
         hover-spin scheduling (docs/robustness.md), with its 0.25 rad/s
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
-                   pitch_frame=False)
+                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0)
 
 
 @dataclass(frozen=True)

@@ -521,6 +521,9 @@ static void outer_references(rl_controller* ctl, const rl_real* x, const rl_real
     const rl_real trim = clamp(d->ki_z * ctl->oi[2], -d->trim_band * g, d->trim_band * g);
     const rl_real pd = clamp(a[2], -d->spin_band * g, d->spin_band * g);
     sat_z = pd != a[2];
+    /* below the target with the transient part at the band's top: a heavy
+     * vehicle, whose hover spin is past the band, needs the trim to rise */
+    if (d->trim_rise && sat_z && a[2] > RL_C(0.0) && e[2] > RL_C(0.0)) sat_z = 0;
     ut3 = pd + g + trim;
     if (ut3 > d->lift_max) {
       ut3 = d->lift_max;
@@ -549,7 +552,10 @@ static void outer_references(rl_controller* ctl, const rl_real* x, const rl_real
     if (RL_FABS(ctl->ref[2]) >= RL_FABS(ctl->r_cmd) || ctl->ref[2] * ctl->r_cmd <= RL_C(0.0)) {
       ctl->r_cmd_set = 2;
     } else {
-      ctl->r_cmd -= ctl->r_cmd > RL_C(0.0) ? step : -step;
+      /* while the altitude loop asks for more lift the spin is held, not
+       * braked (a heavy vehicle's hover spin can be the one it has) */
+      if (d->spin_hold && a[2] > RL_C(0.0)) ctl->r_cmd = x[5];
+      else ctl->r_cmd -= ctl->r_cmd > RL_C(0.0) ? step : -step;
       ctl->ref[2] = ctl->r_cmd;
     }
   }
