@@ -17,16 +17,18 @@ only those whose net gyroscopic coupling of the true hover over the
 design's, bench/spin_ratio_envelope.py's net_coupling, is below C.)
 
 ``--oracle-kappa`` is an oracle, not a controller: each flight's controller
-is designed on the campaign's design vehicle with I_R set so that its
-blades' coefficient kappa = -I_R / (I_xx sqrt b) is the true vehicle's
-(everything else as designed): what a controller that had identified
-kappa before the hand-over would fly (bench/coupling_identification.py
-asks whether it can).  ``--kappa-error SIGMA`` gives that design kappa with
-a relative error, (1 + SIGMA z) with z standard normal drawn from the
-flight's index: what an estimate of that rms accuracy would fly.
-``--kappa-levels`` rounds the true kappa / kappa_design to the nearest of a
-few levels (in log): what a schedule over that many kappa designs, with
-the right one chosen, would fly.  ``--by-envelope`` also prints the successes before and
+is designed on the campaign's design vehicle with I_R set so that the
+blades' coefficient kappa = -I_R / (I_xx sqrt b) its inner loop is designed
+with is the true vehicle's (everything else as designed; the design's own
+``OuterLoopDesign.gyro_scale`` is divided out, so the same option means the
+same design on every commit): what a controller that had identified kappa
+before the hand-over would fly (bench/coupling_identification.py asks
+whether it can).  ``--kappa-levels`` rounds the true kappa / kappa_design to
+the nearest of a few levels (in log): what a schedule over that many kappa
+designs, with the right one chosen, would fly; one level designs every
+flight alike.  ``--kappa-error SIGMA`` (instead) gives the design the true
+kappa times (1 + SIGMA z), z standard normal drawn from the flight's index,
+clipped at 0.1: what an estimate of that rms accuracy would fly.  ``--by-envelope`` also prints the successes before and
 now by the true draw's net coupling c / c_design and hover-spin ratio rho.
 
 Prints the successes before (the campaign's) and now, and how many flights
@@ -86,16 +88,20 @@ def _override(spec, sets):
 
 
 def oracle_kappa(spec, error=0.0, levels=None):
-    """The spec with the design vehicle's I_R giving the true vehicle's kappa,
-    times (1 + error z) (z standard normal, drawn from the flight's index), or
-    rounded to the nearest of ``levels`` (ratios to the design's kappa, in log)."""
+    """The spec with the design vehicle's I_R such that the inner loop is
+    designed with the true vehicle's kappa (the controller's gyro_scale
+    divided out), rounded to the nearest of ``levels`` (ratios to the
+    design's kappa, in log), or times (1 + error z), z standard normal drawn
+    from the flight's index, clipped at 0.1."""
+    from rotorloss.outer_design import controller_designs
     d, v = dict(spec["design_vehicle"]), spec["true_vehicle"]
     ratio = kappa_of(v) / kappa_of(d)
     if levels:
         ratio = min(levels, key=lambda lv: abs(math.log(lv / ratio)))
     if error:
-        ratio *= 1.0 + error * np.random.default_rng(spec["flight"]).standard_normal()
-    d["IR"] = d["IR"] * ratio
+        ratio *= max(0.1, 1.0 + error * np.random.default_rng(spec["flight"]).standard_normal())
+    outer, _nominal = controller_designs(spec.get("controller", "robust"))
+    d["IR"] = d["IR"] * ratio / getattr(outer, "gyro_scale", 1.0)
     return dict(spec, design_vehicle=d)
 
 
@@ -121,17 +127,19 @@ def main(argv=None):
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args(argv)
     levels = None
-    if a.kappa_levels:
+    if a.kappa_levels is not None:
         try:
             levels = [float(x) for x in a.kappa_levels.split(",")]
         except ValueError:
             levels = []
-        if not levels or min(levels) <= 0:
+        if not levels or not all(math.isfinite(x) and x > 0 for x in levels):
             p.error(f"--kappa-levels takes positive numbers L1,L2,..., got {a.kappa_levels!r}")
+    if not (math.isfinite(a.kappa_error) and a.kappa_error >= 0):
+        p.error(f"--kappa-error must be a finite number >= 0, got {a.kappa_error!r}")
     if (a.kappa_error or levels) and not a.oracle_kappa:
         p.error("--kappa-error and --kappa-levels need --oracle-kappa")
-    if a.kappa_error < 0:
-        p.error("--kappa-error must be >= 0")
+    if a.kappa_error and levels:
+        p.error("--kappa-error and --kappa-levels are alternatives: give one")
     from rotorloss.campaign import dispersions as dsp
     for kv in a.set:
         key, eq, value = kv.partition("=")

@@ -39,7 +39,7 @@ def test_outer_loop_before_the_scheduling():
     o, d = OuterLoopDesign.fixed(), OuterLoopDesign()
     assert (o.schedule, o.gyroscopic, o.descent_accel, o.spin_band, o.w_xy) == ((1.0,), False, 0.0, 0.3, 0.25)
     assert (o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.tilt_ref_max, d.trim_band, d.int_zone_xy)
-    assert (o.w_z, o.spin_hold, o.trim_rise) == (1.0, False, False)
+    assert (o.w_z, o.spin_hold, o.trim_rise, o.gyro_scale) == (1.0, False, False, 1.0)
 
 
 def test_outer_loop_before_the_campaigns():
@@ -49,7 +49,7 @@ def test_outer_loop_before_the_campaigns():
     o = OuterLoopDesign.legacy()
     assert (o.w_xy, o.tilt_ref_max, o.v_max_z, o.trim_band, o.spin_slew) == (0.4, 0.25, 0.0, 0.0, 0.0)
     assert (o.w_z, o.spin_band, o.period) == (1.0, 0.3, 0.01)
-    assert (o.spin_hold, o.trim_rise) == (False, False)
+    assert (o.spin_hold, o.trim_rise, o.gyro_scale) == (False, False, 1.0)
 
 
 def test_healthy_law_defaults():

@@ -205,11 +205,14 @@ def _heavy_outer(rho, **changes):
     (1.5, {"w_z": 1.0}),
 ])
 def test_a_heavy_vehicle_is_caught_only_with_each_of_the_three(rho, without):
-    """docs/robustness.md, "The heavy side": Table 3's spin (-2.70 rad/s) is
-    nearly the hover spin of a vehicle that needs rho = 1.45-1.5 times the
-    model's; the defaults hold it (measured: 0.011 and 0.074 m over the last
-    10 s, no crash), and without the spin hold, the trim's rise or the
-    1.3 rad/s altitude loop it crashes (measured)."""
+    """docs/robustness.md, "The heavy side" (rotor 1, ideal world): Table 3's
+    spin (-2.70 rad/s) is nearly the hover spin of a vehicle that needs rho =
+    1.45-1.5 times the model's; the defaults hold it (measured: 0.011 and
+    0.074 m over the last 10 s, no crash), and without the spin hold, the
+    trim's rise or the 1.3 rad/s altitude loop it crashes (measured).  These
+    are the envelope's edge: at 1.52 the defaults crash as well, and the
+    trim's rise matters only at 1.5 (at 1.40-1.47 the flight is the same
+    without it)."""
     status, err = _heavy_outer(rho)
     assert status == "ok" and err < 0.1, (status, err)
     assert _heavy_outer(rho, **without)[0] == "crashed"

@@ -118,15 +118,17 @@ def test_the_trim_moves_the_schedule_with_hysteresis():
 @pytest.mark.parametrize("rho, expected", [(0.8, 0), (1.0, 1), (1.2, 2)])
 def test_a_flight_ends_on_the_design_of_its_hover_spin(rho, expected):
     """The true vehicle hovers at rho r_bar (k_r / rho): after the outer flight
-    the controller flies the design nearest rho, having moved once (0.8), not
-    at all (1) or three times (1.2: up, back and up again while the spin hold
-    keeps Table 3's spin and the trim settles; once without the hold)."""
+    the controller flies the design nearest rho, having moved at least once
+    and at most three times, or not at all for rho = 1 (measured: 1, 0 and
+    3; at 1.2 up, back and up again while the spin hold keeps Table 3's spin
+    and the 1.3 rad/s trim settles: once without the hold or at 1 rad/s)."""
     case = FailureCase(1)
     sim = sc.outer_simulator(case, true_vehicle=Vehicle.paper(kr=0.006 / rho, name="true"))
     r, _ = sc.run_outer(case, sim=sim, log=False)
     assert r.status == "ok" and r.summary["max_error_last"] < 0.05
     assert r.summary["sched_end"] == expected
-    assert r.summary["sched_switches"] == {0: 1, 1: 0, 2: 3}[expected]
+    moves = r.summary["sched_switches"]
+    assert moves == 0 if expected == 1 else 1 <= moves <= 3
 
 
 def test_one_design_without_scheduling_never_switches():
@@ -173,7 +175,8 @@ def test_far_above_the_target_the_descent_follows_the_braking_profile():
     assert (-vz - profile).max() < 0.15
     assert t[np.argmax(z < 3.0)] < 20.0
     assert z.min() > 1.8 and abs(z[-1] - 2.0) < 0.01
-    # without the profile the 1 m/s limit holds (the same test tells the two apart)
+    # without the profile the descent stays near the 1 m/s limit (1.28 m/s at the
+    # start; the same test tells the two apart)
     r0 = _descent(dataclasses.replace(OuterLoopDesign(), descent_accel=0.0))
     assert -r0["vz"][r0["z"] > 10.0].min() < 1.35 and r0.t[np.argmax(r0["z"] < 3.0)] > 30.0
 

@@ -104,7 +104,7 @@ class OuterLoopDesign:
         horizontal integrators running everywhere."""
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
                    v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
-                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0)
+                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0)
 
     @classmethod
     def fixed(cls):
@@ -114,7 +114,7 @@ class OuterLoopDesign:
         hover-spin scheduling (docs/robustness.md), with its 0.25 rad/s
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
-                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0)
+                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0)
 
 
 @dataclass(frozen=True)

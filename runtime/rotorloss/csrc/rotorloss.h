@@ -237,7 +237,8 @@ typedef struct {
   int att_boost;       /* 1: the stiff attitude gains are in use */
   rl_real v[3];        /* last linearizing-law input v (in the frame the law flies) */
   rl_real r_cmd;       /* slewed spin set point (rad/s) */
-  int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r, 2 done */
+  int r_cmd_set;       /* spin slew: 0 not started, 1 slewing down from the measured r (or holding
+                        * it, spin_hold), 2 done */
   rl_real xw2[RL_NW2_MAX];
   int sched;         /* the scheduled design flying (0 .. nsched - 1) */
   rl_real ks_x[RL_NK_MAX + RL_NY_MAX]; /* Ks: its state, then its input z this sample */
