@@ -75,7 +75,7 @@ def test_gyroscopic_design_option_is_off_by_default():
     assert with_gyro.report()["closed_loop_stable"]
 
 
-@pytest.mark.parametrize("scale", [0.0, 1.3, 2.0])
+@pytest.mark.parametrize("scale", [1.3, 2.0, 0.0])
 def test_gyro_scale_scales_the_blades_term_alone(scale):
     """gyro_scale multiplies the propellers' entries of A_r and nothing else:
     the design's A_r is the model's plus scale times the blades' term (the
