@@ -13,20 +13,20 @@ from rotorloss.outer_design import DetectorDesign, NominalDesign, OuterLoopDesig
 
 def test_outer_loop_defaults():
     """robustness.md: horizontal bandwidth 0.2 rad/s, tilt 0.15 rad, vertical speed
-    limit 1 m/s, the spin trim outside the +-40 % band (+-0.6 g), the spin set
-    point slewing at 0.5 rad/s^2 but held while the altitude loop asks for lift,
-    the trim rising through the band's top below the target, the altitude
-    loop at 1.3 rad/s; the inner loop scheduled at rho = 0.85, 1,
-    1.15 with 0.02 of hysteresis and the propellers' gyroscopic moment at 1.3
+    limit 1 m/s, the spin trim outside the +-40 % band (+-0.8 g), the spin set
+    point slewing at 0.5 rad/s^2 (no hold), the trim rising through the band's
+    top while its integrand asks for lift (below the target or sinking too
+    fast), the altitude loop at 1.3 rad/s; the inner loop scheduled at rho =
+    0.85, 1, 1.15, 1.3, 1.45, 1.6 with 0.02 of hysteresis and the propellers' gyroscopic moment at 1.3
     times the model's (designing for a weaker coupling), the
     descent far above the target at up to sqrt(2 * 0.3 m/s^2 * e), torque
     priority off; outer_loop.md: the outer loop at 100 Hz."""
     o = OuterLoopDesign()
     assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.2, 0.15, 1.0)
-    assert (o.spin_band, o.trim_band, o.spin_slew) == (0.4, 0.6, 0.5)
-    assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15, 1.3), 0.02, True)
+    assert (o.spin_band, o.trim_band, o.spin_slew) == (0.4, 0.8, 0.5)
+    assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15, 1.3, 1.45, 1.6), 0.02, True)
     assert o.gyro_scale == 1.3
-    assert (o.w_z, o.spin_hold, o.trim_rise) == (1.3, True, True)
+    assert (o.w_z, o.spin_hold, o.trim_rise) == (1.3, False, True)
     assert (o.descent_accel, o.torque_priority) == (0.3, False)
     assert o.period == 0.01
 
@@ -35,10 +35,10 @@ def test_outer_loop_before_the_scheduling():
     """robustness.md: one fixed design without the gyroscopic moment, the 1 m/s
     descent throughout, the +-30 % spin band, the 0.25 rad/s horizontal loop,
     the 1 rad/s altitude loop braking the spin without a hold and the trim
-    stopping at the band's top; the rest as the defaults."""
+    stopping at the band's top within +-0.6 g; the rest as the defaults."""
     o, d = OuterLoopDesign.fixed(), OuterLoopDesign()
     assert (o.schedule, o.gyroscopic, o.descent_accel, o.spin_band, o.w_xy) == ((1.0,), False, 0.0, 0.3, 0.25)
-    assert (o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.tilt_ref_max, d.trim_band, d.int_zone_xy)
+    assert (o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.tilt_ref_max, 0.6, d.int_zone_xy)
     assert (o.w_z, o.spin_hold, o.trim_rise, o.gyro_scale) == (1.0, False, False, 1.0)
 
 

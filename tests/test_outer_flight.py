@@ -137,7 +137,7 @@ def test_cli_design_of_the_parked_rotor_loop(tmp_path):
     # the designs that fly: one per hover-spin ratio of the schedule, each stable,
     # gamma = 1.1 gamma_min, about r_bar = m g d / (k_r / rho) of the paper vehicle
     sched = rep["scheduled"]
-    assert [d["rho"] for d in sched] == [0.85, 1.0, 1.15, 1.3] and rep["rho"] == 1.0
+    assert [d["rho"] for d in sched] == [0.85, 1.0, 1.15, 1.3, 1.45, 1.6] and rep["rho"] == 1.0
     for d in sched:
         assert d["closed_loop_stable"] and d["gamma"] == pytest.approx(1.1 * d["gamma_min"], rel=1e-9)
         assert abs(d["r_bar"]) == pytest.approx(0.5 * 9.81 * 0.0024 * d["rho"] / 0.006, rel=1e-12)

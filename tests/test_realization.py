@@ -33,12 +33,12 @@ def _dense_from_struct(I, prefix, n, n_in, n_out, block=0):
 
 
 # the default schedule: designs at these hover-spin ratios, the design vehicle with k_r / rho
-SCHEDULE = (0.85, 1.0, 1.15, 1.3)
+SCHEDULE = (0.85, 1.0, 1.15, 1.3, 1.45, 1.6)
 GYRO_SCALE = 1.3   # the blades' moment designed at 1.3 times the model's (docs/robustness.md)
 
 
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
-@pytest.mark.parametrize("k", [0, 1, 2])
+@pytest.mark.parametrize("k", [0, 1, 2, 5])
 def test_flown_ks_is_the_designed_transfer_function(rotor, k):
     """The struct's sparse Ks of scheduled design k (read back from the C
     layout) against the dense Ks designed on the paper's vehicle with

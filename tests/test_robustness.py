@@ -165,15 +165,18 @@ def test_weak_coupling_designs_hold_every_linear_hover_of_the_grid(rotor):
     """docs/robustness.md, "Designing for a weaker coupling": each scheduled
     design, with the blades' moment at the default 1.3 times the model's,
     stabilizes the linearized hover of every spin ratio 0.55-1.75 with every
-    blades' term 0-3.5 times the model's (reversed net couplings included);
+    blades' term 0-2.25 times the model's (reversed net couplings included;
+    tolerance20's largest is 1.84: I_R x 1.2, I_xx x 0.8, m / b x 1.5), and
+    the designs at 0.85-1.3 up to 3.5 times (the ones at 1.45 and 1.6, for
+    the heavy side, lose light hovers from 3.25 and 2.5 times: measured);
     the same designs with the blades' term at the model's (1.0) do not (an
     interval of unstable couplings at every light hover)."""
     v = Vehicle.paper()
     o = OuterLoopDesign()
-    blades = np.arange(0.0, 3.51, 0.25)
     plants = [FailureCase(rotor, scheduled_vehicle(v, rho)) for rho in (0.55, 0.75, 1.0, 1.3, 1.75)]
     unstable_before = 0
     for rho_d in o.schedule:
+        blades = np.arange(0.0, (3.5 if rho_d <= 1.3 else 2.25) + 0.01, 0.25)
         case_d = FailureCase(rotor, scheduled_vehicle(v, rho_d))
         d = design_parked_rotor_loop(case_d, gyroscopic=True, gyro_scale=o.gyro_scale)
         before = design_parked_rotor_loop(case_d, gyroscopic=True)
@@ -183,7 +186,7 @@ def test_weak_coupling_designs_hold_every_linear_hover_of_the_grid(rotor):
     assert unstable_before > 0
 
 
-# -- the heavy side (OuterLoopDesign.spin_hold, trim_rise, w_z) -------------------
+# -- the heavy side (OuterLoopDesign.trim_rise, w_z, the schedule's top, spin_hold) --------
 
 def _heavy_outer(rho, **changes):
     """The outer flight from Table 3 (ideal world) of a true vehicle 10 % heavier
@@ -198,21 +201,22 @@ def _heavy_outer(rho, **changes):
     return r.status, r.summary["max_error_last"]
 
 
-@pytest.mark.parametrize("rho, without", [
-    (1.45, {"spin_hold": False}),
-    (1.5, {"spin_hold": False}),
-    (1.5, {"trim_rise": False}),
-    (1.5, {"w_z": 1.0}),
+@pytest.mark.parametrize("rho, change", [
+    (1.6, {"trim_rise": False}),
+    (1.6, {"w_z": 1.0}),
+    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3)}),
+    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3, 1.45)}),
+    (1.7, {"spin_hold": True}),
 ])
-def test_a_heavy_vehicle_is_caught_only_with_each_of_the_three(rho, without):
-    """docs/robustness.md, "The heavy side" (rotor 1, ideal world): Table 3's
-    spin (-2.70 rad/s) is nearly the hover spin of a vehicle that needs rho =
-    1.45-1.5 times the model's; the defaults hold it (measured: 0.011 and
-    0.074 m over the last 10 s, no crash), and without the spin hold, the
-    trim's rise or the 1.3 rad/s altitude loop it crashes (measured).  These
-    are the envelope's edge: at 1.52 the defaults crash as well, and the
-    trim's rise matters only at 1.5 (at 1.40-1.47 the flight is the same
-    without it)."""
+def test_a_heavy_vehicle_is_caught_only_with_each_part(rho, change):
+    """docs/robustness.md, "The heavy side" (rotor 1, ideal world): the
+    defaults bring a vehicle that hovers at rho = 1.6-1.7 times the model's
+    spin from Table 3 to within 0.1 m over the last 10 s (measured 0.018 m at
+    1.6, 0.019 m at 1.7); without the trim rising while it sinks too fast, or
+    with the 1 rad/s altitude loop, it crashes; without the designs at 1.45
+    and 1.6 (or the one at 1.6) it ends metres off (measured 38.9 and 0.38 m
+    at 1.65); with the spin hold of 3258cb6 on it crashes at 1.7 (measured)."""
     status, err = _heavy_outer(rho)
     assert status == "ok" and err < 0.1, (status, err)
-    assert _heavy_outer(rho, **without)[0] == "crashed"
+    status, err = _heavy_outer(rho, **change)
+    assert not (status == "ok" and err < 0.1), (status, err)

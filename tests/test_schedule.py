@@ -1,8 +1,8 @@
 """The fault-tolerant inner loop scheduled on the hover spin, and the descent
 far above the target (docs/robustness.md, "Scheduling on the hover spin").
 
-* Each rotor flies one of four Ks designs (hover-spin ratio rho = 0.85, 1,
-  1.15, 1.3), picked from the outer loop's trim, which settles at (rho - 1) g.
+* Each rotor flies one of six Ks designs (hover-spin ratio rho = 0.85, 1,
+  1.15, 1.3, 1.45, 1.6), picked from the outer loop's trim, which settles at (rho - 1) g.
   The thresholds are the midpoints between neighbouring designs widened by
   the hysteresis (arithmetic here); a switch maps Ks's state into the new
   design's modal coordinates so that both describe the same state of the
@@ -24,7 +24,7 @@ from rotorloss.outer_design import OuterLoopDesign
 from rotorloss.vehicle import Vehicle
 from struct_blocks import struct_block as _block
 
-SCHEDULE = (0.85, 1.0, 1.15, 1.3)
+SCHEDULE = (0.85, 1.0, 1.15, 1.3, 1.45, 1.6)
 GYRO_SCALE = 1.3   # the blades' moment designed at 1.3 times the model's (docs/robustness.md)
 HYSTERESIS = 0.02
 
@@ -72,10 +72,10 @@ def test_the_state_map_carries_the_same_state_into_the_neighbouring_design(rotor
 
 def test_thresholds_are_the_midpoints_widened_by_the_hysteresis():
     D = build_design().struct
-    assert D.nsched == 4 and D.sched_home == 1
-    mid = [(a + b) / 2 for a, b in zip(SCHEDULE, SCHEDULE[1:])]   # 0.925, 1.075, 1.225
-    assert list(D.sched_up[:3]) == pytest.approx([m + HYSTERESIS for m in mid], abs=1e-15)
-    assert list(D.sched_down[1:4]) == pytest.approx([m - HYSTERESIS for m in mid], abs=1e-15)
+    assert D.nsched == 6 and D.sched_home == 1
+    mid = [(a + b) / 2 for a, b in zip(SCHEDULE, SCHEDULE[1:])]   # 0.925, 1.075, 1.225, 1.375, 1.525
+    assert list(D.sched_up[:5]) == pytest.approx([m + HYSTERESIS for m in mid], abs=1e-15)
+    assert list(D.sched_down[1:6]) == pytest.approx([m - HYSTERESIS for m in mid], abs=1e-15)
 
 
 def _hover():
@@ -143,9 +143,9 @@ def test_one_design_without_scheduling_never_switches():
 @pytest.mark.parametrize("schedule, hysteresis, match", [
     ((1.0, 0.9), 0.02, "ascend"),
     ((0.0, 1.0), 0.02, "positive"),
-    ((0.3, 1.0), 0.02, "trim band"),
+    ((0.15, 1.0), 0.02, "trim band"),
     ((0.9, 1.0), 0.05, "hysteresis"),
-    ((0.6, 0.7, 0.8, 0.9, 1.0), 0.02, "RL_NSCHED_MAX"),
+    ((0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2), 0.02, "RL_NSCHED_MAX"),
 ])
 def test_bad_schedules_are_refused(schedule, hysteresis, match):
     with pytest.raises(ValueError, match=match):
@@ -279,7 +279,7 @@ def test_the_schedule_moves_when_every_sample_is_an_outer_one():
     assert ctl.state.sched == 2
 
 
-@pytest.mark.parametrize("field, value", [("nsched", 0), ("nsched", 5), ("sched_home", 4),
+@pytest.mark.parametrize("field, value", [("nsched", 0), ("nsched", 7), ("sched_home", 6),
                                           ("sched_home", -1), ("sched_up", 0.0)])
 def test_init_refuses_a_design_with_a_bad_schedule(field, value):
     """rl_init_design returns RL_ERR_ARG for a schedule it cannot fly: no
@@ -304,16 +304,16 @@ def test_a_flight_that_never_goes_fault_tolerant_reports_no_design():
 
 def test_capacities_are_the_entries_the_schedule_uses():
     """A tight bundle compiles RL_KS_NNZ_MAX, RL_MAP_NNZ_MAX and RL_NSCHED_MAX
-    from Design.capacities: they must equal the non-zero entries of the four
-    Ks blocks and the six state maps, counted here block by block."""
+    from Design.capacities: they must equal the non-zero entries of the six
+    Ks blocks and the ten state maps, counted here block by block."""
     d = build_design()
     caps = d.capacities
     ks, maps = [], []
     for I in d.struct.inner:
         n, ny, nw = I.nks, I.ny, I.nw
-        ks.append(sum(np.count_nonzero(_block(I, "ks", k, n, ny, nw)) for k in range(4)))
-        maps.append(sum(np.count_nonzero(_block(I, "map", m, n, 0, 0)) for m in range(6)))
-    assert caps["RL_NSCHED_MAX"] == 4
+        ks.append(sum(np.count_nonzero(_block(I, "ks", k, n, ny, nw)) for k in range(6)))
+        maps.append(sum(np.count_nonzero(_block(I, "map", m, n, 0, 0)) for m in range(10)))
+    assert caps["RL_NSCHED_MAX"] == 6
     assert caps["RL_KS_NNZ_MAX"] == max(ks) and caps["RL_MAP_NNZ_MAX"] == max(maps)
     one = build_design(outer=OuterLoopDesign.fixed()).capacities
     assert one["RL_NSCHED_MAX"] == 1 and one["RL_MAP_NNZ_MAX"] == 1   # no maps: the smallest array

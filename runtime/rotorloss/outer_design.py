@@ -49,12 +49,17 @@ class OuterLoopDesign:
     tilt_ref_max: float = 0.15  # rad (0.25 before the robustness campaigns)
     period: float = 0.01       # s (100 Hz)
     spin_band: float = 0.4     # |u~3/g - 1| <= 0.4: spin set point within 40% of r_bar (0.3 before the scheduling)
-    trim_band: float = 0.6     # |integral part of u~3| <= 0.6 g: the hover spin's trim range
+    trim_band: float = 0.8     # |integral part of u~3| <= 0.8 g: the hover spin's trim range (0.6 before
+                               # the schedule reached rho = 1.6)
     spin_slew: float = 0.5     # rad/s^2: braking an over-fast spin at the hand-over (0: a step)
-    # the heavy side (docs/robustness.md, "The heavy side"): while the altitude loop
-    # asks for more lift the slew holds the measured spin instead of braking it, and
-    # below the target the trim rises through the spin band's top (False before)
-    spin_hold: bool = True
+    # the heavy side (docs/robustness.md, "The heavy side"): while the altitude loop's
+    # integrand asks for more lift (below the target, or sinking faster than the
+    # descent's limit) the trim rises through the spin band's top (False before);
+    # spin_hold: while the altitude loop asks for more lift the slew holds the
+    # measured spin instead of braking it (on at 3258cb6; with the trim rising while
+    # sinking and the designs at 1.45 and 1.6 it changes no campaign flight measured
+    # and loses the ideal flight at rho = 1.7, so it is off)
+    spin_hold: bool = False
     trim_rise: bool = True
     v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
     v_max_z: float = 1.0       # m/s: vertical speed limit (0: none)
@@ -63,8 +68,9 @@ class OuterLoopDesign:
     # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
     # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),
     # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design.
-    # 1.3 since the heavy side of tolerance20 (docs/robustness.md, the current controller)
-    schedule: tuple = (0.85, 1.0, 1.15, 1.3)
+    # 1.3, then 1.45 and 1.6 for the heavy side of tolerance20 (docs/robustness.md,
+    # the current controller)
+    schedule: tuple = (0.85, 1.0, 1.15, 1.3, 1.45, 1.6)
     schedule_hysteresis: float = 0.02   # rho past the midpoint between two designs by this
     gyroscopic: bool = True
     # the propellers' gyroscopic moment designed at this multiple of the design
@@ -114,7 +120,8 @@ class OuterLoopDesign:
         hover-spin scheduling (docs/robustness.md), with its 0.25 rad/s
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
-                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0)
+                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
+                   trim_band=0.6)
 
 
 @dataclass(frozen=True)

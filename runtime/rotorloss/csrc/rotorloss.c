@@ -521,9 +521,10 @@ static void outer_references(rl_controller* ctl, const rl_real* x, const rl_real
     const rl_real trim = clamp(d->ki_z * ctl->oi[2], -d->trim_band * g, d->trim_band * g);
     const rl_real pd = clamp(a[2], -d->spin_band * g, d->spin_band * g);
     sat_z = pd != a[2];
-    /* below the target with the transient part at the band's top: a heavy
-     * vehicle, whose hover spin is past the band, needs the trim to rise */
-    if (d->trim_rise && sat_z && a[2] > RL_C(0.0) && e[2] > RL_C(0.0)) sat_z = 0;
+    /* the transient part at the band's top while the integrand asks for more
+     * lift (below the target, or sinking faster than the descent's limit): a
+     * heavy vehicle, whose hover spin is past the band, needs the trim to rise */
+    if (d->trim_rise && sat_z && a[2] > RL_C(0.0) && sz > RL_C(0.0)) sat_z = 0;
     ut3 = pd + g + trim;
     if (ut3 > d->lift_max) {
       ut3 = d->lift_max;

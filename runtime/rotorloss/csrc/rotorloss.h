@@ -67,7 +67,7 @@ typedef double rl_real;
 /* gain scheduling on the hover spin: designs per failed rotor, and the
  * non-zero entries of the state maps between neighbouring designs */
 #ifndef RL_NSCHED_MAX
-#define RL_NSCHED_MAX 4
+#define RL_NSCHED_MAX 6
 #endif
 #ifndef RL_MAP_NNZ_MAX
 #define RL_MAP_NNZ_MAX 576
