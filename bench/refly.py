@@ -20,8 +20,9 @@ design's, bench/spin_ratio_envelope.py's net_coupling, is below C.)
 is designed on the campaign's design vehicle with I_R set so that the
 blades' coefficient kappa = -I_R / (I_xx sqrt b) its inner loop is designed
 with is the true vehicle's (everything else as designed; the design's own
-``OuterLoopDesign.gyro_scale`` is divided out, so the same option means the
-same design on every commit): what a controller that had identified kappa
+``OuterLoopDesign.gyro_scale`` of the home design, nearest rho = 1, is
+divided out, so the same option means the same home design on every commit;
+a per-design scale keeps the other designs' ratios to it): what a controller that had identified kappa
 before the hand-over would fly (bench/coupling_identification.py asks
 whether it can).  ``--kappa-levels`` rounds the true kappa / kappa_design to
 the nearest of a few levels (in log): what a schedule over that many kappa
@@ -87,6 +88,15 @@ def _override(spec, sets):
     return dict(spec, scenario_values=values)
 
 
+def _home_gyro_scale(outer):
+    """The blades' scale of the design nearest rho = 1 (the home design; the
+    others' scales keep their ratios to it), 1.0 on commits without one."""
+    if not hasattr(outer, "gyro_scale"):
+        return 1.0
+    scales = outer.gyro_scales() if hasattr(outer, "gyro_scales") else (outer.gyro_scale,) * len(outer.schedule)
+    return min(zip(outer.schedule, scales), key=lambda rs: abs(rs[0] - 1.0))[1]
+
+
 def oracle_kappa(spec, error=0.0, levels=None):
     """The spec with the design vehicle's I_R such that the inner loop is
     designed with the true vehicle's kappa (the controller's gyro_scale
@@ -101,7 +111,7 @@ def oracle_kappa(spec, error=0.0, levels=None):
     if error:
         ratio *= max(0.1, 1.0 + error * np.random.default_rng(spec["flight"]).standard_normal())
     outer, _nominal = controller_designs(spec.get("controller", "robust"))
-    d["IR"] = d["IR"] * ratio / getattr(outer, "gyro_scale", 1.0)
+    d["IR"] = d["IR"] * ratio / _home_gyro_scale(outer)
     return dict(spec, design_vehicle=d)
 
 

@@ -34,7 +34,9 @@ def _dense_from_struct(I, prefix, n, n_in, n_out, block=0):
 
 # the default schedule: designs at these hover-spin ratios, the design vehicle with k_r / rho
 SCHEDULE = (0.85, 1.0, 1.15, 1.3, 1.45, 1.6)
-GYRO_SCALE = 1.3   # the blades' moment designed at 1.3 times the model's (docs/robustness.md)
+# the blades' moment designed at these multiples of the model's, one per design
+# (docs/robustness.md: the lightest at 1.5, the others at 1.3)
+GYRO_SCALES = (1.5, 1.3, 1.3, 1.3, 1.3, 1.3)
 
 
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
@@ -51,7 +53,7 @@ def test_flown_ks_is_the_designed_transfer_function(rotor, k):
     assert d.struct.nsched == len(SCHEDULE) and d.struct.sched_home == 1
     I = d.struct.inner[rotor - 1]
     vk = Vehicle.paper(kr=0.006 / SCHEDULE[k])
-    _case, _d, ctl = discretized_inner_loop(vk, rotor, "parked", None, 1000.0, (("gyro_scale", GYRO_SCALE), ("gyroscopic", True)))
+    _case, _d, ctl = discretized_inner_loop(vk, rotor, "parked", None, 1000.0, (("gyro_scale", GYRO_SCALES[k]), ("gyroscopic", True)))
     KA, KB, KC, KD = (np.atleast_2d(M) for M in ctl.Ks)
     W2 = ctl.W2[3]
     KB, KD = KB @ W2, KD @ W2                      # the static W2 folded in (z = y - ref)

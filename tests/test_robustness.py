@@ -102,6 +102,21 @@ def test_gyro_scale_refuses_what_is_not_a_scale(bad):
         design_parked_rotor_loop(FailureCase(1), gyroscopic=True, gyro_scale=bad)
 
 
+@pytest.mark.parametrize("bad, match", [
+    ((1.3, 1.3), "one per scheduled design"),
+    ((1.5, 1.3, 1.3, 1.3, 1.3, float("nan")), "finite"),
+    (-0.5, "finite"),
+    ((1.5, 1.3, 1.3, 1.3, 1.3, True), "finite"),
+    ("1.3", "finite"),
+])
+def test_a_bad_per_design_gyro_scale_is_refused(bad, match):
+    """OuterLoopDesign.gyro_scale: one number, or one per scheduled design;
+    build_design refuses anything else before designing."""
+    from rotorloss.design import build_design
+    with pytest.raises(ValueError, match=match):
+        build_design(outer=OuterLoopDesign(gyro_scale=bad))
+
+
 # -- the horizontal integrators' zone (OuterLoopDesign.int_zone_xy) --------------
 
 from rotorloss.controller import OnboardController  # noqa: E402
@@ -175,10 +190,10 @@ def test_weak_coupling_designs_hold_every_linear_hover_of_the_grid(rotor):
     o = OuterLoopDesign()
     plants = [FailureCase(rotor, scheduled_vehicle(v, rho)) for rho in (0.55, 0.75, 1.0, 1.3, 1.75)]
     unstable_before = 0
-    for rho_d in o.schedule:
+    for rho_d, scale in zip(o.schedule, o.gyro_scales()):
         blades = np.arange(0.0, (3.5 if rho_d <= 1.3 else 2.25) + 0.01, 0.25)
         case_d = FailureCase(rotor, scheduled_vehicle(v, rho_d))
-        d = design_parked_rotor_loop(case_d, gyroscopic=True, gyro_scale=o.gyro_scale)
+        d = design_parked_rotor_loop(case_d, gyroscopic=True, gyro_scale=scale)
         before = design_parked_rotor_loop(case_d, gyroscopic=True)
         for case in plants:
             assert all(_stable_with(d, case, k) for k in blades), (rho_d, case.r_bar)
@@ -204,8 +219,8 @@ def _heavy_outer(rho, **changes):
 @pytest.mark.parametrize("rho, change", [
     (1.6, {"trim_rise": False}),
     (1.6, {"w_z": 1.0}),
-    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3)}),
-    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3, 1.45)}),
+    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3), "gyro_scale": (1.5, 1.3, 1.3, 1.3)}),
+    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3, 1.45), "gyro_scale": (1.5, 1.3, 1.3, 1.3, 1.3)}),
     (1.7, {"spin_hold": True}),
 ])
 def test_a_heavy_vehicle_is_caught_only_with_each_part(rho, change):

@@ -25,14 +25,17 @@ from rotorloss.vehicle import Vehicle
 from struct_blocks import struct_block as _block
 
 SCHEDULE = (0.85, 1.0, 1.15, 1.3, 1.45, 1.6)
-GYRO_SCALE = 1.3   # the blades' moment designed at 1.3 times the model's (docs/robustness.md)
+# the blades' moment designed at these multiples of the model's, one per design
+# (docs/robustness.md: the lightest at 1.5, the others at 1.3)
+GYRO_SCALES = (1.5, 1.3, 1.3, 1.3, 1.3, 1.3)
 HYSTERESIS = 0.02
 
 
 def _dense_ks(rotor, rho):
     """Ks of the design at rho, in python-control's realization, W2 folded in."""
     v = Vehicle.paper(kr=0.006 / rho)
-    _c, _d, ctl = discretized_inner_loop(v, rotor, "parked", None, 1000.0, (("gyro_scale", GYRO_SCALE), ("gyroscopic", True)))
+    g = GYRO_SCALES[SCHEDULE.index(rho)]
+    _c, _d, ctl = discretized_inner_loop(v, rotor, "parked", None, 1000.0, (("gyro_scale", g), ("gyroscopic", True)))
     A, B, C, D = (np.atleast_2d(M) for M in ctl.Ks)
     W2 = ctl.W2[3]
     return A, B @ W2, C, D @ W2
@@ -149,7 +152,7 @@ def test_one_design_without_scheduling_never_switches():
 ])
 def test_bad_schedules_are_refused(schedule, hysteresis, match):
     with pytest.raises(ValueError, match=match):
-        build_design(outer=OuterLoopDesign(schedule=schedule, schedule_hysteresis=hysteresis))
+        build_design(outer=OuterLoopDesign(schedule=schedule, schedule_hysteresis=hysteresis, gyro_scale=1.3))
 
 
 def _descent(outer):
@@ -228,7 +231,8 @@ def test_a_move_flies_on_as_the_single_design_it_moved_to(rotor, to, m):
     import ctypes
     d = build_design()
     rho = SCHEDULE[to]
-    single = build_design(Vehicle.paper(kr=0.006 / rho), outer=OuterLoopDesign(schedule=(1.0,)))
+    single = build_design(Vehicle.paper(kr=0.006 / rho),
+                          outer=OuterLoopDesign(schedule=(1.0,), gyro_scale=GYRO_SCALES[to]))
     single.struct.md_over_kr = d.struct.md_over_kr   # the outer loop's model of the spin: the paper's
     a = OnboardController(d, position=(0, 0, 2), yaw=0.0)
     a.report_failure(rotor)

@@ -141,13 +141,14 @@ def _scheduled_parked_designs(vehicle, rotor):
     from .inner_design import design_parked_rotor_loop
     from .outer_design import OuterLoopDesign
     o = OuterLoopDesign()
-    designs = [(rho, design_parked_rotor_loop(FailureCase(rotor, scheduled_vehicle(vehicle, rho)),
-                                              gyroscopic=o.gyroscopic, gyro_scale=o.gyro_scale))
-               for rho in o.schedule]
-    home_rho, home = min(designs, key=lambda rd: abs(rd[0] - 1.0))
+    scales = o.gyro_scales()
+    designs = [(rho, g, design_parked_rotor_loop(FailureCase(rotor, scheduled_vehicle(vehicle, rho)),
+                                                 gyroscopic=o.gyroscopic, gyro_scale=g))
+               for rho, g in zip(o.schedule, scales)]
+    home_rho, _g, home = min(designs, key=lambda rd: abs(rd[0] - 1.0))
     rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic,
-               gyro_scale=o.gyro_scale)
-    rep["scheduled"] = [dict(d.report(), rho=rho, r_bar=d.case.r_bar) for rho, d in designs]
+               gyro_scale=list(scales))
+    rep["scheduled"] = [dict(d.report(), rho=rho, r_bar=d.case.r_bar, gyro_scale=g) for rho, g, d in designs]
     return home, rep
 
 

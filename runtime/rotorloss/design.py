@@ -169,8 +169,9 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     weights = dict(weights or {})
     if inner == "parked" and outer.gyroscopic:
         weights.setdefault("gyroscopic", True)
-        if outer.gyro_scale != 1.0:
-            weights.setdefault("gyro_scale", float(outer.gyro_scale))
+        scales = outer.gyro_scales() if len(sched) == len(outer.schedule) else (outer.gyro_scales()[0],)
+        if any(x != 1.0 for x in scales):
+            weights.setdefault("gyro_scale", scales[0] if len(set(scales)) == 1 else scales)
     weights = tuple(sorted(weights.items()))
     _fill_schedule(D, vehicle, sched, outer.schedule_hysteresis)
     r_bars = []
@@ -334,10 +335,19 @@ def _compute_inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, w
     """The image of :func:`_inner_image`, designed and discretized."""
     from .native import flight_library
     flown = [discretized_inner_loop(scheduled_vehicle(vehicle, rho), rotor, inner, crossover,
-                                    rate_hz, weights) for rho in sched]
+                                    rate_hz, _design_weights(weights, k)) for k, rho in enumerate(sched)]
     I = flight_library(precision).structs["rl_inner_design"]()
     _fill_inner(I, flown[home][0], [f[2] for f in flown], [f[0].r_bar for f in flown])
     return ctypes.string_at(ctypes.addressof(I), ctypes.sizeof(I)), flown[home][0].r_bar
+
+
+def _design_weights(weights, k):
+    """The weights of scheduled design ``k``: a per-design ``gyro_scale`` (a
+    tuple, one per design) resolved to design k's."""
+    w = dict(weights)
+    if isinstance(w.get("gyro_scale"), tuple):
+        w["gyro_scale"] = w["gyro_scale"][k]
+    return tuple(sorted(w.items()))
 
 
 def _fill_inner(I, case, ctls, r_bars):

@@ -39,6 +39,7 @@ Earth-fixed tilt is an exact zero-input motion of the spinning vehicle
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 
@@ -77,8 +78,10 @@ class OuterLoopDesign:
     # vehicle's: a design for a weaker net coupling than the model's (on the paper's
     # vehicle the blades take 75 % of the body's term, so at 1.3 the design at
     # rho = 1 leans on 2.4 % of it; docs/robustness.md, "Designing for a weaker
-    # coupling"; 1.0 before)
-    gyro_scale: float = 1.3
+    # coupling"; 1.0 before).  One number for every scheduled design, or one per
+    # design: the lightest (rho = 0.85), whose body term is smallest, at 1.5
+    # (1.3 before "The heavy side, continued" of docs/robustness.md)
+    gyro_scale: object = (1.5, 1.3, 1.3, 1.3, 1.3, 1.3)
     # off: measured, not landed (docs/robustness.md, "Tried"): a saturating working
     # pair keeps the kept torque, not the collective, above (1 - thrust_margin) f_max
     torque_priority: bool = False
@@ -87,6 +90,19 @@ class OuterLoopDesign:
     # rotors 1 and 3, where the lost axis is the pitch, the middle ZYX angle,
     # as it is for rotors 1 and 3 (docs/robustness.md, "The lost axis as the pitch")
     pitch_frame: bool = True
+
+    def gyro_scales(self):
+        """The blades' scale of each scheduled design (validated): ``gyro_scale``
+        for every design, or its entries one per design of ``schedule``."""
+        g = self.gyro_scale
+        scales = tuple(g) if isinstance(g, (tuple, list)) else (g,) * len(self.schedule)
+        if len(scales) != len(self.schedule):
+            raise ValueError(f"gyro_scale must be one number or one per scheduled design "
+                             f"({len(self.schedule)}), got {g!r}")
+        for x in scales:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not (math.isfinite(x) and x >= 0.0):
+                raise ValueError(f"gyro_scale must be finite numbers >= 0, got {g!r}")
+        return tuple(float(x) for x in scales)
 
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
