@@ -123,8 +123,8 @@ def test_a_flight_ends_on_the_design_of_its_hover_spin(rho, expected):
     """The true vehicle hovers at rho r_bar (k_r / rho): after the outer flight
     the controller flies the design nearest rho, having moved at least once
     and at most three times, or not at all for rho = 1 (measured: 1, 0 and
-    3; at 1.2 up, back and up again while the spin hold keeps Table 3's spin
-    and the 1.3 rad/s trim settles: once without the hold or at 1 rad/s)."""
+    1; 3 at 1.2 with 3258cb6's spin hold, which kept Table 3's spin while the
+    1.3 rad/s trim settled: up, back and up again)."""
     case = FailureCase(1)
     sim = sc.outer_simulator(case, true_vehicle=Vehicle.paper(kr=0.006 / rho, name="true"))
     r, _ = sc.run_outer(case, sim=sim, log=False)
