@@ -142,3 +142,12 @@ def test_cli_design_of_the_parked_rotor_loop(tmp_path):
         assert d["closed_loop_stable"] and d["gamma"] == pytest.approx(1.1 * d["gamma_min"], rel=1e-9)
         assert abs(d["r_bar"]) == pytest.approx(0.5 * 9.81 * 0.0024 * d["rho"] / 0.006, rel=1e-12)
     assert rep["gamma"] == sched[1]["gamma"]
+    # each design at its own blades' scale (the lightest at 1.5, docs/robustness.md):
+    # the reported one, and the lightest's margin that of a design made here at 1.5
+    assert [d["gyro_scale"] for d in sched] == [1.5, 1.3, 1.3, 1.3, 1.3, 1.3]
+    from rotorloss.inner_design import design_parked_rotor_loop
+    from rotorloss.vehicle import Vehicle
+    light = FailureCase(1, Vehicle.paper(kr=0.006 / 0.85))
+    at = {g: design_parked_rotor_loop(light, gyroscopic=True, gyro_scale=g).report()["gamma_min"] for g in (1.5, 1.3)}
+    assert sched[0]["gamma_min"] == pytest.approx(at[1.5], rel=1e-9)
+    assert abs(at[1.5] - at[1.3]) > 1e-3 * at[1.3]   # the check can tell the two scales apart

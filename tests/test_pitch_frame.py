@@ -174,9 +174,9 @@ def test_the_rotor_2_flight_is_the_mirror_image_of_the_rotor_1_flight():
     rotor 2's, spins included): with the pitch frame the two ideal-world failure
     flights stay mirror images (0.045 deg, 16.2 mm measured over 18 m of
     excursion: the healthy law's own ZYX angles before the failure, carried
-    through the schedule's four moves; 0.027 deg and 8.6 mm before the
-    lightest design's 1.5); flown by their own laws they part by 1.3 deg
-    and 0.55 m."""
+    through the schedule's four moves; 0.042 deg and 13.7 mm before the
+    lightest design's 1.5); flown by their own laws they part by 0.73 deg
+    and 0.45 m (measured)."""
     att, pos = _mirror_gap(OuterLoopDesign())
     assert att < 0.07 and pos < 0.025
     att0, pos0 = _mirror_gap(OuterLoopDesign(pitch_frame=False))

@@ -178,7 +178,8 @@ def _stable_with(design, case, blades):
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
 def test_weak_coupling_designs_hold_every_linear_hover_of_the_grid(rotor):
     """docs/robustness.md, "Designing for a weaker coupling": each scheduled
-    design, with the blades' moment at the default 1.3 times the model's,
+    design, with the blades' moment at its default scale (1.5 times the
+    model's for the lightest, 1.3 for the others),
     stabilizes the linearized hover of every spin ratio 0.55-1.75 with every
     blades' term 0-2.25 times the model's (reversed net couplings included;
     tolerance20's largest is 1.84: I_R x 1.2, I_xx x 0.8, m / b x 1.5), and
@@ -227,10 +228,13 @@ def test_a_heavy_vehicle_is_caught_only_with_each_part(rho, change):
     """docs/robustness.md, "The heavy side" (rotor 1, ideal world): the
     defaults bring a vehicle that hovers at rho = 1.6-1.7 times the model's
     spin from Table 3 to within 0.1 m over the last 10 s (measured 0.018 m at
-    1.6, 0.019 m at 1.7); without the trim rising while it sinks too fast, or
-    with the 1 rad/s altitude loop, it crashes; without the designs at 1.45
-    and 1.6 (or the one at 1.6) it ends metres off (measured 38.9 and 0.38 m
-    at 1.65); with the spin hold of 3258cb6 on it crashes at 1.7 (measured)."""
+    1.6, 0.019 m at 1.7); without the trim's rise (trim_rise off), or with
+    the 1 rad/s altitude loop, it crashes; at 1.65 it ends 38.9 m off
+    without the designs at 1.45 and 1.6 and 0.38 m off without the one at
+    1.6 (measured); with the spin hold of 3258cb6 on it crashes at 1.7
+    (measured).  (The rise's condition itself, integrand rather than
+    position, is told apart by bench/mutants/heavy_side.txt: with the old
+    one the flight crashes at 1.6.)"""
     status, err = _heavy_outer(rho)
     assert status == "ok" and err < 0.1, (status, err)
     status, err = _heavy_outer(rho, **change)

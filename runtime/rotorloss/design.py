@@ -166,10 +166,10 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         pv = getattr(D, f"pv_{k}")
         setattr(D, f"ipv_{k}", 1.0 / pv if pv > 0 else 0.0)
     sched = _schedule(outer, inner)
+    scales = outer.gyro_scales()   # validated whether or not the designs use them
     weights = dict(weights or {})
     if inner == "parked" and outer.gyroscopic:
         weights.setdefault("gyroscopic", True)
-        scales = outer.gyro_scales() if len(sched) == len(outer.schedule) else (outer.gyro_scales()[0],)
         if any(x != 1.0 for x in scales):
             weights.setdefault("gyro_scale", scales[0] if len(set(scales)) == 1 else scales)
     weights = tuple(sorted(weights.items()))
