@@ -38,7 +38,7 @@ def test_outer_loop_before_the_scheduling():
     stopping at the band's top within +-0.6 g; the rest as the defaults."""
     o, d = OuterLoopDesign.fixed(), OuterLoopDesign()
     assert (o.schedule, o.gyroscopic, o.descent_accel, o.spin_band, o.w_xy) == ((1.0,), False, 0.0, 0.3, 0.25)
-    assert (o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.tilt_ref_max, 0.6, d.int_zone_xy)
+    assert (o.tilt_ref_max, o.trim_band, o.int_zone_xy) == (d.tilt_ref_max, 0.6, 2.0)
     assert (o.w_z, o.spin_hold, o.trim_rise, o.gyro_scale) == (1.0, False, False, 1.0)
 
 

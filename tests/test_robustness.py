@@ -163,7 +163,8 @@ def test_integrators_stop_outside_the_zone():
 
 
 def test_zone_defaults():
-    assert OuterLoopDesign().gains()["int_zone_xy"] == 2.0
+    assert OuterLoopDesign().gains()["int_zone_xy"] == 1.0
+    assert OuterLoopDesign.fixed().gains()["int_zone_xy"] == 2.0
     assert OuterLoopDesign.legacy().gains()["int_zone_xy"] == 0.0
 
 

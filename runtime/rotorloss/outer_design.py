@@ -28,7 +28,7 @@ loop crashes from Table 3, docs/outer_loop.md).  Set points are bounded:
 |phi_d|, |theta_d| <= 0.15 rad (0.25 before the robustness campaigns; small-angle Eq. 28 within 1%),
 u~3 within +-30% of g (the spin within 30% of r_bar) and below 2 f_max / m;
 the integrators stop while a set point saturates (conditional integration),
-and the horizontal ones also farther than int_zone_xy from the target (2 m:
+and the horizontal ones also farther than int_zone_xy from the target (1 m:
 the integral trims model errors near the set point; integrated over a
 failure's tens of metres of sideways excursion it overshoots the return,
 docs/robustness.md).
@@ -65,7 +65,8 @@ class OuterLoopDesign:
     v_max_xy: float = 0.0      # m/s: horizontal speed limit of the position loop (0: none)
     v_max_z: float = 1.0       # m/s: vertical speed limit (0: none)
     descent_accel: float = 0.3  # m/s^2: far above the target, descend at up to sqrt(2 a e) (0: none)
-    int_zone_xy: float = 2.0   # m: horizontal integrators run only this close to the target (0: always)
+    int_zone_xy: float = 1.0   # m: horizontal integrators run only this close to the target (0: always;
+                               # 2 m before "The integrators' zone, narrowed" of docs/robustness.md)
     # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
     # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),
     # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design.
@@ -137,7 +138,7 @@ class OuterLoopDesign:
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   trim_band=0.6)
+                   trim_band=0.6, int_zone_xy=2.0)
 
 
 @dataclass(frozen=True)
