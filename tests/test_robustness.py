@@ -228,10 +228,10 @@ def _heavy_outer(rho, **changes):
 def test_a_heavy_vehicle_is_caught_only_with_each_part(rho, change):
     """docs/robustness.md, "The heavy side" (rotor 1, ideal world): the
     defaults bring a vehicle that hovers at rho = 1.6-1.7 times the model's
-    spin from Table 3 to within 0.1 m over the last 10 s (measured 0.018 m at
-    1.6, 0.019 m at 1.7); without the trim's rise (trim_rise off), or with
-    the 1 rad/s altitude loop, it crashes; at 1.65 it ends 38.9 m off
-    without the designs at 1.45 and 1.6 and 0.38 m off without the one at
+    spin from Table 3 to within 0.1 m over the last 10 s (measured 0.003 m at
+    1.6, 0.016 m at 1.7); without the trim's rise (trim_rise off), or with
+    the 1 rad/s altitude loop, it crashes; at 1.65 it ends 38.8 m off
+    without the designs at 1.45 and 1.6 and 0.32 m off without the one at
     1.6 (measured); with the spin hold of 3258cb6 on it crashes at 1.7
     (measured).  (The rise's condition itself, integrand rather than
     position, is told apart by bench/mutants/heavy_side.txt: with the old
