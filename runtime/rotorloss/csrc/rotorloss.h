@@ -187,8 +187,10 @@ typedef struct {
                          * flown in the reflected frame by the loops of rotors 1 and 3 (rotorloss.c) */
   int spin_hold;        /* 1: while the altitude loop asks for more lift, the spin slew holds the
                          * measured spin instead of braking it */
-  int trim_rise;        /* 1: below the target, with the transient part of u~3 at the spin band's
-                         * top, the hover trim goes on integrating (within the trim band) */
+  int trim_rise;        /* 1: with the transient part of u~3 at the spin band's top, the hover
+                         * trim goes on integrating while its integrand asks for more lift (below
+                         * the target, or sinking faster than the descent's limit; within the
+                         * trim band) */
   rl_real f_pair_max;   /* N: ... above this thrust (f_max less the margin the model may overstate) */
   /* onboard failure detection (healthy mode): the body-rate change over the
    * last det_window samples against the change the model predicts from the
