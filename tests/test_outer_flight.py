@@ -145,6 +145,8 @@ def test_cli_design_of_the_parked_rotor_loop(tmp_path):
     # each design at its own blades' scale (the lightest at 1.5, docs/robustness.md):
     # the reported one, and the lightest's margin that of a design made here at 1.5
     assert [d["gyro_scale"] for d in sched] == [1.5, 1.3, 1.3, 1.3, 1.3, 1.3]
+    # where the controller moves between them: the lightest below 0.88, the rest at the midpoints
+    assert rep["schedule_bounds"] == pytest.approx([0.88, 1.075, 1.225, 1.375, 1.525], abs=1e-15)
     from rotorloss.inner_design import design_parked_rotor_loop
     from rotorloss.vehicle import Vehicle
     light = FailureCase(1, Vehicle.paper(kr=0.006 / 0.85))

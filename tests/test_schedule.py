@@ -3,8 +3,9 @@ far above the target (docs/robustness.md, "Scheduling on the hover spin").
 
 * Each rotor flies one of six Ks designs (hover-spin ratio rho = 0.85, 1,
   1.15, 1.3, 1.45, 1.6), picked from the outer loop's trim, which settles at (rho - 1) g.
-  The thresholds are the midpoints between neighbouring designs widened by
-  the hysteresis (arithmetic here); a switch maps Ks's state into the new
+  The thresholds are the bounds between neighbouring designs (the
+  midpoints, the lightest design's at 0.88) widened by the hysteresis
+  (arithmetic here); a switch maps Ks's state into the new
   design's modal coordinates so that both describe the same state of the
   dense (python-control) realization: checked by flying the dense and the
   flown realizations side by side, each from its own state.
@@ -73,12 +74,36 @@ def test_the_state_map_carries_the_same_state_into_the_neighbouring_design(rotor
             assert np.allclose(y_b, y_ref, rtol=0, atol=1e-9 * np.abs(y_ref).max()), (src, dst)
 
 
-def test_thresholds_are_the_midpoints_widened_by_the_hysteresis():
+def test_thresholds_are_the_bounds_widened_by_the_hysteresis():
+    """The lightest design's bound at 0.88 (docs/robustness.md, "The lightest
+    design's reach"), the others at the midpoints between their designs."""
     D = build_design().struct
     assert D.nsched == 6 and D.sched_home == 1
     mid = [(a + b) / 2 for a, b in zip(SCHEDULE, SCHEDULE[1:])]   # 0.925, 1.075, 1.225, 1.375, 1.525
+    bounds = [0.88] + mid[1:]
+    assert list(D.sched_up[:5]) == pytest.approx([m + HYSTERESIS for m in bounds], abs=1e-15)
+    assert list(D.sched_down[1:6]) == pytest.approx([m - HYSTERESIS for m in bounds], abs=1e-15)
+
+
+def test_without_bounds_the_thresholds_are_the_midpoints():
+    D = build_design(outer=OuterLoopDesign(schedule_bounds=None)).struct
+    mid = [(a + b) / 2 for a, b in zip(SCHEDULE, SCHEDULE[1:])]
     assert list(D.sched_up[:5]) == pytest.approx([m + HYSTERESIS for m in mid], abs=1e-15)
     assert list(D.sched_down[1:6]) == pytest.approx([m - HYSTERESIS for m in mid], abs=1e-15)
+
+
+@pytest.mark.parametrize("bounds", [
+    (0.88, 1.075, 1.225, 1.375),            # one short
+    (0.86, 1.075, 1.225, 1.375, 1.525, 1.7),
+    (0.86, 1.16, 1.225, 1.375, 1.525),      # past its upper design (1.15)
+    (0.84, 1.075, 1.225, 1.375, 1.525),     # within the hysteresis of 0.85
+    (float("nan"), 1.075, 1.225, 1.375, 1.525),
+    (True, 1.075, 1.225, 1.375, 1.525),
+    0.88,
+])
+def test_bad_schedule_bounds_are_refused(bounds):
+    with pytest.raises(ValueError, match="schedule_bounds"):
+        build_design(outer=OuterLoopDesign(schedule_bounds=bounds))
 
 
 def _hover():
@@ -108,10 +133,10 @@ def test_the_trim_moves_the_schedule_with_hysteresis():
         ctl.step(_hover())
         return ctl.state.sched
 
-    assert settle_at(0.91) == 1          # inside the band (down at 0.905)
-    assert settle_at(0.90) == 0
-    assert settle_at(0.94) == 0          # back up only past 0.945
-    assert settle_at(0.95) == 1
+    assert settle_at(0.87) == 1          # inside the band (down at 0.88 - 0.02)
+    assert settle_at(0.855) == 0
+    assert settle_at(0.89) == 0          # back up only past 0.88 + 0.02
+    assert settle_at(0.91) == 1
     assert settle_at(1.09) == 1          # up at 1.095
     assert settle_at(1.10) == 2
     assert settle_at(1.06) == 2          # down at 1.055
@@ -152,7 +177,8 @@ def test_one_design_without_scheduling_never_switches():
 ])
 def test_bad_schedules_are_refused(schedule, hysteresis, match):
     with pytest.raises(ValueError, match=match):
-        build_design(outer=OuterLoopDesign(schedule=schedule, schedule_hysteresis=hysteresis, gyro_scale=1.3))
+        build_design(outer=OuterLoopDesign(schedule=schedule, schedule_hysteresis=hysteresis, gyro_scale=1.3,
+                                           schedule_bounds=None))
 
 
 def _descent(outer):

@@ -123,6 +123,8 @@ def _print_report(rep):
 def _print_parked_report(rep):
     print(f"failed rotor {rep['failed_rotor']}: parked-rotor inner loop (outer and failure scenarios), "
           f"scheduled on the hover spin at rho = {', '.join(f'{r:g}' for r in rep['schedule'])}")
+    print(f"  moving between neighbours at rho = {', '.join(f'{b:g}' for b in rep['schedule_bounds'])} "
+          f"(+- {rep['schedule_hysteresis']:g})")
     print(f"  input directions S (columns; the opposite rotor stays at 0 N): {rep['input_directions_S']}")
     for d in rep["scheduled"]:
         print(f"  rho {d['rho']:<5g} r_bar {d['r_bar']:+.4f} rad/s   gamma_min = {d['gamma_min']:.4f}   "
@@ -147,7 +149,8 @@ def _scheduled_parked_designs(vehicle, rotor):
                for rho, g in zip(o.schedule, scales)]
     home_rho, _g, home = min(designs, key=lambda rd: abs(rd[0] - 1.0))
     rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic,
-               gyro_scale=list(scales))
+               gyro_scale=list(scales), schedule_bounds=list(o.schedule_thresholds()),
+               schedule_hysteresis=o.schedule_hysteresis)
     rep["scheduled"] = [dict(d.report(), rho=rho, r_bar=d.case.r_bar, gyro_scale=g) for rho, g, d in designs]
     return home, rep
 

@@ -173,7 +173,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         if any(x != 1.0 for x in scales):
             weights.setdefault("gyro_scale", scales[0] if len(set(scales)) == 1 else scales)
     weights = tuple(sorted(weights.items()))
-    _fill_schedule(D, vehicle, sched, outer.schedule_hysteresis)
+    _fill_schedule(D, vehicle, sched, _bounds(outer, sched), outer.schedule_hysteresis)
     r_bars = []
     for j in (1, 2, 3, 4):
         image, r_bar = _inner_image(precision, vehicle, j, inner, crossover, float(rate_hz),
@@ -215,9 +215,18 @@ def _schedule(outer, inner):
     return sched
 
 
-def _fill_schedule(D, vehicle, sched, hysteresis):
-    """rl_design's schedule: thresholds, home design (the one nearest the
-    model's r_bar) and each design's law constants."""
+def _bounds(outer, sched):
+    """The bounds between the flown schedule's neighbouring designs: the
+    outer design's (validated), or none for one design."""
+    if len(sched) == 1:
+        return ()
+    return outer.schedule_thresholds()
+
+
+def _fill_schedule(D, vehicle, sched, bounds, hysteresis):
+    """rl_design's schedule: thresholds (each bound widened by the
+    hysteresis), home design (the one nearest the model's r_bar) and each
+    design's law constants."""
     from .native import default_library
     n = len(sched)
     if n > len(D.sched_up):
@@ -226,8 +235,8 @@ def _fill_schedule(D, vehicle, sched, hysteresis):
     D.nsched = n
     D.sched_home = int(np.argmin([abs(r - 1.0) for r in sched]))
     for k in range(n):  # (the top design has no way up, the bottom one none down: 0, unused)
-        D.sched_up[k] = (sched[k] + sched[k + 1]) / 2 + hysteresis if k + 1 < n else 0.0
-        D.sched_down[k] = (sched[k - 1] + sched[k]) / 2 - hysteresis if k > 0 else 0.0
+        D.sched_up[k] = bounds[k] + hysteresis if k + 1 < n else 0.0
+        D.sched_down[k] = bounds[k - 1] - hysteresis if k > 0 else 0.0
     nk = len(D.k)
     for k, rho in enumerate(sched):
         p = scheduled_vehicle(vehicle, rho).params

@@ -73,7 +73,13 @@ class OuterLoopDesign:
     # 1.3, then 1.45 and 1.6 for the heavy side of tolerance20 (docs/robustness.md,
     # the current controller)
     schedule: tuple = (0.85, 1.0, 1.15, 1.3, 1.45, 1.6)
-    schedule_hysteresis: float = 0.02   # rho past the midpoint between two designs by this
+    schedule_hysteresis: float = 0.02   # rho past the bound between two designs by this
+    # the hover-spin ratio between each two neighbouring designs at which the
+    # controller moves from one to the other (widened by the hysteresis), one per
+    # neighbouring pair, or None: the midpoints.  The lightest design takes over
+    # only below 0.88 (the midpoint 0.925 before "The lightest design's reach"
+    # of docs/robustness.md), the others at the midpoints
+    schedule_bounds: object = (0.88, 1.075, 1.225, 1.375, 1.525)
     gyroscopic: bool = True
     # the propellers' gyroscopic moment designed at this multiple of the design
     # vehicle's: a design for a weaker net coupling than the model's (on the paper's
@@ -105,6 +111,26 @@ class OuterLoopDesign:
                 raise ValueError(f"gyro_scale must be finite numbers >= 0, got {g!r}")
         return tuple(float(x) for x in scales)
 
+    def schedule_thresholds(self):
+        """The bound between each two neighbouring designs of ``schedule``
+        (validated): ``schedule_bounds``, or the midpoints when it is None."""
+        sched = tuple(float(r) for r in self.schedule)
+        mids = tuple((a + b) / 2 for a, b in zip(sched, sched[1:]))
+        b = self.schedule_bounds
+        if b is None:
+            return mids
+        bounds = tuple(b) if isinstance(b, (tuple, list)) else None
+        if bounds is None or len(bounds) != len(mids):
+            raise ValueError(f"schedule_bounds must be None (the midpoints) or one per neighbouring "
+                             f"pair of designs ({len(mids)}), got {b!r}")
+        h = self.schedule_hysteresis
+        for lo, x, hi in zip(sched, bounds, sched[1:]):
+            if (isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                    or not lo + h < x < hi - h):
+                raise ValueError(f"each of schedule_bounds must lie between its two designs, farther "
+                                 f"than the hysteresis ({h:g}) from both, got {b!r}")
+        return tuple(float(x) for x in bounds)
+
     def gains(self):
         """PID gains of (s + w)^3 per axis, in the C configuration's names."""
         wx, wz = self.w_xy, self.w_z
@@ -127,7 +153,8 @@ class OuterLoopDesign:
         horizontal integrators running everywhere."""
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
                    v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
-                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0)
+                   pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
+                   schedule_bounds=None)
 
     @classmethod
     def fixed(cls):
@@ -138,7 +165,7 @@ class OuterLoopDesign:
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   trim_band=0.6, int_zone_xy=2.0)
+                   trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None)
 
 
 @dataclass(frozen=True)
