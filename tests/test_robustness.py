@@ -221,8 +221,10 @@ def _heavy_outer(rho, **changes):
 @pytest.mark.parametrize("rho, change", [
     (1.6, {"trim_rise": False}),
     (1.6, {"w_z": 1.0}),
-    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3), "gyro_scale": (1.5, 1.3, 1.3, 1.3)}),
-    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3, 1.45), "gyro_scale": (1.5, 1.3, 1.3, 1.3, 1.3)}),
+    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3), "gyro_scale": (1.5, 1.3, 1.3, 1.3),
+            "schedule_bounds": (0.88, 1.075, 1.225)}),
+    (1.65, {"schedule": (0.85, 1.0, 1.15, 1.3, 1.45), "gyro_scale": (1.5, 1.3, 1.3, 1.3, 1.3),
+            "schedule_bounds": (0.88, 1.075, 1.225, 1.375)}),
     (1.7, {"spin_hold": True}),
 ])
 def test_a_heavy_vehicle_is_caught_only_with_each_part(rho, change):
