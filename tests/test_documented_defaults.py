@@ -21,13 +21,15 @@ def test_outer_loop_defaults():
     but the lightest below 0.88, with 0.02 of hysteresis and the propellers' gyroscopic moment at 1.5
     times the model's in the lightest design and 1.3 in the others (designing for a weaker coupling), the
     descent far above the target at up to sqrt(2 * 0.3 m/s^2 * e), torque
-    priority off; outer_loop.md: the outer loop at 100 Hz."""
+    priority off, the tilt set points washed out in the spinning frame at
+    0.1 rad/s; outer_loop.md: the outer loop at 100 Hz."""
     o = OuterLoopDesign()
     assert (o.w_xy, o.tilt_ref_max, o.v_max_z) == (0.2, 0.15, 1.0)
     assert (o.spin_band, o.trim_band, o.spin_slew) == (0.4, 0.8, 0.5)
     assert (o.schedule, o.schedule_hysteresis, o.gyroscopic) == ((0.85, 1.0, 1.15, 1.3, 1.45, 1.6), 0.02, True)
     assert o.gyro_scale == (1.5, 1.3, 1.3, 1.3, 1.3, 1.3)
     assert o.schedule_bounds == (0.88, 1.075, 1.225, 1.375, 1.525)
+    assert o.ref_washout == 0.1
     assert (o.w_z, o.spin_hold, o.trim_rise) == (1.3, False, True)
     assert (o.descent_accel, o.torque_priority) == (0.3, False)
     assert o.period == 0.01

@@ -172,13 +172,13 @@ def _mirror_gap(outer):
 def test_the_rotor_2_flight_is_the_mirror_image_of_the_rotor_1_flight():
     """The plant is mirror-symmetric (the reflection maps rotor 1's loss onto
     rotor 2's, spins included): with the pitch frame the two ideal-world failure
-    flights stay mirror images (0.045 deg, 16.2 mm measured over 18 m of
-    excursion: the healthy law's own ZYX angles before the failure, carried
-    through the schedule's four moves; 0.042 deg and 13.7 mm before the
-    lightest design's 1.5); flown by their own laws they part by 0.73 deg
-    and 0.45 m (measured)."""
+    flights stay mirror images (0.024 deg, 10.5 mm measured over 18 m of
+    excursion: the healthy law's own ZYX angles before the failure; 0.045 deg
+    and 16.2 mm when the flight still moved four times through the lightest
+    design, before its bound at 0.88); flown by their own laws they part by
+    0.57 deg and 0.42 m (measured)."""
     att, pos = _mirror_gap(OuterLoopDesign())
-    assert att < 0.07 and pos < 0.025
+    assert att < 0.04 and pos < 0.016
     att0, pos0 = _mirror_gap(OuterLoopDesign(pitch_frame=False))
     assert att0 > 0.5 and pos0 > 0.2
 

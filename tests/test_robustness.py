@@ -134,6 +134,7 @@ def commanded_ax(zone, error, outer_updates):
     D.v_max_xy = D.v_max_z = 0.0
     D.tilt_ref_max, D.spin_band, D.spin_slew = 1.0, 0.9, 0.0
     D.int_zone_xy = zone
+    D.ref_washout = 0.0     # the set points as commanded (tests/test_washout.py washes them)
     x = np.zeros(12)
     x[5], x[6:9] = case.r_bar, (0.0, 0.0, 2.0)
     ctl = OnboardController(design, position=x[6:9], yaw=0.0)

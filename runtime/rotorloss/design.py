@@ -154,8 +154,10 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     og = outer.gains()
     for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
               "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "descent_accel",
-              "int_zone_xy"):
+              "int_zone_xy", "ref_washout"):
         setattr(D, k, og[k])
+    if isinstance(og["ref_washout"], bool) or not (math.isfinite(og["ref_washout"]) and og["ref_washout"] >= 0):
+        raise ValueError(f"ref_washout must be a finite number of rad/s >= 0 (0: off), got {og['ref_washout']!r}")
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
     D.torque_priority = int(bool(outer.torque_priority))
     D.pitch_frame = int(bool(outer.pitch_frame))
@@ -182,6 +184,8 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         r_bars.append(r_bar)
     # the outer loop runs every whole number of controller periods nearest its period
     D.outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
+    # the washout's gain per outer sample (backward Euler, rotorloss.c)
+    D.wash_k = 1.0 / (1.0 + og["ref_washout"] * D.outer_every / float(rate_hz))
     return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
                   crossover=(crossover if crossover is not None else DEFAULT_CROSSOVER)
                   if inner == "full" else None,

@@ -35,7 +35,14 @@ docs/robustness.md).
 
 The rotation of Eq. (31) uses the measured yaw without phase advance: an
 Earth-fixed tilt is an exact zero-input motion of the spinning vehicle
-(p = q = 0), so the state-feedback inner loop tracks it without lag.
+(p = q = 0), so the state-feedback inner loop tracks it without lag.  A
+tilt fixed in the spinning frame is the opposite: one torque axis cannot
+hold it, and a set point that stays fixed there (the error of an orbit
+that turns with the spin) holds the vehicle in that orbit.  The set points
+therefore pass a first-order high-pass in the spinning frame at
+ref_washout = 0.1 rad/s, twenty times below the hover spin, where an
+Earth-fixed set point turns (docs/robustness.md, "A washout in the spinning
+frame").
 """
 from __future__ import annotations
 
@@ -67,6 +74,11 @@ class OuterLoopDesign:
     descent_accel: float = 0.3  # m/s^2: far above the target, descend at up to sqrt(2 a e) (0: none)
     int_zone_xy: float = 1.0   # m: horizontal integrators run only this close to the target (0: always;
                                # 2 m before "The integrators' zone, narrowed" of docs/robustness.md)
+    # rad/s: the tilt set points' washout in the spinning frame, a high-pass at this
+    # corner far below the hover spin (0: off; docs/robustness.md, "A washout in the
+    # spinning frame"): a set point fixed in the spinning frame cannot be held and locks
+    # the vehicle into an orbit that turns with the spin
+    ref_washout: float = 0.1
     # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
     # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),
     # with the propellers' gyroscopic moment in A_r; (1.0,) and False: one fixed design.
@@ -140,7 +152,7 @@ class OuterLoopDesign:
                 "spin_band": self.spin_band, "trim_band": self.trim_band, "spin_slew": self.spin_slew,
                 "pv_xy": wx, "pv_z": wz, "v_max_xy": self.v_max_xy, "v_max_z": self.v_max_z,
                 "descent_accel": self.descent_accel,
-                "int_zone_xy": self.int_zone_xy}
+                "int_zone_xy": self.int_zone_xy, "ref_washout": self.ref_washout}
 
     def as_dict(self):
         return asdict(self)
@@ -154,7 +166,7 @@ class OuterLoopDesign:
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
                    v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   schedule_bounds=None)
+                   schedule_bounds=None, ref_washout=0.0)
 
     @classmethod
     def fixed(cls):
@@ -165,7 +177,7 @@ class OuterLoopDesign:
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None)
+                   trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None, ref_washout=0.0)
 
 
 @dataclass(frozen=True)

@@ -327,6 +327,10 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
     return RL_ERR_ARG;
   for (i = 0; i + 1 < d->nsched; ++i)
     if (!(d->sched_down[i + 1] < d->sched_up[i])) return RL_ERR_ARG;
+  /* the washout: off, or a gain within (0, 1] */
+  if (!(d->ref_washout >= RL_C(0.0)) ||
+      (d->ref_washout > RL_C(0.0) && !(d->wash_k > RL_C(0.0) && d->wash_k <= RL_C(1.0))))
+    return RL_ERR_ARG;
   for (i = 0; i < 4; ++i) {
     const rl_inner_design* in = &d->inner[i];
     if (d->det_enable && (d->det_window < 2 || d->det_window > RL_DET_N_MAX || d->det_persist < 1))
@@ -535,6 +539,25 @@ static void outer_references(rl_controller* ctl, const rl_real* x, const rl_real
   /* Eq. 31: (u~1, u~2) = R(psi)^T (uu1, uu2), (sp, cp) = (sin psi, cos psi) */
   u1 = (sp * a[0] - cp * a[1]) / ut3;
   u2 = (cp * a[0] + sp * a[1]) / ut3;
+  if (d->ref_washout > RL_C(0.0)) {
+    /* the washout in the spinning frame (docs/robustness.md, "A washout in the
+     * spinning frame"): one torque axis cannot hold a tilt that is fixed in
+     * this frame, and a set point fixed in it locks the vehicle into an orbit
+     * that turns with the spin.  A set point fixed on Earth turns here at the
+     * spin, far above the corner, and passes.  Backward Euler, from the first
+     * fault-tolerant sample on (no step at the hand-over). */
+    if (ctl->samples_ft == 0) {
+      ctl->wash_out[0] = u1;
+      ctl->wash_out[1] = u2;
+    } else {
+      ctl->wash_out[0] = d->wash_k * (ctl->wash_out[0] + u1 - ctl->wash_in[0]);
+      ctl->wash_out[1] = d->wash_k * (ctl->wash_out[1] + u2 - ctl->wash_in[1]);
+    }
+    ctl->wash_in[0] = u1;
+    ctl->wash_in[1] = u2;
+    u1 = ctl->wash_out[0];
+    u2 = ctl->wash_out[1];
+  }
   /* Eq. 29b: phi_d = u~1 / u~3, theta_d = u~2 / u~3 (bounded) */
   ctl->ref[0] = clamp(u1, -lim, lim);
   ctl->ref[1] = clamp(u2, -lim, lim);

@@ -181,6 +181,9 @@ typedef struct {
   rl_real trim_band;    /* hover trim (the integral) of u~3: within +-trim_band g */
   rl_real spin_slew;    /* the spin set point moves at most this fast (rad/s^2); 0: a step */
   rl_real int_zone_xy;  /* m: the horizontal integrators run only within this of the target, per axis (0: always) */
+  rl_real ref_washout;  /* rad/s: the fault-tolerant tilt set points' washout in the spinning (yawed)
+                         * frame, a first-order high-pass at this corner (0: off) */
+  rl_real wash_k;       /* its gain per outer sample, 1 / (1 + ref_washout * outer period) */
   int outer_every;      /* the outer loop runs every outer_every samples */
   int torque_priority;  /* 1: a saturating working pair keeps its difference (the kept torque) */
   int pitch_frame;      /* 1: the lost axis is always the middle (pitch) angle: rotors 2 and 4 are
@@ -257,6 +260,10 @@ typedef struct {
   int det_count;       /* consecutive samples it did */
   int detected;        /* 1: the hand-over came from the detector */
   rl_real det_score;   /* last residual / complete-loss residual of the candidate */
+  /* the tilt set points' washout (ref_washout): its last input and output, (u~1, u~2) / u~3
+   * before the bound */
+  rl_real wash_in[2];
+  rl_real wash_out[2];
 } rl_controller;
 
 /* Start healthy, holding `position` (m) and `yaw` (rad), with design `d`. */
