@@ -172,11 +172,11 @@ def _mirror_gap(outer):
 def test_the_rotor_2_flight_is_the_mirror_image_of_the_rotor_1_flight():
     """The plant is mirror-symmetric (the reflection maps rotor 1's loss onto
     rotor 2's, spins included): with the pitch frame the two ideal-world failure
-    flights stay mirror images (0.024 deg, 10.5 mm measured over 18 m of
+    flights stay mirror images (0.026 deg, 10.2 mm measured over 18 m of
     excursion: the healthy law's own ZYX angles before the failure; 0.045 deg
     and 16.2 mm when the flight still moved four times through the lightest
     design, before its bound at 0.88); flown by their own laws they part by
-    0.57 deg and 0.42 m (measured)."""
+    0.56 deg and 0.42 m (measured)."""
     att, pos = _mirror_gap(OuterLoopDesign())
     assert att < 0.04 and pos < 0.016
     att0, pos0 = _mirror_gap(OuterLoopDesign(pitch_frame=False))
