@@ -102,8 +102,14 @@ def test_without_bounds_the_thresholds_are_the_midpoints():
     0.88,
 ])
 def test_bad_schedule_bounds_are_refused(bounds):
-    with pytest.raises(ValueError, match="schedule_bounds"):
+    """A one-line ValueError naming the option, nothing else (an IndexError
+    from a count nobody checked is a failure too)."""
+    try:
         build_design(outer=OuterLoopDesign(schedule_bounds=bounds))
+    except Exception as e:    # noqa: BLE001 - the kind of error is what is tested
+        assert isinstance(e, ValueError) and "schedule_bounds" in str(e) and "\n" not in str(e), repr(e)
+    else:
+        pytest.fail(f"schedule_bounds={bounds!r} was accepted")
 
 
 def _hover():
