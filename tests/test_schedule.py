@@ -109,7 +109,7 @@ def test_bad_schedule_bounds_are_refused(bounds):
     except Exception as e:    # noqa: BLE001 - the kind of error is what is tested
         assert isinstance(e, ValueError) and "schedule_bounds" in str(e) and "\n" not in str(e), repr(e)
     else:
-        pytest.fail(f"schedule_bounds={bounds!r} was accepted")
+        raise AssertionError(f"schedule_bounds={bounds!r} was accepted")
 
 
 def _hover():
