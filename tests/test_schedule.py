@@ -95,7 +95,8 @@ def test_without_bounds_the_thresholds_are_the_midpoints():
 @pytest.mark.parametrize("bounds", [
     (0.88, 1.075, 1.225, 1.375),            # one short
     (0.86, 1.075, 1.225, 1.375, 1.525, 1.7),
-    (0.86, 1.16, 1.225, 1.375, 1.525),      # past its upper design (1.15)
+    (0.88, 1.16, 1.225, 1.375, 1.525),      # past its upper design (1.15)
+    (0.88, 1.14, 1.225, 1.375, 1.525),      # within the hysteresis of its upper design
     (0.84, 1.075, 1.225, 1.375, 1.525),     # within the hysteresis of 0.85
     (float("nan"), 1.075, 1.225, 1.375, 1.525),
     (True, 1.075, 1.225, 1.375, 1.525),

@@ -10,8 +10,9 @@ frame").
   (1 - k/z) at z = exp(-j r h), k = 1 / (1 + w h) (its frequency response,
   evaluated here, plus the start's transient k^n; the controller runs its
   recursion in time).
-* Off (0), the set point is held; a bad corner or gain is refused by the
-  Python design and by rl_init_design.
+* Off (0), the set point is held; a corner that is not a number of rad/s
+  in [0, pi / h) is refused by the Python design, a bad corner or gain by
+  rl_init_design.
 
 The flights are the controller alone, fed by hand: 2 m beside the target
 (outside the horizontal integrators' 1 m zone) at its altitude, at rest,
@@ -106,10 +107,21 @@ def test_the_paper_designs_have_no_washout():
     assert OuterLoopDesign.legacy().ref_washout == 0.0
 
 
-@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), True])
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), True, "0.1", None, 1e50,
+                                 math.pi / H])
 def test_a_bad_corner_is_refused(bad):
-    with pytest.raises(ValueError, match="ref_washout"):
+    """A one-line ValueError naming the option: not a number, negative, or at
+    or above the outer loop's Nyquist rate (pi / 10 ms; 1e50 would make the
+    gain underflow in the float build)."""
+    with pytest.raises(ValueError, match="ref_washout") as e:
         build_design(outer=OuterLoopDesign(ref_washout=bad))
+    assert "\n" not in str(e.value)
+
+
+def test_a_corner_just_below_the_nyquist_rate_is_accepted():
+    d = build_design(outer=OuterLoopDesign(ref_washout=0.999 * math.pi / H), precision="float")
+    assert d.struct.wash_k == pytest.approx(1.0 / (1.0 + 0.999 * math.pi), rel=1e-6)
+    OnboardController(d, position=(0, 0, 2), yaw=0.0)
 
 
 @pytest.mark.parametrize("field, value", [("wash_k", 0.0), ("wash_k", 1.5), ("wash_k", float("nan")),

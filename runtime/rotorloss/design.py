@@ -152,12 +152,11 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     for k, v in nominal.gains().items():
         setattr(D, k, v)
     og = outer.gains()
+    _check_washout(og["ref_washout"], og["outer_period"])
     for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
               "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "descent_accel",
               "int_zone_xy", "ref_washout"):
         setattr(D, k, og[k])
-    if isinstance(og["ref_washout"], bool) or not (math.isfinite(og["ref_washout"]) and og["ref_washout"] >= 0):
-        raise ValueError(f"ref_washout must be a finite number of rad/s >= 0 (0: off), got {og['ref_washout']!r}")
     D.tilt_ref_max_healthy = og["tilt_ref_max"]
     D.torque_priority = int(bool(outer.torque_priority))
     D.pitch_frame = int(bool(outer.pitch_frame))
@@ -217,6 +216,17 @@ def _schedule(outer, inner):
         raise ValueError(f"schedule hysteresis must be within [0, {gap / 2:g}) (half the closest "
                          f"two designs), got {h!r}")
     return sched
+
+
+def _check_washout(w, outer_period):
+    """The tilt set points' washout corner (rad/s): 0 (off), or a number above
+    0 and below the outer loop's Nyquist rate pi / period (its gain per outer
+    sample then stays above 1 / (1 + pi), representable in either precision)."""
+    nyquist = math.pi / outer_period
+    if (isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w)
+            or not 0.0 <= w < nyquist):
+        raise ValueError(f"ref_washout must be 0 (off) or a number of rad/s below the outer loop's "
+                         f"Nyquist rate {nyquist:.4g}, got {w!r}")
 
 
 def _bounds(outer, sched):
