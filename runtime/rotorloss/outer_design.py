@@ -37,8 +37,8 @@ The rotation of Eq. (31) uses the measured yaw without phase advance: an
 Earth-fixed tilt is an exact zero-input motion of the spinning vehicle
 (p = q = 0), so the state-feedback inner loop tracks it without lag.  A
 tilt fixed in the spinning frame is the opposite: one torque axis cannot
-hold it, and a set point that stays fixed there (the error of an orbit
-that turns with the spin) holds the vehicle in that orbit.  The set points
+hold an arbitrary one, and a set point that stays fixed there (the error
+of an orbit that turns with the spin) can hold the vehicle in that orbit.  The set points
 therefore pass a first-order high-pass in the spinning frame at
 ref_washout = 0.1 rad/s, twenty times below the hover spin, where an
 Earth-fixed set point turns (docs/robustness.md, "A washout in the spinning
@@ -76,8 +76,8 @@ class OuterLoopDesign:
                                # 2 m before "The integrators' zone, narrowed" of docs/robustness.md)
     # rad/s: the tilt set points' washout in the spinning frame, a high-pass at this
     # corner far below the hover spin (0: off; docs/robustness.md, "A washout in the
-    # spinning frame"): a set point fixed in the spinning frame cannot be held and locks
-    # the vehicle into an orbit that turns with the spin
+    # spinning frame"): an arbitrary set point fixed in the spinning frame cannot be held,
+    # and one can lock the vehicle into an orbit that turns with the spin
     ref_washout: float = 0.1
     # the fault-tolerant inner loop scheduled on the hover spin (docs/robustness.md):
     # designs at these hover-spin ratios rho (the design vehicle with k_r / rho),

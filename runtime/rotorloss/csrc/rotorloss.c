@@ -541,9 +541,9 @@ static void outer_references(rl_controller* ctl, const rl_real* x, const rl_real
   u2 = (cp * a[0] + sp * a[1]) / ut3;
   if (d->ref_washout > RL_C(0.0)) {
     /* the washout in the spinning frame (docs/robustness.md, "A washout in the
-     * spinning frame"): one torque axis cannot hold a tilt that is fixed in
-     * this frame, and a set point fixed in it locks the vehicle into an orbit
-     * that turns with the spin.  A set point fixed on Earth turns here at the
+     * spinning frame"): one torque axis cannot hold an arbitrary tilt fixed
+     * in this frame, and a set point fixed in it can lock the vehicle into an
+     * orbit that turns with the spin.  A set point fixed on Earth turns here at the
      * spin, far above the corner, and passes.  Backward Euler, from the first
      * fault-tolerant sample on (no step at the hand-over). */
     if (ctl->samples_ft == 0) {
