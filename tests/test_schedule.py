@@ -97,7 +97,8 @@ def test_without_bounds_the_thresholds_are_the_midpoints():
     (0.86, 1.075, 1.225, 1.375, 1.525, 1.7),
     (0.88, 1.16, 1.225, 1.375, 1.525),      # past its upper design (1.15)
     (0.88, 1.14, 1.225, 1.375, 1.525),      # within the hysteresis of its upper design
-    (0.84, 1.075, 1.225, 1.375, 1.525),     # within the hysteresis of 0.85
+    (0.84, 1.075, 1.225, 1.375, 1.525),     # below its lower design (0.85)
+    (0.86, 1.075, 1.225, 1.375, 1.525),     # within the hysteresis of its lower design
     (float("nan"), 1.075, 1.225, 1.375, 1.525),
     (True, 1.075, 1.225, 1.375, 1.525),
     0.88,

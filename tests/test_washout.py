@@ -118,6 +118,21 @@ def test_a_bad_corner_is_refused(bad):
     assert "\n" not in str(e.value)
 
 
+def test_the_nyquist_rate_is_the_flown_outer_loop_s():
+    """At 50 Hz the outer loop runs every sample (h = 20 ms): a corner just
+    below pi / 10 ms is above that loop's Nyquist rate and refused."""
+    with pytest.raises(ValueError, match="ref_washout"):
+        build_design(rate_hz=50.0, outer=OuterLoopDesign(ref_washout=0.999 * math.pi / H))
+    d = build_design(rate_hz=50.0, outer=OuterLoopDesign(ref_washout=0.999 * math.pi / 0.02))
+    assert d.struct.outer_every == 1
+
+
+def test_numpy_numbers_are_corners_too():
+    assert build_design(outer=OuterLoopDesign(ref_washout=np.float32(0.1))).struct.wash_k == \
+        pytest.approx(1.0 / (1.0 + 0.1 * H), rel=1e-7)
+    assert build_design(outer=OuterLoopDesign(ref_washout=np.int64(0))).struct.ref_washout == 0.0
+
+
 def test_a_corner_just_below_the_nyquist_rate_is_accepted():
     d = build_design(outer=OuterLoopDesign(ref_washout=0.999 * math.pi / H), precision="float")
     assert d.struct.wash_k == pytest.approx(1.0 / (1.0 + 0.999 * math.pi), rel=1e-6)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import numbers
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
@@ -152,7 +153,9 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     for k, v in nominal.gains().items():
         setattr(D, k, v)
     og = outer.gains()
-    _check_washout(og["ref_washout"], og["outer_period"])
+    # the outer loop runs every whole number of controller periods nearest its period
+    outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
+    _check_washout(og["ref_washout"], outer_every / float(rate_hz))
     for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
               "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "descent_accel",
               "int_zone_xy", "ref_washout"):
@@ -181,8 +184,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
                                     weights, sched, D.sched_home)
         ctypes.memmove(ctypes.addressof(D.inner[j - 1]), image, len(image))
         r_bars.append(r_bar)
-    # the outer loop runs every whole number of controller periods nearest its period
-    D.outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
+    D.outer_every = outer_every
     # the washout's gain per outer sample (backward Euler, rotorloss.c)
     D.wash_k = 1.0 / (1.0 + og["ref_washout"] * D.outer_every / float(rate_hz))
     return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
@@ -218,12 +220,13 @@ def _schedule(outer, inner):
     return sched
 
 
-def _check_washout(w, outer_period):
-    """The tilt set points' washout corner (rad/s): 0 (off), or a number above
-    0 and below the outer loop's Nyquist rate pi / period (its gain per outer
-    sample then stays above 1 / (1 + pi), representable in either precision)."""
-    nyquist = math.pi / outer_period
-    if (isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w)
+def _check_washout(w, h):
+    """The tilt set points' washout corner (rad/s): 0 (off), or a real number
+    below the Nyquist rate pi / h of the outer loop as flown (h: its sample
+    period; the gain per outer sample then stays above 1 / (1 + pi),
+    representable in either precision)."""
+    nyquist = math.pi / h
+    if (isinstance(w, bool) or not isinstance(w, numbers.Real) or not math.isfinite(w)
             or not 0.0 <= w < nyquist):
         raise ValueError(f"ref_washout must be 0 (off) or a number of rad/s below the outer loop's "
                          f"Nyquist rate {nyquist:.4g}, got {w!r}")
