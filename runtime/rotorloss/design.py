@@ -155,7 +155,8 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     og = outer.gains()
     # the outer loop runs every whole number of controller periods nearest its period
     outer_every = max(1, int(round(og["outer_period"] * rate_hz)))
-    _check_washout(og["ref_washout"], outer_every / float(rate_hz))
+    h_outer = outer_every / float(rate_hz)
+    _check_washout(og["ref_washout"], h_outer)
     for k in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "tilt_ref_max", "spin_band",
               "trim_band", "spin_slew", "pv_xy", "pv_z", "v_max_xy", "v_max_z", "descent_accel",
               "int_zone_xy", "ref_washout"):
@@ -186,7 +187,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         r_bars.append(r_bar)
     D.outer_every = outer_every
     # the washout's gain per outer sample (backward Euler, rotorloss.c)
-    D.wash_k = 1.0 / (1.0 + og["ref_washout"] * D.outer_every / float(rate_hz))
+    D.wash_k = 1.0 / (1.0 + og["ref_washout"] * h_outer)
     return Design(vehicle=vehicle, rate_hz=float(rate_hz), precision=precision, inner=inner,
                   crossover=(crossover if crossover is not None else DEFAULT_CROSSOVER)
                   if inner == "full" else None,

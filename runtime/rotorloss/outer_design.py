@@ -38,8 +38,8 @@ Earth-fixed tilt is an exact zero-input motion of the spinning vehicle
 (p = q = 0), so the state-feedback inner loop tracks it without lag.  A
 tilt fixed in the spinning frame is the opposite: one torque axis cannot
 hold an arbitrary one, and a set point that stays fixed there (the error
-of an orbit that turns with the spin) can hold the vehicle in that orbit.  The set points
-therefore pass a first-order high-pass in the spinning frame at
+of an orbit that turns with the spin) can hold the vehicle in that orbit.
+The set points therefore pass a first-order high-pass in the spinning frame at
 ref_washout = 0.1 rad/s, twenty times below the hover spin, where an
 Earth-fixed set point turns (docs/robustness.md, "A washout in the spinning
 frame").
@@ -89,8 +89,8 @@ class OuterLoopDesign:
     # the hover-spin ratio between each two neighbouring designs at which the
     # controller moves from one to the other (widened by the hysteresis), one per
     # neighbouring pair, or None: the midpoints.  The lightest design takes over
-    # only below 0.88 (the midpoint 0.925 before "The lightest design's reach"
-    # of docs/robustness.md), the others at the midpoints
+    # only below 0.88 (the midpoint 0.925 before; docs/robustness.md, "A washout in
+    # the spinning frame, and the lightest design's reach"), the others at the midpoints
     schedule_bounds: object = (0.88, 1.075, 1.225, 1.375, 1.525)
     gyroscopic: bool = True
     # the propellers' gyroscopic moment designed at this multiple of the design
