@@ -138,7 +138,7 @@ def _scheduled_parked_designs(vehicle, rotor):
     """The parked-rotor designs the controller flies (the default schedule on
     the hover spin, design.scheduled_vehicle), and a report: the home design's,
     with every scheduled design's margins under ``scheduled``."""
-    from .design import scheduled_vehicle
+    from .design import home_index, scheduled_vehicle
     from .failure_case import FailureCase
     from .inner_design import design_parked_rotor_loop
     from .outer_design import OuterLoopDesign
@@ -147,7 +147,7 @@ def _scheduled_parked_designs(vehicle, rotor):
     designs = [(rho, g, design_parked_rotor_loop(FailureCase(rotor, scheduled_vehicle(vehicle, rho)),
                                                  gyroscopic=o.gyroscopic, gyro_scale=g))
                for rho, g in zip(o.schedule, scales)]
-    home_rho, _g, home = min(designs, key=lambda rd: abs(rd[0] - 1.0))
+    home_rho, _g, home = designs[home_index(o.schedule)]
     rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic,
                gyro_scale=list(scales), schedule_bounds=list(o.schedule_thresholds()),
                schedule_hysteresis=o.schedule_hysteresis)

@@ -233,6 +233,12 @@ def _check_washout(w, h):
                          f"Nyquist rate {nyquist:.4g}, got {w!r}")
 
 
+def home_index(sched):
+    """The home design of a schedule: the one nearest the model's r_bar
+    (rho = 1; the first of two equally near), flown from the hand-over."""
+    return int(np.argmin([abs(float(r) - 1.0) for r in sched]))
+
+
 def _bounds(outer, sched):
     """The bounds between the flown schedule's neighbouring designs: the
     outer design's (validated), or none for one design."""
@@ -251,7 +257,7 @@ def _fill_schedule(D, vehicle, sched, bounds, hysteresis):
         raise ValueError(f"a schedule of {n} designs exceeds the controller's capacity "
                          f"(RL_NSCHED_MAX = {len(D.sched_up)})")
     D.nsched = n
-    D.sched_home = int(np.argmin([abs(r - 1.0) for r in sched]))
+    D.sched_home = home_index(sched)
     for k in range(n):  # (the top design has no way up, the bottom one none down: 0, unused)
         D.sched_up[k] = bounds[k] + hysteresis if k + 1 < n else 0.0
         D.sched_down[k] = bounds[k - 1] - hysteresis if k > 0 else 0.0
