@@ -57,28 +57,55 @@ def test_outer_loop_before_the_campaigns():
 
 
 def test_healthy_law_defaults():
-    """robustness.md: the healthy law at 15 rad/s, stiffened to 30 rad/s while
-    max(|p|, |q|) > 1 rad/s; position loops PID with 0.3 rad/s integral action;
-    outer_loop.md: yaw 2 rad/s, position 1 rad/s."""
+    """robustness.md: the healthy law at 15 rad/s; the boost (kp = 30^2, damping
+    ratio 2.5: kd = 150 /s) engages once an Euler rate above 0.35 rad/s moves
+    its angle away from the set point; the priority mixer; position loops PID
+    with 0.3 rad/s integral action; outer_loop.md: yaw 2 rad/s, position 1 rad/s."""
     n = NominalDesign()
-    assert (n.w_att, n.w_att_boost, n.boost_rate, n.w_int) == (15.0, 30.0, 1.0, 0.3)
+    assert (n.w_att, n.w_att_boost, n.boost_damping, n.boost_rate, n.w_int) == (15.0, 30.0, 2.5, 0.35, 0.3)
+    assert (n.boost_departing, n.mixer) == (True, "priority")
     assert (n.w_yaw, n.w_pos) == (2.0, 1.0)
+    g = n.gains()
+    assert (g["kp_att_boost"], g["kd_att_boost"]) == (900.0, 150.0)
+    assert (g["att_boost_departing"], g["mixer_priority"]) == (1, 1)
 
 
 def test_healthy_law_before_the_campaigns():
-    """robustness.md: 30 rad/s attitude, PD position loops, no stiffening."""
+    """robustness.md: 30 rad/s attitude, PD position loops, no stiffening, each
+    rotor clipped on its own."""
     n = NominalDesign.legacy()
-    assert (n.w_att, n.w_int, n.boost_rate) == (30.0, 0.0, 0.0)
+    assert (n.w_att, n.w_int, n.boost_rate, n.mixer) == (30.0, 0.0, 0.0, "clip")
+    assert n.gains()["mixer_priority"] == 0
 
 
-def test_stiffened_attitude_loop_is_critically_damped_at_its_bandwidth():
-    """The stiffened loop's gains place both poles at -w_att_boost: s^2 + kd s + kp = (s + w)^2."""
-    for n in (NominalDesign(), NominalDesign(w_att_boost=41.0)):
+def test_healthy_law_of_the_fixed_controller():
+    """robustness.md: the fixed controller keeps the boost of its day, critically
+    damped at 30 rad/s on any body rate above 1 rad/s, and the clipping mixer."""
+    n = NominalDesign.fixed()
+    assert (n.w_att_boost, n.boost_damping, n.boost_rate, n.boost_departing, n.mixer) == \
+        (30.0, 1.0, 1.0, False, "clip")
+    g = n.gains()
+    assert (g["kp_att_boost"], g["kd_att_boost"], g["att_boost_departing"], g["mixer_priority"]) == \
+        (900.0, 60.0, 0, 0)
+
+
+def test_boost_gains_follow_their_frequency_and_damping():
+    """The boost's gains place its poles where s^2 + 2 zeta w s + w^2 does."""
+    for n in (NominalDesign(), NominalDesign(w_att_boost=41.0), NominalDesign(boost_damping=1.0),
+              NominalDesign(w_att_boost=20.0, boost_damping=3.0)):
         g = n.gains()
-        w = n.w_att_boost
+        w, z = n.w_att_boost, n.boost_damping
         assert g["kp_att_boost"] == pytest.approx(w * w, rel=1e-15)
-        assert g["kd_att_boost"] == pytest.approx(2 * w, rel=1e-15)
+        assert g["kd_att_boost"] == pytest.approx(2 * z * w, rel=1e-15)
         assert g["att_boost_rate"] == n.boost_rate
+
+
+@pytest.mark.parametrize("kw", [{"mixer": "px4"}, {"mixer": None}, {"boost_damping": 0.0},
+                                {"boost_damping": float("nan")}, {"boost_damping": True},
+                                {"boost_damping": "2"}, {"boost_damping": -1.0}])
+def test_bad_healthy_law_options_are_refused(kw):
+    with pytest.raises(ValueError, match="NominalDesign"):
+        NominalDesign(**kw).gains()
 
 
 def test_detector_defaults():

@@ -47,6 +47,7 @@ frame").
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 
 
@@ -180,6 +181,9 @@ class OuterLoopDesign:
                    trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None, ref_washout=0.0)
 
 
+MIXERS = ("priority", "clip")
+
+
 @dataclass(frozen=True)
 class NominalDesign:
     """The healthy quadrotor's controller (before the failure): PD gains on the
@@ -191,8 +195,21 @@ class NominalDesign:
     w_pos: float = 1.0    # rad/s, critically damped position and altitude
     w_yaw: float = 2.0    # rad/s: yaw authority is small (tau_r = d (f1 - f2 + f3 - f4))
     w_int: float = 0.3    # rad/s: integral action of the position loops (0: PD only)
-    w_att_boost: float = 30.0   # rad/s: attitude loop while the body rates are large
-    boost_rate: float = 1.0     # rad/s: max(|p|, |q|) above which w_att_boost flies (0: never)
+    # the boost: a stiffer attitude loop while the attitude departs fast from its set
+    # point (a stopped rotor before the hand-over: the faster the partner rotor is cut,
+    # the less the lost axis spins up; docs/robustness.md, "The healthy law before
+    # the hand-over")
+    w_att_boost: float = 30.0   # rad/s: its natural frequency (kp = w^2)
+    boost_damping: float = 2.5  # its damping ratio (kd = 2 zeta w = 150 /s): a rate loop more
+                                # than an angle loop, 16 deg of phase margin with 30 ms motors
+    boost_rate: float = 0.35    # rad/s: Euler rate above which it engages (0: never); off
+                                # again once max(|p|, |q|) < half of it
+    boost_departing: bool = True  # engage only while the rate moves the angle away from its
+                                  # set point (False: on any large rate, manoeuvres included)
+    # saturation of the healthy command: "priority" (the collective and the tilt
+    # torques first, yaw last; with one side out of range the collective gives
+    # way) or "clip" (each rotor clipped on its own)
+    mixer: str = "priority"
     # vertical speed limits of the healthy altitude loop (0: none): PX4's defaults
     # (MPC_Z_VEL_MAX_UP 3 m/s, MPC_Z_VEL_MAX_DN 1 m/s; 1 m/s both ways, the fault-
     # tolerant loop's v_max_z, before the fast climbs of docs/robustness.md)
@@ -203,22 +220,30 @@ class NominalDesign:
     def legacy(cls):
         """The healthy law before the robustness campaigns: 30 rad/s attitude, PD
         position, no vertical speed limit."""
-        return cls(w_att=30.0, w_int=0.0, boost_rate=0.0, v_up=0.0, v_down=0.0)
+        return cls(w_att=30.0, w_int=0.0, boost_rate=0.0, v_up=0.0, v_down=0.0, mixer="clip")
 
     @classmethod
     def fixed(cls):
         """The healthy law of the controller before the hover-spin scheduling:
-        the defaults, with 1 m/s climbs and descents."""
-        return cls(v_up=1.0, v_down=1.0)
+        the defaults of then: 1 m/s climbs and descents, the boost critically
+        damped on any body rate above 1 rad/s, each rotor clipped on its own."""
+        return cls(v_up=1.0, v_down=1.0, boost_damping=1.0, boost_rate=1.0, boost_departing=False,
+                   mixer="clip")
 
     def gains(self):
         """PD attitude gains; position and altitude PID with the characteristic
         polynomial (s + w_pos)^2 (s + w_int) (PD at (s + w_pos)^2 when w_int = 0)."""
         w, wi = self.w_pos, self.w_int
         kp, kd, ki = w ** 2 + 2 * w * wi, 2 * w + wi, w ** 2 * wi
+        if self.mixer not in MIXERS:
+            raise ValueError(f"NominalDesign.mixer must be one of {', '.join(MIXERS)}, got {self.mixer!r}")
+        z = self.boost_damping
+        if isinstance(z, bool) or not isinstance(z, numbers.Real) or not (math.isfinite(z) and z > 0):
+            raise ValueError(f"NominalDesign.boost_damping must be a finite number > 0, got {z!r}")
         return {"kp_att": self.w_att ** 2, "kd_att": 2 * self.w_att,
-                "kp_att_boost": self.w_att_boost ** 2, "kd_att_boost": 2 * self.w_att_boost,
-                "att_boost_rate": self.boost_rate,
+                "kp_att_boost": self.w_att_boost ** 2, "kd_att_boost": 2 * z * self.w_att_boost,
+                "att_boost_rate": self.boost_rate, "att_boost_departing": int(bool(self.boost_departing)),
+                "mixer_priority": int(self.mixer == "priority"),
                 "kp_yaw": self.w_yaw ** 2, "kd_yaw": 2 * self.w_yaw,
                 "kp_pos": kp, "kd_pos": kd, "ki_pos": ki, "pv_pos": kp / kd,
                 "kp_alt": kp, "kd_alt": kd, "ki_alt": ki, "pv_alt": kp / kd,

@@ -431,6 +431,50 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   return 0;
 }
 
+/* The healthy command's saturation by priority, PX4's mixer order: the
+ * collective and the two tilt torques first, yaw last.  The yaw pattern
+ * yp (1, -1, 1, -1), yp = (f1 - f2 + f3 - f4) / 4, is orthogonal to the
+ * collective (1, 1, 1, 1) and to the tilt patterns f1 - f3 and f2 - f4, so
+ * removing it leaves those three as they were.  It is scaled to the headroom
+ * the rest leaves (none while the rest saturates).  Then, with only one side
+ * out of range, all four rotors move together as far as the other side
+ * allows: the collective gives way, the tilt torques are kept.  A command
+ * within range is returned unchanged. */
+static void mix_priority(const rl_design* d, rl_real* f) {
+  static const rl_real sign[4] = {RL_C(1.0), RL_C(-1.0), RL_C(1.0), RL_C(-1.0)};
+  const rl_real yp = RL_C(0.25) * (f[0] - f[1] + f[2] - f[3]);
+  rl_real a[4], s = RL_C(1.0), lo, hi, shift = RL_C(0.0);
+  int i;
+  for (i = 0; i < 4; ++i) {
+    const rl_real b = yp * sign[i]; /* this rotor's share of the yaw pattern */
+    a[i] = f[i] - b;
+    if (a[i] < d->f_min || a[i] > d->f_max) {
+      s = RL_C(0.0);
+    } else if (a[i] + b > d->f_max) { /* then b > 0: the ratio lies in [0, 1) */
+      const rl_real r = (d->f_max - a[i]) / b;
+      if (r < s) s = r;
+    } else if (a[i] + b < d->f_min) { /* then b < 0 */
+      const rl_real r = (d->f_min - a[i]) / b;
+      if (r < s) s = r;
+    }
+  }
+  if (s == RL_C(1.0)) return; /* within range (or not finite: rl_step refuses it) */
+  for (i = 0; i < 4; ++i) f[i] = a[i] + s * yp * sign[i];
+  lo = hi = f[0];
+  for (i = 1; i < 4; ++i) {
+    if (f[i] < lo) lo = f[i];
+    if (f[i] > hi) hi = f[i];
+  }
+  if (lo < d->f_min && hi < d->f_max) {
+    shift = d->f_min - lo;
+    if (shift > d->f_max - hi) shift = d->f_max - hi;
+  } else if (hi > d->f_max && lo > d->f_min) {
+    shift = d->f_max - hi;
+    if (shift < d->f_min - lo) shift = d->f_min - lo;
+  }
+  for (i = 0; i < 4; ++i) f[i] += shift;
+}
+
 /* Healthy quadrotor: position PD(+I) -> small-angle attitude set points, and
  * the derived feedback linearization of (phi, theta, psi, z). */
 static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
@@ -451,13 +495,21 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
   ctl->ref[2] = RL_C(0.0);
   {
     /* attitude gains: gentle in normal flight (motor lag leaves them stable),
-     * stiff while the body rates are large (a stopped rotor before the
-     * hand-over: the faster the partner rotor is cut, the less tilt builds) */
+     * stiff while the attitude departs fast from its set point (a stopped
+     * rotor before the hand-over: the faster the partner rotor is cut, the
+     * less the lost axis spins up) */
     const rl_real rate = RL_FABS(x[3]) > RL_FABS(x[4]) ? RL_FABS(x[3]) : RL_FABS(x[4]);
+    const rl_real rb = d->att_boost_rate;
     rl_real kp = d->kp_att, kd = d->kd_att;
-    if (d->att_boost_rate > RL_C(0.0)) {
-      if (rate > d->att_boost_rate) ctl->att_boost = 1;
-      else if (rate < RL_C(0.5) * d->att_boost_rate) ctl->att_boost = 0;
+    if (rb > RL_C(0.0)) {
+      int engage;
+      if (d->att_boost_departing) /* moving away from the set point, not towards it */
+        engage = (RL_FABS(dy[0]) > rb && dy[0] * (y[0] - ctl->ref[0]) > RL_C(0.0)) ||
+                 (RL_FABS(dy[1]) > rb && dy[1] * (y[1] - ctl->ref[1]) > RL_C(0.0));
+      else
+        engage = rate > rb;
+      if (engage) ctl->att_boost = 1;
+      else if (rate < RL_C(0.5) * rb) ctl->att_boost = 0;
       if (ctl->att_boost) {
         kp = d->kp_att_boost;
         kd = d->kd_att_boost;
@@ -473,6 +525,7 @@ static void healthy_step(rl_controller* ctl, const rl_real* x, rl_real* f_cmd) {
                     d->pv_alt * e[2] + ctl->vel_ff[2] > RL_C(0.0) ? d->v_up_healthy : d->v_down_healthy,
                     &sz) + ctl->acc_ff[2];
   rl_nominal_law_eval(x, w, d->k, f_cmd);
+  if (d->mixer_priority) mix_priority(d, f_cmd);
   /* integrate only while no set point saturates */
   if (RL_FABS(ctl->ref[0]) < lim && RL_FABS(ctl->ref[1]) < lim) {
     ctl->hi[0] += d->Ts * sx;

@@ -142,9 +142,12 @@ typedef struct {
   /* healthy law: PD on the linearized (phi, theta, psi, z), PD + I position loop */
   rl_real kp_att;
   rl_real kd_att;
-  rl_real kp_att_boost;   /* stiffer attitude gains while max(|p|, |q|) > att_boost_rate */
+  rl_real kp_att_boost;   /* stiffer attitude gains once an Euler rate passes att_boost_rate */
   rl_real kd_att_boost;
-  rl_real att_boost_rate; /* rad/s (0: never); back to kp_att below half of it */
+  rl_real att_boost_rate; /* rad/s (0: never); back to kp_att once max(|p|, |q|) is below half of it */
+  int att_boost_departing; /* 1: it engages only while that rate moves its angle away from the set point */
+  int mixer_priority;     /* 1: the healthy command saturates by priority (collective and tilt
+                           * torques first, yaw last); 0: each rotor clipped on its own */
   rl_real kp_yaw;
   rl_real kd_yaw;
   rl_real kp_pos;
