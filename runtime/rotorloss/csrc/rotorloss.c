@@ -439,12 +439,16 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
  * the rest leaves (none while the rest saturates).  Then, with only one side
  * out of range, all four rotors move together as far as the other side
  * allows: the collective gives way, the tilt torques are kept.  A command
- * within range is returned unchanged. */
+ * within range is returned unchanged (as one that is not finite: rl_step
+ * refuses it). */
 static void mix_priority(const rl_design* d, rl_real* f) {
   static const rl_real sign[4] = {RL_C(1.0), RL_C(-1.0), RL_C(1.0), RL_C(-1.0)};
   const rl_real yp = RL_C(0.25) * (f[0] - f[1] + f[2] - f[3]);
   rl_real a[4], s = RL_C(1.0), lo, hi, shift = RL_C(0.0);
   int i;
+  if (f[0] >= d->f_min && f[0] <= d->f_max && f[1] >= d->f_min && f[1] <= d->f_max &&
+      f[2] >= d->f_min && f[2] <= d->f_max && f[3] >= d->f_min && f[3] <= d->f_max)
+    return;
   for (i = 0; i < 4; ++i) {
     const rl_real b = yp * sign[i]; /* this rotor's share of the yaw pattern */
     a[i] = f[i] - b;
@@ -458,7 +462,7 @@ static void mix_priority(const rl_design* d, rl_real* f) {
       if (r < s) s = r;
     }
   }
-  if (s == RL_C(1.0)) return; /* within range (or not finite: rl_step refuses it) */
+  if (s == RL_C(1.0)) return; /* not finite */
   for (i = 0; i < 4; ++i) f[i] = a[i] + s * yp * sign[i];
   lo = hi = f[0];
   for (i = 1; i < 4; ++i) {

@@ -1,0 +1,171 @@
+"""The healthy law before a hand-over: its saturation by priority and its boost
+(csrc/rotorloss.c: mix_priority, healthy_step; docs/robustness.md, "The healthy
+law before the hand-over").
+
+Expected values are invariants of the rules, never the code's own output: the
+raw command is the same law with bounds too wide to clip (a design whose
+f_min, f_max are +-1e3 N), and the priority command must keep its collective
+and tilt patterns, scale only its yaw pattern, and stay within the bounds.
+The closed-loop checks are measured facts of the ideal world.
+"""
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rotorloss import FailureCase
+from rotorloss import scenarios as sc
+from rotorloss.controller import OnboardController
+from rotorloss.design import build_design
+from rotorloss.outer_design import DetectorDesign, NominalDesign
+
+SIGN = np.array([1.0, -1.0, 1.0, -1.0])   # the yaw pattern f1 - f2 + f3 - f4
+
+
+@lru_cache(maxsize=None)
+def designs():
+    """(priority, raw): the default healthy law, and the clipping one with bounds that never clip."""
+    prio = build_design(nominal=NominalDesign(), detector=DetectorDesign(enable=False))
+    raw = build_design(nominal=NominalDesign(mixer="clip"), detector=DetectorDesign(enable=False))
+    raw.struct.f_min, raw.struct.f_max = -1e3, 1e3
+    return prio, raw
+
+
+def command(design, meas):
+    ctl = OnboardController(design, position=(0.0, 0.0, 2.0))
+    code, f = ctl.step(meas)
+    assert code == 0
+    return f
+
+
+def patterns(f):
+    """collective, the two tilt differences, the yaw share."""
+    return f.sum(), f[0] - f[2], f[1] - f[3], 0.25 * (f @ SIGN)
+
+
+angles = st.floats(-0.5, 0.5)
+rates = st.floats(-6.0, 6.0)
+offsets = st.floats(-3.0, 3.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(phi=angles, theta=angles, psi=st.floats(-3.0, 3.0), p=rates, q=rates, r=st.floats(-4.0, 4.0),
+       dx=offsets, dy=offsets, dz=offsets, vz=st.floats(-3.0, 3.0))
+def test_priority_keeps_collective_and_tilt_and_gives_up_yaw(phi, theta, psi, p, q, r, dx, dy, dz, vz):
+    prio, raw_design = designs()
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    meas = np.array([phi, theta, psi, p, q, r, dx, dy, 2.0 + dz, 0.0, 0.0, vz])
+    raw = command(raw_design, meas)
+    out = command(prio, meas)
+    tol = 1e-12 * (1.0 + np.abs(raw).max())
+    assert np.all(out >= lo) and np.all(out <= hi)
+    if np.all((raw >= lo) & (raw <= hi)):
+        np.testing.assert_array_equal(out, raw)           # within range: untouched
+        return
+    c_raw, t1_raw, t2_raw, y_raw = patterns(raw)
+    c, t1, t2, y = patterns(out)
+    yaw_free = raw - y_raw * SIGN
+    if np.all((yaw_free >= lo) & (yaw_free <= hi)):
+        # only the yaw share gives way, to the largest part that fits
+        assert (c, t1, t2) == pytest.approx((c_raw, t1_raw, t2_raw), abs=4 * tol)
+        s = y / y_raw
+        assert -1e-12 <= s <= 1.0 + 1e-12
+        assert np.min(np.minimum(out - lo, hi - out)) <= 4 * tol   # a rotor at its bound
+        return
+    below, above = yaw_free.min() < lo, yaw_free.max() > hi
+    if below != above and yaw_free.max() - yaw_free.min() <= hi - lo:
+        # one side out: no yaw, the tilt torques kept, the collective gives way to the bound
+        assert y == pytest.approx(0.0, abs=4 * tol)
+        assert (t1, t2) == pytest.approx((t1_raw, t2_raw), abs=4 * tol)
+        assert (out.min() if below else out.max()) == pytest.approx(lo if below else hi, abs=4 * tol)
+
+
+def test_a_saturating_command_is_met_by_the_rules():
+    """One state that saturates the tilt command (a large roll rate away from level)
+    exercises the one-side branch: the test above does not pass vacuously."""
+    prio, raw_design = designs()
+    meas = np.array([0.05, 0.0, 0.0, 0.8, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    raw, out = command(raw_design, meas), command(prio, meas)
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    yaw_free = raw - patterns(raw)[3] * SIGN
+    assert yaw_free.min() < lo and yaw_free.max() < hi   # one side out
+    assert patterns(out)[3] == pytest.approx(0.0, abs=1e-12)
+    assert patterns(out)[2] == pytest.approx(patterns(raw)[2], rel=1e-12)
+    assert out.min() == pytest.approx(lo, abs=1e-12)
+    # clipping each rotor on its own would have lost that tilt torque
+    clipped = np.clip(raw, lo, hi)
+    assert abs(patterns(clipped)[2]) < abs(patterns(raw)[2]) - 0.1
+
+
+def test_a_saturating_yaw_command_is_scaled_to_the_headroom():
+    """A yaw error and rate that alone ask for more than the rotors have (the yaw
+    branch): the collective stays, two rotors sit at f_min, the yaw share keeps
+    its sign and shrinks to what fits."""
+    prio, raw_design = designs()
+    meas = np.array([0.0, 0.0, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    raw, out = command(raw_design, meas), command(prio, meas)
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    c_raw, _, _, y_raw = patterns(raw)
+    c, t1, t2, y = patterns(out)
+    yaw_free = raw - y_raw * SIGN
+    assert np.all((yaw_free >= lo) & (yaw_free <= hi)) and not np.all((raw >= lo) & (raw <= hi))
+    assert c == pytest.approx(c_raw, rel=1e-12) and (t1, t2) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert 0.0 < y / y_raw < 1.0
+    np.testing.assert_allclose(out[[0, 2]] if y < 0 else out[[1, 3]], lo, atol=1e-12)
+
+
+def boost_after(meas, **nominal):
+    d = build_design(nominal=NominalDesign(**nominal), detector=DetectorDesign(enable=False))
+    ctl = OnboardController(d, position=(0.0, 0.0, 2.0))
+    ctl.step(meas)
+    return ctl.state.att_boost, ctl
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_the_boost_engages_on_a_departing_rate_only(axis):
+    """At the hold point the set points are level: a rate that moves the tilt away
+    from level engages the boost, the same rate back towards level does not, and
+    neither does a departing rate below the threshold (0.35 rad/s)."""
+    def meas(angle, rate):
+        m = np.zeros(12)
+        m[8] = 2.0
+        m[axis], m[3 + axis] = angle, rate
+        return m
+    assert boost_after(meas(0.05, 0.5))[0] == 1
+    assert boost_after(meas(-0.05, -0.5))[0] == 1
+    assert boost_after(meas(0.05, -0.5))[0] == 0          # returning to level
+    assert boost_after(meas(0.05, 0.3))[0] == 0           # below the threshold
+    # without the departing rule, any large rate engages it (the fixed controller's rule)
+    assert boost_after(meas(0.05, -0.5), boost_departing=False, boost_rate=0.35)[0] == 1
+    # once engaged it holds until max(|p|, |q|) is below half the threshold
+    on, ctl = boost_after(meas(0.05, 0.5))
+    ctl.step(meas(0.05, 0.2))
+    assert ctl.state.att_boost == 1
+    ctl.step(meas(0.05, 0.15))
+    assert ctl.state.att_boost == 0
+
+
+WORLD = {"tau_motor": 0.03}   # the slowest motors of the presets, ideal sensors
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+def test_a_late_report_with_slow_motors_is_recovered(rotor):
+    """The paper's vehicle, 30 ms motors, the failure reported 0.15 s late (the
+    presets' latest oracle): the healthy law's boost and priority mixer hold it
+    until the hand-over, and the flight recovers (docs/robustness.md)."""
+    case = FailureCase(rotor)
+    r, _ = sc.run_failure(case, sim=sc.outer_simulator(case, world=WORLD), detect_delay=0.15, log=False)
+    assert r.status == "ok" and r.summary["final_error"] < 0.1
+    assert r.summary["max_tilt_after_fail"] < 1.0
+
+
+def test_the_same_flight_with_the_fixed_controllers_healthy_law_is_lost():
+    """The fixed controller's healthy law (boost critically damped at 30 rad/s on
+    any rate above 1 rad/s, each rotor clipped on its own) loses that flight:
+    what the change is for."""
+    case = FailureCase(2)
+    sim = sc.outer_simulator(case, world=WORLD, nominal_design=NominalDesign.fixed())
+    r, _ = sc.run_failure(case, sim=sim, detect_delay=0.15, log=False)
+    assert r.status == "lost_control"
