@@ -74,12 +74,20 @@ def test_priority_keeps_collective_and_tilt_and_gives_up_yaw(phi, theta, psi, p,
         assert -1e-12 <= s <= 1.0 + 1e-12
         assert np.min(np.minimum(out - lo, hi - out)) <= 4 * tol   # a rotor at its bound
         return
-    below, above = yaw_free.min() < lo, yaw_free.max() > hi
-    if below != above and yaw_free.max() - yaw_free.min() <= hi - lo:
-        # one side out: no yaw, the tilt torques kept, the collective gives way to the bound
-        assert y == pytest.approx(0.0, abs=4 * tol)
-        assert (t1, t2) == pytest.approx((t1_raw, t2_raw), abs=4 * tol)
-        assert (out.min() if below else out.max()) == pytest.approx(lo if below else hi, abs=4 * tol)
+    # the rest saturates: no yaw, and all four move together (their differences
+    # kept) until the lowest reaches f_min, or, with only the top out, the
+    # highest f_max as far as the bottom allows; a rotor still out is clipped
+    unclipped = (out > lo + 4 * tol) & (out < hi - 4 * tol)
+    moved = out - yaw_free
+    if unclipped.sum() >= 2:
+        assert np.ptp(moved[unclipped]) <= 8 * tol                # one shift for all
+    if yaw_free.min() < lo:
+        assert out.min() == pytest.approx(lo, abs=4 * tol)
+        assert np.all(moved[unclipped] >= 0.0)
+    elif yaw_free.max() - yaw_free.min() <= hi - lo:
+        assert out.max() == pytest.approx(hi, abs=4 * tol)
+        assert (c, t1, t2, y) == pytest.approx((c_raw - 4 * (yaw_free.max() - hi), t1_raw, t2_raw, 0.0),
+                                               abs=8 * tol)
 
 
 def test_a_saturating_command_is_met_by_the_rules():
@@ -97,6 +105,22 @@ def test_a_saturating_command_is_met_by_the_rules():
     # clipping each rotor on its own would have lost that tilt torque
     clipped = np.clip(raw, lo, hi)
     assert abs(patterns(clipped)[2]) < abs(patterns(raw)[2]) - 0.1
+
+
+def test_a_command_out_on_both_sides_lifts_the_cut_rotor_to_f_min():
+    """A roll rate so large that the tilt command spans more than [f_min, f_max]:
+    the rotor asked for less than nothing is lifted to f_min and the others with
+    it by as much (the collective gives way upwards), the top one clips."""
+    prio, raw_design = designs()
+    meas = np.array([0.05, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    raw, out = command(raw_design, meas), command(prio, meas)
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    yaw_free = raw - patterns(raw)[3] * SIGN
+    assert yaw_free.min() < lo and yaw_free.max() - yaw_free.min() > hi - lo
+    k_lo, k_hi = int(np.argmin(yaw_free)), int(np.argmax(yaw_free))
+    assert out[k_lo] == pytest.approx(lo, abs=1e-12) and out[k_hi] == hi
+    rest = [k for k in range(4) if k not in (k_lo, k_hi)]
+    np.testing.assert_allclose(out[rest], yaw_free[rest] + (lo - yaw_free[k_lo]), rtol=1e-12)
 
 
 def test_a_saturating_yaw_command_is_scaled_to_the_headroom():

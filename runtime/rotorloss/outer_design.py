@@ -201,7 +201,8 @@ class NominalDesign:
     # the hand-over")
     w_att_boost: float = 30.0   # rad/s: its natural frequency (kp = w^2)
     boost_damping: float = 2.5  # its damping ratio (kd = 2 zeta w = 150 /s): a rate loop more
-                                # than an angle loop, 16 deg of phase margin with 30 ms motors
+                                # than an angle loop; with 30 ms motors 15.6 deg of phase margin,
+                                # as the critically damped boost before (bench/boost_margins.py)
     boost_rate: float = 0.35    # rad/s: Euler rate above which it engages (0: never); off
                                 # again once max(|p|, |q|) < half of it
     boost_departing: bool = True  # engage only while the rate moves the angle away from its

@@ -436,11 +436,13 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
  * yp (1, -1, 1, -1), yp = (f1 - f2 + f3 - f4) / 4, is orthogonal to the
  * collective (1, 1, 1, 1) and to the tilt patterns f1 - f3 and f2 - f4, so
  * removing it leaves those three as they were.  It is scaled to the headroom
- * the rest leaves (none while the rest saturates).  Then, with only one side
- * out of range, all four rotors move together as far as the other side
- * allows: the collective gives way, the tilt torques are kept.  A command
- * within range is returned unchanged (as one that is not finite: rl_step
- * refuses it). */
+ * the rest leaves (none while the rest saturates).  Then all four rotors
+ * move together, so that the tilt torques are kept and the collective gives
+ * way: up until the lowest command reaches f_min (whatever the highest: a
+ * rotor then past f_max clips; a stopped rotor's partner cut to f_min is
+ * what holds the lost axis before the hand-over), or, with only the high
+ * side out, down as far as the low side allows.  A command within range is
+ * returned unchanged (as one that is not finite: rl_step refuses it). */
 static void mix_priority(const rl_design* d, rl_real* f) {
   static const rl_real sign[4] = {RL_C(1.0), RL_C(-1.0), RL_C(1.0), RL_C(-1.0)};
   const rl_real yp = RL_C(0.25) * (f[0] - f[1] + f[2] - f[3]);
@@ -469,10 +471,9 @@ static void mix_priority(const rl_design* d, rl_real* f) {
     if (f[i] < lo) lo = f[i];
     if (f[i] > hi) hi = f[i];
   }
-  if (lo < d->f_min && hi < d->f_max) {
+  if (lo < d->f_min) { /* the low side first: a rotor past f_max then clips */
     shift = d->f_min - lo;
-    if (shift > d->f_max - hi) shift = d->f_max - hi;
-  } else if (hi > d->f_max && lo > d->f_min) {
+  } else if (hi > d->f_max) {
     shift = d->f_max - hi;
     if (shift < d->f_min - lo) shift = d->f_min - lo;
   }
