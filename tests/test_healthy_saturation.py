@@ -45,7 +45,7 @@ def patterns(f):
     return f.sum(), f[0] - f[2], f[1] - f[3], 0.25 * (f @ SIGN)
 
 
-angles = st.floats(-0.5, 0.5)
+angles = st.floats(-0.8, 0.8)
 rates = st.floats(-6.0, 6.0)
 offsets = st.floats(-3.0, 3.0)
 
@@ -84,7 +84,11 @@ def test_priority_keeps_collective_and_tilt_and_gives_up_yaw(phi, theta, psi, p,
     if yaw_free.min() < lo:
         assert out.min() == pytest.approx(lo, abs=4 * tol)
         assert np.all(moved[unclipped] >= 0.0)
-    elif yaw_free.max() - yaw_free.min() <= hi - lo:
+        return
+    # only the top out: down, but never pushing the lowest below f_min
+    assert np.all(moved[unclipped] <= 8 * tol)
+    assert np.all(moved[unclipped] >= lo - yaw_free.min() - 8 * tol)
+    if yaw_free.max() - yaw_free.min() <= hi - lo:
         assert out.max() == pytest.approx(hi, abs=4 * tol)
         assert (c, t1, t2, y) == pytest.approx((c_raw - 4 * (yaw_free.max() - hi), t1_raw, t2_raw, 0.0),
                                                abs=8 * tol)
@@ -121,6 +125,19 @@ def test_a_command_out_on_both_sides_lifts_the_cut_rotor_to_f_min():
     assert out[k_lo] == pytest.approx(lo, abs=1e-12) and out[k_hi] == hi
     rest = [k for k in range(4) if k not in (k_lo, k_hi)]
     np.testing.assert_allclose(out[rest], yaw_free[rest] + (lo - yaw_free[k_lo]), rtol=1e-12)
+
+
+def test_a_command_out_at_the_top_only_gives_way_downwards():
+    """Tilted by 0.7 rad in roll and pitch, sinking at 3 m/s below the hold point:
+    the yaw-free command passes f_max on one side only; all four come down
+    together until the highest is at f_max (the collective gives way)."""
+    prio, raw_design = designs()
+    meas = np.array([0.7, 0.7, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, -3.0])
+    raw, out = command(raw_design, meas), command(prio, meas)
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    yaw_free = raw - patterns(raw)[3] * SIGN
+    assert yaw_free.max() > hi and yaw_free.min() > lo and np.ptp(yaw_free) < hi - lo
+    np.testing.assert_allclose(out, yaw_free - (yaw_free.max() - hi), rtol=1e-12, atol=1e-12)
 
 
 def test_a_saturating_yaw_command_is_scaled_to_the_headroom():
