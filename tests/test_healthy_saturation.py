@@ -140,6 +140,33 @@ def test_a_command_out_at_the_top_only_gives_way_downwards():
     np.testing.assert_allclose(out, yaw_free - (yaw_free.max() - hi), rtol=1e-12, atol=1e-12)
 
 
+def test_a_command_within_range_is_sent_as_it_is_though_its_yaw_free_part_is_not():
+    """A fast roll rate with a little pitch rate: the command is within range, its
+    yaw share keeping one rotor above f_min; it is sent unchanged (the rule is for
+    commands out of range only)."""
+    prio, raw_design = designs()
+    meas = np.array([0.0, 0.0, 0.0, 4.0, 0.125, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    raw, out = command(raw_design, meas), command(prio, meas)
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    yaw_free = raw - patterns(raw)[3] * SIGN
+    assert np.all((raw >= lo) & (raw <= hi)) and yaw_free.min() < lo
+    np.testing.assert_array_equal(out, raw)
+
+
+def test_a_wide_command_out_at_the_top_comes_down_only_to_f_min():
+    """A yaw-free command above f_max on one side, and spanning more than the
+    range: all four come down until the lowest is at f_min, not further; the
+    rest then clips at f_max."""
+    prio, raw_design = designs()
+    meas = np.array([0.692, 0.168, 0.0, -5.082, -1.178, -3.35, 0.0, 0.0, -0.032, 0.0, 0.0, -2.593])
+    raw, out = command(raw_design, meas), command(prio, meas)
+    lo, hi = prio.struct.f_min, prio.struct.f_max
+    yaw_free = raw - patterns(raw)[3] * SIGN
+    assert yaw_free.max() > hi and yaw_free.min() > lo and np.ptp(yaw_free) > hi - lo
+    np.testing.assert_allclose(out, np.clip(yaw_free - (yaw_free.min() - lo), lo, hi), rtol=1e-12, atol=1e-12)
+    assert out.min() == pytest.approx(lo, abs=1e-12)
+
+
 def test_a_saturating_yaw_command_is_scaled_to_the_headroom():
     """A yaw error and rate that alone ask for more than the rotors have (the yaw
     branch): the collective stays, two rotors sit at f_min, the yaw share keeps
