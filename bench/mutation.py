@@ -135,7 +135,7 @@ EQUIVALENT = {
         "the default seed's value: any fixed seed is as good (determinism is what is promised, and tested)",
     ("rotorloss.c", "if (e < end) do /* (a rotated loop: fewer instructions per entry at -Os) */", "<", "<="):
         "differs only for an empty row of a sparse block, and no design has one",
-    ("rotorloss.c", "if (rate > d->att_boost_rate) ctl->att_boost = 1;", "1", "2"):
+    ("rotorloss.c", "if (engage) ctl->att_boost = 1;", "1", "2"):
         "a flag read as true or false",
     ("world.c", "if (w->fail_rotor && !(w->t_fail > 0.0)) failed = 1; /* failed from the start */", ">", ">="):
         "at t_fail = 0 the loop marks the failure at its first sample, before any plant step",

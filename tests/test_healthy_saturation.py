@@ -4,7 +4,7 @@ law before the hand-over").
 
 Expected values are invariants of the rules, never the code's own output: the
 raw command is the same law with bounds too wide to clip (a design whose
-f_min, f_max are +-1e3 N), and the priority command must keep its collective
+f_min, f_max are +-1e12 N), and the priority command must keep its collective
 and tilt patterns, scale only its yaw pattern, and stay within the bounds.
 The closed-loop checks are measured facts of the ideal world.
 """
@@ -22,6 +22,7 @@ from rotorloss.design import build_design
 from rotorloss.outer_design import DetectorDesign, NominalDesign
 
 SIGN = np.array([1.0, -1.0, 1.0, -1.0])   # the yaw pattern f1 - f2 + f3 - f4
+RAW_BOUND = 1e12   # N: the raw law's bounds (at 0.8 rad and 4 rad/s it asks for about 1e3 N)
 
 
 @lru_cache(maxsize=None)
@@ -29,7 +30,7 @@ def designs():
     """(priority, raw): the default healthy law, and the clipping one with bounds that never clip."""
     prio = build_design(nominal=NominalDesign(), detector=DetectorDesign(enable=False))
     raw = build_design(nominal=NominalDesign(mixer="clip"), detector=DetectorDesign(enable=False))
-    raw.struct.f_min, raw.struct.f_max = -1e3, 1e3
+    raw.struct.f_min, raw.struct.f_max = -RAW_BOUND, RAW_BOUND
     return prio, raw
 
 
@@ -37,6 +38,7 @@ def command(design, meas):
     ctl = OnboardController(design, position=(0.0, 0.0, 2.0))
     code, f = ctl.step(meas)
     assert code == 0
+    assert np.abs(f).max() < 1e-3 * RAW_BOUND   # the raw design never clipped
     return f
 
 

@@ -442,7 +442,8 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
  * rotor then past f_max clips; a stopped rotor's partner cut to f_min is
  * what holds the lost axis before the hand-over), or, with only the high
  * side out, down as far as the low side allows.  A command within range is
- * returned unchanged (as one that is not finite: rl_step refuses it). */
+ * returned unchanged (one that is not finite comes back NaN or unchanged:
+ * rl_step refuses it). */
 static void mix_priority(const rl_design* d, rl_real* f) {
   static const rl_real sign[4] = {RL_C(1.0), RL_C(-1.0), RL_C(1.0), RL_C(-1.0)};
   const rl_real yp = RL_C(0.25) * (f[0] - f[1] + f[2] - f[3]);
@@ -456,7 +457,7 @@ static void mix_priority(const rl_design* d, rl_real* f) {
     a[i] = f[i] - b;
     if (a[i] < d->f_min || a[i] > d->f_max) {
       s = RL_C(0.0);
-    } else if (a[i] + b > d->f_max) { /* then b > 0: the ratio lies in [0, 1) */
+    } else if (a[i] + b > d->f_max) { /* then b > 0: the ratio lies in [0, 1] */
       const rl_real r = (d->f_max - a[i]) / b;
       if (r < s) s = r;
     } else if (a[i] + b < d->f_min) { /* then b < 0 */
@@ -464,7 +465,7 @@ static void mix_priority(const rl_design* d, rl_real* f) {
       if (r < s) s = r;
     }
   }
-  if (s == RL_C(1.0)) return; /* not finite */
+  if (s == RL_C(1.0)) return; /* a NaN (or a ratio rounded to 1: rl_step clips the ulp) */
   for (i = 0; i < 4; ++i) f[i] = a[i] + s * yp * sign[i];
   lo = hi = f[0];
   for (i = 1; i < 4; ++i) {
