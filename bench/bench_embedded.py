@@ -1,8 +1,8 @@
 """Flash, RAM and time of the exported controller: Cortex-M4F (QEMU) and host.
 
 Exports the paper vehicle's controller at 1 kHz as a float and a double
-bundle, records a failure flight (rotor 2 stops at 0.3 s, hand-over at
-0.4 s, 2 s at 1 kHz, flown by the host double build around the generated
+bundle, records a failure flight (rotor 2 stops at 0.6 s, hand-over at
+0.7 s, 2 s at 1 kHz, flown by the host double build around the generated
 plant) and measures, for each precision:
 
 * flash: the controller's .text (and read-only data), the difference between
@@ -135,7 +135,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         bundles = {p: export.export_bundle(Path(tmp) / p, vehicle=vehicle, precision=p)
                    for p in ("float", "double")}
-        flight = rp.record_failure_flight(bundles["double"], vehicle, rotor=2, t_fail=0.3,
+        flight = rp.record_failure_flight(bundles["double"], vehicle, rotor=2, t_fail=0.6,
                                           detect_delay=0.1, duration=2.0)
         m4_cmd = {}
         for p, b in bundles.items():
@@ -174,7 +174,7 @@ def main(argv=None):
     fig["measured_on"] = (f"QEMU mps2-an386 ({_version(['qemu-system-arm', '--version'])}), "
                           f"{_version(['arm-none-eabi-gcc', '--version'])}; host {_cpu()}, "
                           f"{_version(['cc', '--version'])}")
-    fig["flight"] = (f"rotor 2 fails at 0.3 s, hand-over at 0.4 s, {len(flight.meas)} samples "
+    fig["flight"] = (f"rotor 2 fails at 0.6 s, hand-over at 0.7 s, {len(flight.meas)} samples "
                      "at 1 kHz")
 
     f, d = fig["float"], fig["double"]

@@ -8,8 +8,8 @@ failure, does to exactly those flights (docs/robustness.md, "What is left").
 Usage:
     python bench/refly.py CAMPAIGN_DIR [--rotor J] [--tau-min S] [--rho-min R] [--coupling-max C]
                           [--only-failed] [--limit N] [--set KEY=VALUE ...] [--oracle-kappa]
-                          [--kappa-error SIGMA] [--kappa-levels L1,L2,...]
-                          [--by-envelope] [--workers N]
+                          [--kappa-error SIGMA] [--kappa-levels L1,L2,...] [--oracle-fmax]
+                          [--by-envelope] [--dump FILE] [--workers N]
 
 (``--rho-min``: only flights whose true hover spin over the design's, rho =
 (m d / k_r)_true / (m d / k_r)_design, is at least R; ``--coupling-max``:
@@ -24,7 +24,13 @@ with is the true vehicle's (everything else as designed; the design's own
 divided out, so the same option means the same home design on every commit;
 a per-design scale keeps the other designs' ratios to it): what a controller that had identified kappa
 before the hand-over would fly (bench/coupling_identification.py asks
-whether it can).  ``--kappa-levels`` rounds the true kappa / kappa_design to
+whether it can).  ``--oracle-fmax`` is an oracle too: each flight's
+controller is designed on the design vehicle with the true vehicle's f_max,
+so that its actuator model, its clamp and (with
+``OuterLoopDesign.torque_priority``) its working pair's shift know the true
+thrust ceiling (docs/robustness.md, "What a known thrust ceiling is worth").
+``--dump FILE`` writes each re-flown flight's success (JSON, flight index ->
+0/1).  ``--kappa-levels`` rounds the true kappa / kappa_design to
 the nearest of a few levels (in log): what a schedule over that many kappa
 designs, with the right one chosen, would fly; one level designs every
 flight alike.  ``--kappa-error SIGMA`` (instead) gives the design the true
@@ -115,6 +121,12 @@ def oracle_kappa(spec, error=0.0, levels=None):
     return dict(spec, design_vehicle=d)
 
 
+def oracle_fmax(spec):
+    """The spec with the design vehicle's f_max the true vehicle's (an oracle)."""
+    d = dict(spec["design_vehicle"], f_max=spec["true_vehicle"]["f_max"])
+    return dict(spec, design_vehicle=d)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("campaign")
@@ -128,6 +140,9 @@ def main(argv=None):
                    help="with --oracle-kappa: a relative error of rms SIGMA on the design's kappa")
     p.add_argument("--kappa-levels", default=None, metavar="L1,L2,...",
                    help="with --oracle-kappa: the nearest of these kappa / kappa_design levels")
+    p.add_argument("--oracle-fmax", action="store_true",
+                   help="design each flight's controller with the true vehicle's f_max (an oracle)")
+    p.add_argument("--dump", metavar="FILE", help="write each re-flown flight's success (JSON)")
     p.add_argument("--by-envelope", action="store_true",
                    help="also print successes by the true coupling and hover-spin classes")
     p.add_argument("--only-failed", action="store_true")
@@ -187,11 +202,17 @@ def main(argv=None):
             row = st.flight(k)
             spec = row["spec"] if row else plan.spec(k)
             spec = _override(dict(spec, flight=k), a.set)
+            if a.oracle_fmax:
+                spec = oracle_fmax(spec)
             jobs.append(oracle_kappa(spec, a.kappa_error, levels) if a.oracle_kappa else spec)
     now = {}
     with Pool(a.workers) as pool:
         for k, ok, _status in pool.imap_unordered(_fly, jobs):
             now[k] = ok
+    if a.dump:  # written whole or not at all
+        tmp = Path(a.dump).with_name(Path(a.dump).name + ".tmp")
+        tmp.write_text(json.dumps({str(k): now[k] for k in sorted(now)}))
+        tmp.replace(a.dump)
     fixed = sum(1 for k in now if now[k] and not before[k])
     broken = sum(1 for k in now if before[k] and not now[k])
     if a.by_envelope:
@@ -212,7 +233,7 @@ def main(argv=None):
         oracle += f" with a {a.kappa_error:g} rms error"
     if levels:
         oracle += f" at the nearest of {','.join(f'{x:g}' for x in levels)}"
-    changes = a.set + ([oracle] if a.oracle_kappa else [])
+    changes = a.set + ([oracle] if a.oracle_kappa else []) + (["the true f_max"] if a.oracle_fmax else [])
     print(f"{len(now)} flights of {a.campaign}{' with ' + ', '.join(changes) if changes else ''}: "
           f"successes before {sum(before.values())}, now {sum(now.values())} "
           f"({fixed} fixed, {broken} broken)")

@@ -1,8 +1,9 @@
 """The exported controller on a Cortex-M4F (QEMU mps2-an386) against its host build.
 
 A failure flight is recorded by flying the host build of a double bundle
-around the generated plant (rotor 2 stops at 0.3 s, the controller is told
-at 0.4 s, 2000 samples at 1 kHz); its measurements are replayed through
+around the generated plant (rotor 2 stops at 0.6 s, after a healthy flight
+long enough for the thrust ceiling's weight; the controller is told at
+0.7 s, 2000 samples at 1 kHz); its measurements are replayed through
 rl_step on the M4 (QEMU, semihosting) and on the host, and every thrust
 command is compared: the double M4 build with the double host build to
 1e-12, the float M4 build with the double host build to 1e-5 (normwise per
@@ -57,7 +58,7 @@ def bundles(vehicle, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def flight(bundles, vehicle):
-    return rp.record_failure_flight(bundles["double"], vehicle, rotor=2, t_fail=0.3,
+    return rp.record_failure_flight(bundles["double"], vehicle, rotor=2, t_fail=0.6,
                                     detect_delay=0.1, duration=2.0)
 
 
@@ -160,9 +161,9 @@ def test_float_m4_controller_fits_its_flash_and_ram_budgets(bundles):
 
 def test_recorded_flight_goes_through_the_hand_over(flight):
     """The baked design's onboard detector hands over by itself, before the
-    recording's report (0.1 s after the failure at 0.3 s, sample 300), and
+    recording's report (0.1 s after the failure at 0.6 s, sample 600), and
     more than 1,000 samples are flown after it."""
-    k_fail = 300
+    k_fail = 600
     switch = int(np.argmax(flight.mode == 1))
     assert k_fail < switch <= min(flight.fail_sample, k_fail + 50)
     assert np.all(flight.mode[:switch] == 0) and np.all(flight.mode[switch:] == 1)
@@ -208,7 +209,7 @@ def test_bundle_replays_the_simulators_failure_flight(bundles, vehicle):
     from rotorloss import scenarios as sc
     from rotorloss.failure_case import FailureCase
     x0 = sc.failure_initial_state()
-    res, _sim = sc.run_failure(FailureCase(2, vehicle), duration=1.5, fail_at=0.3, detect_delay=None,
+    res, _sim = sc.run_failure(FailureCase(2, vehicle), duration=1.8, fail_at=0.6, detect_delay=None,
                                target=sc.FAILURE_TARGET, x0=x0, measurements=True)
     flight = rp.flight_from_simulation(res, x0, sc.FAILURE_TARGET, 1000.0)
     assert len(flight.meas) >= 1000 and flight.mode[-1] == 1 and flight.mode[0] == 0

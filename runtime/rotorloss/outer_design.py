@@ -106,6 +106,19 @@ class OuterLoopDesign:
     # pair keeps the kept torque, not the collective, above (1 - thrust_margin) f_max
     torque_priority: bool = False
     thrust_margin: float = 0.1
+    # the working pair's thrust ceiling learned in flight (docs/robustness.md, "A thrust
+    # ceiling learned in flight"): after a healthy flight that measured the weight the
+    # rotors carry, the vertical speed's shortfall against the thrust model while the
+    # pair sits steady and high lowers the ceiling the thrust model clips at and the
+    # pair shifts below (keeping its difference); off: the model's f_max throughout
+    thrust_ceiling: bool = True
+    ceiling_window: float = 0.1    # s: one judgement per window (a whole number of outer periods)
+    ceiling_check: float = 0.75    # of f_max: the pair's higher model thrust above which it is judged
+    ceiling_shortfall: float = 0.5  # N of total thrust: below this, noise and model error
+    ceiling_steady: float = 0.1    # N: the pair's model moved less than this over the window
+    ceiling_floor: float = 0.7     # of f_max: the ceiling never goes lower
+    ceiling_leak: float = 0.1      # N/s: the ceiling creeps back up while nothing falls short
+    weight_time: float = 0.5       # s: the healthy weight's low-pass, and the healthy flight it needs
     # rotors 2 and 4 flown in the frame reflected across y = -x by the loops of
     # rotors 1 and 3, where the lost axis is the pitch, the middle ZYX angle,
     # as it is for rotors 1 and 3 (docs/robustness.md, "The lost axis as the pitch")
@@ -155,6 +168,30 @@ class OuterLoopDesign:
                 "descent_accel": self.descent_accel,
                 "int_zone_xy": self.int_zone_xy, "ref_washout": self.ref_washout}
 
+    def ceiling(self, f_max, rate_hz, outer_every):
+        """The learned ceiling's C configuration (validated; one-line ValueError):
+        the rl_design.ceil_* fields for a vehicle of ``f_max`` flown at
+        ``rate_hz`` with the outer loop every ``outer_every`` samples."""
+        if not self.thrust_ceiling:
+            return {"ceil_enable": 0}
+        for name in ("ceiling_window", "ceiling_check", "ceiling_shortfall", "ceiling_steady",
+                     "ceiling_floor", "ceiling_leak", "weight_time"):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, numbers.Real) or not (math.isfinite(x) and x > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {x!r}")
+        if not self.ceiling_floor < self.ceiling_check <= 1.0:
+            raise ValueError(f"the ceiling's floor ({self.ceiling_floor:g}) must lie below its check "
+                             f"({self.ceiling_check:g}), at most 1 (fractions of f_max)")
+        Ts = 1.0 / rate_hz
+        block = outer_every * max(1, int(round(self.ceiling_window * rate_hz / outer_every)))
+        return {"ceil_enable": 1, "ceil_block": block, "ceil_start": outer_every // 2,
+                "ceil_span": block * Ts,
+                "ceil_check": self.ceiling_check * f_max, "ceil_shortfall": self.ceiling_shortfall,
+                "ceil_steady": self.ceiling_steady, "ceil_floor": self.ceiling_floor * f_max,
+                "ceil_leak": self.ceiling_leak * block * Ts,
+                "ceil_w_alpha": min(1.0, Ts / self.weight_time),
+                "ceil_w_samples": int(round(self.weight_time * rate_hz))}
+
     def as_dict(self):
         return asdict(self)
 
@@ -167,7 +204,7 @@ class OuterLoopDesign:
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
                    v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   schedule_bounds=None, ref_washout=0.0)
+                   schedule_bounds=None, ref_washout=0.0, thrust_ceiling=False)
 
     @classmethod
     def fixed(cls):
@@ -178,7 +215,8 @@ class OuterLoopDesign:
         horizontal loop, every failed rotor flown by its own law."""
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None, ref_washout=0.0)
+                   trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None, ref_washout=0.0,
+                   thrust_ceiling=False)
 
 
 MIXERS = ("priority", "clip")

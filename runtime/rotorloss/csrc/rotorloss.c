@@ -206,13 +206,14 @@ static int solve3(const rl_real* M, const rl_real* r, rl_real* z) {
  * (motor_lag), rate limit, saturation, the handed-over rotor at 0 (failed:
  * 1..4, or 0).  The model stays within [f_min, f_max] without a clamp of its
  * own: it moves from f (within) toward the saturated command (within) by at
- * most the difference (motor_lag <= 1), up to the rounding of one step. */
+ * most the difference (motor_lag <= 1), up to the rounding of one step (a
+ * learned ceiling f_hi below f_max: from above it moves down to it). */
 static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd,
-                           const rl_real* f, rl_real* f_next, rl_real h) {
+                           const rl_real* f, rl_real* f_next, rl_real h, rl_real f_hi) {
   int i;
   const rl_real step_max = d->rate_limit * h;
   for (i = 0; i < 4; ++i) {
-    rl_real target = clamp(f_cmd[i], d->f_min, d->f_max);
+    rl_real target = clamp(f_cmd[i], d->f_min, f_hi); /* f_hi: f_max, or the learned ceiling */
     rl_real step = clamp(d->motor_lag * (target - f[i]), -step_max, step_max);
     f_next[i] = (i == failed - 1) ? RL_C(0.0) : f[i] + step;
   }
@@ -350,6 +351,8 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
     ctl->f_est[i] = clamp(RL_C(0.25) * d->params[0] * d->params[1], d->f_min, d->f_max);
     ctl->f_cmd[i] = ctl->f_est[i];
   }
+  ctl->ceil_f = d->f_max;
+  ctl->ceil_w = d->params[0] * d->params[1];
   return 0;
 }
 
@@ -417,7 +420,12 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
     ctl->ref[2] = -ctl->ref[2];
   }
   ctl->samples_ft = 0;
-  memset(ctl->vel_ff, 0, sizeof ctl->vel_ff);
+  /* the ceiling (f_max since rl_init_design) is learned only after a
+   * healthy flight long enough to have measured the weight */
+  ctl->ceil_g_w = ctl->design->ceil_enable && ctl->samples >= ctl->design->ceil_w_samples && ctl->ceil_w > RL_C(0.0)
+                      ? ctl->design->params[1] / ctl->ceil_w
+                      : RL_C(0.0);
+  ctl->ceil_count = ctl->design->ceil_start;
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
   /* the fault-tolerant loops start from rest */
   memset(ctl->oi, 0, sizeof ctl->oi);
@@ -693,6 +701,53 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
 
 /* One fault-tolerant sample: outer loop, inner loop, robust law, allocation,
  * and the Hanus update from the predicted realized input. */
+/* The working pair's thrust ceiling (rl_design.ceil_*), at the first sample
+ * of each window of N = ceil_block fault-tolerant samples, in the loops'
+ * frame (rotors 2 and 4 the working pair), with the thrust model f_est of
+ * the sample that just ended, the measured vertical speed vz and
+ * c = cos(phi) cos(theta).
+ *
+ * Over the window, Eq. 3's vertical line with the mass from the weight W
+ * the healthy flight carried (m = W / g) predicts the change
+ *   dvz = N Ts (g / W (T c)_mean - g),  T = f1 + f2 + f3 + f4,
+ * (T c)_mean from the window's two ends (the translational drag k_t vz / m,
+ * 0.012 m/s^2 at 1 m/s on the paper's vehicle, is left out); the measured
+ * change falls short by a total thrust s = (dvz - (vz - vz0)) W / (g N Ts
+ * c_mean).  Judged only when the pair's model sat steady and high at both
+ * ends (a ramp's motor lag, which the model knows only to its own time
+ * constant, would look like a shortfall): with the higher rotor h and the
+ * difference D, both rotors past the ceiling (D < s) put it at
+ * h - (s + D) / 2, the higher alone at h - s.  Otherwise the ceiling
+ * creeps back up towards f_max.  Two ends, no sum over the window: the
+ * other samples pay only the countdown (the Cortex-M4's budget). */
+static void ceiling_update(rl_controller* ctl, rl_real vz, rl_real c) {
+  const rl_design* d = ctl->design;
+  const rl_real* f = ctl->f_est;
+  const rl_real tc = (f[0] + f[1] + f[2] + f[3]) * c;
+  if (ctl->ceil_started) {
+    const rl_real g = d->params[1];
+    const rl_real dm = RL_FABS(f[3] - f[1]), hm = f[3] > f[1] ? f[3] : f[1];
+    const rl_real pred = d->ceil_span * (ctl->ceil_g_w * RL_C(0.5) * (ctl->ceil_tc0 + tc) - g);
+    const rl_real s = (pred - (vz - ctl->ceil_vz0)) /
+                      (ctl->ceil_g_w * d->ceil_span * RL_C(0.5) * (ctl->ceil_c0 + c));
+    const int steady = RL_FABS(f[1] - ctl->ceil_s2) < d->ceil_steady && RL_FABS(f[3] - ctl->ceil_s4) < d->ceil_steady;
+    if (steady && hm > d->ceil_check && s > d->ceil_shortfall && ctl->ceil_c0 + c > RL_C(1.0)) {
+      rl_real est = dm < s ? hm - RL_C(0.5) * (s + dm) : hm - s;
+      if (est < d->ceil_floor) est = d->ceil_floor;
+      if (est < ctl->ceil_f) ctl->ceil_f = est;
+    } else {
+      ctl->ceil_f += d->ceil_leak;
+      if (ctl->ceil_f > d->f_max) ctl->ceil_f = d->f_max;
+    }
+  }
+  ctl->ceil_started = 1;
+  ctl->ceil_vz0 = vz;
+  ctl->ceil_tc0 = tc;
+  ctl->ceil_c0 = c;
+  ctl->ceil_s2 = f[1];
+  ctl->ceil_s4 = f[3];
+}
+
 static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real* f_cmd) {
   const rl_design* d = ctl->design;
   const int j = ctl->law_rotor;
@@ -707,7 +762,12 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
   rl_real xh[9], y[RL_NY_MAX], yref[RL_NY_MAX], zw[RL_NY_MAX], *z; /* x_hat, then its trig */
   rl_real w[RL_NW_MAX], alpha[3], beta[9], u[3], u_real[3];
   rl_real dv[3], v_real[3];
-  int i, s;
+  int i, s, ceil_slot = 0;
+  /* the ceiling's window: its first sample, off the outer ones (ceil_start) */
+  if (ctl->ceil_g_w > RL_C(0.0) && ctl->ceil_count-- == 0) {
+    ceil_slot = 1;
+    ctl->ceil_count = d->ceil_block - 1;
+  }
   if (reflected) {
     reflect_inner(meas, &m);
     /* the law flies at (phi', theta'): |theta'| <= |phi| always, but |phi'|
@@ -734,8 +794,8 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
     outer_references(ctl, x, hold, sp, cp, in->r_bar, d->Ts * (rl_real)d->outer_every);
     /* an outer loop at the full rate (below 150 Hz): every sample is an outer one */
     if (d->outer_every == 1 && d->nsched > 1) schedule(ctl, in);
-  } else if (d->nsched > 1) {
-    schedule(ctl, in); /* between outer samples: the two never share one */
+  } else if (d->nsched > 1 && !ceil_slot) {
+    schedule(ctl, in); /* between outer samples: the two never share one, nor with the ceiling */
   }
   r_bar = in->sched_r_bar[ctl->sched];
   k_law = d->k_sched + ctl->sched * RL_LAW_NK;
@@ -755,6 +815,7 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
     sin_cos(meas[0], &xh[5], &xh[6]);
     sin_cos(meas[1], &xh[7], &xh[8]);
   }
+  if (ceil_slot) ceiling_update(ctl, meas[11], xh[6] * xh[8]); /* cos(phi) cos(theta) = R33, either frame */
   if (in->ny == 5) {
     /* state feedback: an Earth-fixed tilt spins with p = q = 0 */
     for (i = 0; i < 5; ++i) y[i] = xh[i];
@@ -804,18 +865,19 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
     u[i] = in->u_eq[i] + alpha[i] + beta[i] * ctl->v[0] + beta[i + 3] * ctl->v[1] +
            beta[i + 6] * ctl->v[2];
   ALLOCATION[j - 1](u, d->k, f_cmd);
-  if (d->torque_priority) {
+  if (d->torque_priority || ctl->ceil_f < d->f_max) {
     /* the kept torque before the collective: when one rotor of the working
      * pair would pass f_pair_max (below f_max by what the model may
-     * overstate), shift both by the excess, so that their difference (the
-     * torque about the lost axis, Eq. 4) survives and the collective (and
-     * the spin-up, tau_r = d u_f) gives way */
+     * overstate) or the learned ceiling, shift both by the excess, so that
+     * their difference (the torque about the lost axis, Eq. 4) survives and
+     * the collective (and the spin-up, tau_r = d u_f) gives way */
     const int a = (j == 2 || j == 4) ? 0 : 1, b = a + 2;
     const rl_real hi = f_cmd[a] > f_cmd[b] ? f_cmd[a] : f_cmd[b];
     const rl_real lo = f_cmd[a] < f_cmd[b] ? f_cmd[a] : f_cmd[b];
+    const rl_real top = d->torque_priority && d->f_pair_max < ctl->ceil_f ? d->f_pair_max : ctl->ceil_f;
     rl_real shift = RL_C(0.0);
-    if (hi > d->f_pair_max)
-      shift = d->f_pair_max - hi;
+    if (hi > top)
+      shift = top - hi;
     else if (lo < d->f_min)
       shift = d->f_min - lo;
     f_cmd[a] += shift;
@@ -824,7 +886,7 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
   /* Hanus: the input the actuators will realize over this sample, by the
    * controller's own actuator model (advanced here: it saturates the command
    * itself, so the command rl_step sends changes nothing), mapped back to w */
-  actuator_model(d, j, f_cmd, ctl->f_est, ctl->f_est, d->Ts);
+  actuator_model(d, j, f_cmd, ctl->f_est, ctl->f_est, d->Ts, ctl->ceil_f);
   inputs_from_thrusts(j, d->params, ctl->f_est, u_real);
   /* v_real = v + beta^-1 (u_real - u): beta v_real = u_real - u_eq - alpha */
   for (i = 0; i < 3; ++i) dv[i] = u_real[i] - u[i];
@@ -994,7 +1056,14 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   }
   /* the actuator model follows the command actually sent (the fault-tolerant
    * step has advanced it already) */
-  if (mode == RL_MODE_HEALTHY) actuator_model(d, ctl->failed, f, ctl->f_est, ctl->f_est, d->Ts);
+  if (mode == RL_MODE_HEALTHY) {
+    actuator_model(d, ctl->failed, f, ctl->f_est, ctl->f_est, d->Ts, d->f_max);
+    if (d->ceil_enable && !ctl->att_boost) {
+      /* the weight the rotors carry (N): the thrust model's sum, low-passed
+       * in level healthy flight (not while the boost holds a departing attitude) */
+      ctl->ceil_w += d->ceil_w_alpha * (ctl->f_est[0] + ctl->f_est[1] + ctl->f_est[2] + ctl->f_est[3] - ctl->ceil_w);
+    }
+  }
   ++ctl->samples;
   /* a detection hands over after this sample's (healthy) command: the
    * fault-tolerant loop starts with the next call, so that no single call

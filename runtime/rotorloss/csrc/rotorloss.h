@@ -198,6 +198,23 @@ typedef struct {
                          * the target, or sinking faster than the descent's limit; within the
                          * trim band) */
   rl_real f_pair_max;   /* N: ... above this thrust (f_max less the margin the model may overstate) */
+  /* the working pair's thrust ceiling learned in flight (fault-tolerant mode,
+   * after a healthy flight that measured the weight): over each window of
+   * ceil_block samples the vertical speed's change against the change the
+   * thrust model predicts; a shortfall while the pair's model sits steady
+   * and high is a true ceiling below f_max.  The thrust model clips at the
+   * ceiling and the pair shifts below it, keeping its difference */
+  int ceil_enable;      /* 1: learn the ceiling */
+  int ceil_block;       /* samples per window (a multiple of outer_every) */
+  int ceil_start;       /* fault-tolerant sample of the first window's start (off the outer samples) */
+  rl_real ceil_span;    /* s: the window, ceil_block Ts */
+  rl_real ceil_check;   /* N: the pair's higher model thrust above which a shortfall is judged */
+  rl_real ceil_shortfall; /* N: a total-thrust shortfall below this is noise or model error */
+  rl_real ceil_steady;  /* N: the pair's model moved less than this over the window */
+  rl_real ceil_floor;   /* N: the ceiling never goes below this */
+  rl_real ceil_leak;    /* N per window: the ceiling creeps back up towards f_max */
+  rl_real ceil_w_alpha; /* the healthy weight's low-pass gain per sample */
+  long ceil_w_samples;  /* healthy samples before the weight is trusted */
   /* onboard failure detection (healthy mode): the body-rate change over the
    * last det_window samples against the change the model predicts from the
    * commanded thrusts; a rotor whose signature explains the residual */
@@ -263,6 +280,17 @@ typedef struct {
   int det_count;       /* consecutive samples it did */
   int detected;        /* 1: the hand-over came from the detector */
   rl_real det_score;   /* last residual / complete-loss residual of the candidate */
+  /* the working pair's learned ceiling (rl_design.ceil_*) */
+  rl_real ceil_f;      /* N: the ceiling (f_max until a shortfall lowers it) */
+  rl_real ceil_w;      /* N: the weight the healthy flight carried (its thrust model, low-passed) */
+  rl_real ceil_g_w;    /* g / ceil_w, frozen at the hand-over (0: no weight measured) */
+  rl_real ceil_vz0;    /* the window's first sample: the measured vertical speed, ... */
+  rl_real ceil_tc0;    /* ... the thrust model's sum times cos(phi) cos(theta), ... */
+  rl_real ceil_c0;     /* ... cos(phi) cos(theta), ... */
+  rl_real ceil_s2;     /* ... and the pair's model thrusts */
+  rl_real ceil_s4;
+  int ceil_started;    /* 1: a window has begun */
+  long ceil_count;     /* fault-tolerant samples to the next window's first */
   /* the tilt set points' washout (ref_washout): its last input and output, (u~1, u~2) / u~3
    * before the bound */
   rl_real wash_in[2];

@@ -84,7 +84,7 @@ def _host_controller(bundle: Path, cc: str, workdir: Path):
     return ctypes.CDLL(str(lib))
 
 
-def record_failure_flight(bundle, vehicle, rotor=2, t_fail=0.3, detect_delay=0.1, duration=2.0,
+def record_failure_flight(bundle, vehicle, rotor=2, t_fail=0.6, detect_delay=0.1, duration=2.0,
                           hold=(0.0, 0.0, 2.0), substeps=4, cc="cc") -> FailureFlight:
     """Fly a double bundle around the generated plant through a failure of ``rotor``.
 
