@@ -40,12 +40,13 @@ def test_thrust_ceiling_defaults():
     0.1 s window when the pair's model sits above 0.75 f_max, steady within
     0.1 N, and the vertical speed falls 0.5 N of total thrust short; never
     below 0.7 f_max; creeping back up at 0.1 N/s; the healthy weight
-    low-passed over 0.5 s and trusted after 0.5 s of healthy flight.  Off in
+    low-passed over 0.25 s and trusted after 0.5 s of healthy flight.  Off in
     the designs before it."""
     o = OuterLoopDesign()
     assert o.thrust_ceiling is True
     assert (o.ceiling_window, o.ceiling_check, o.ceiling_shortfall, o.ceiling_steady) == (0.1, 0.75, 0.5, 0.1)
-    assert (o.ceiling_floor, o.ceiling_leak, o.weight_time) == (0.7, 0.1, 0.5)
+    assert (o.ceiling_floor, o.ceiling_leak, o.weight_time) == (0.7, 0.1, 0.25)
+    assert o.ceiling(5.0, 1000.0, 10)["ceil_w_samples"] == 500
     assert not OuterLoopDesign.fixed().thrust_ceiling and not OuterLoopDesign.legacy().thrust_ceiling
 
 

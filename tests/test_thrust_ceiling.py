@@ -34,31 +34,35 @@ def design(ceiling=True):
     return build_design(outer=outer, detector=DetectorDesign(enable=False))
 
 
-def fly(F, healthy_s=1.0, ft_s=1.0, ceiling=True, rotor=1):
+def fly(F, healthy_s=1.0, ft_s=1.0, ceiling=True, rotor=1, mass=1.0, tilt=0.0, vz0=0.0):
     """Hover healthy for healthy_s, report ``rotor``, then ask for a climb of
-    10 m for ft_s; the plant's motors clip at F.  Returns (controller, the
+    10 m for ft_s; the plant's motors clip at F, its mass is ``mass`` times
+    the design's and, once fault tolerant, its roll angle ``tilt`` (held:
+    the thrust's vertical part is cos(tilt)).  Returns (controller, the
     ceiling after each fault-tolerant sample)."""
     d = design(ceiling)
     v = PAPER_VEHICLE
+    m_true = mass * v.m
     Ts = 1.0 / d.rate_hz
     ctl = OnboardController(d, position=(0.0, 0.0, HOVER_Z))
     lag = 1.0 - math.exp(-Ts / TAU)
-    f = np.full(4, v.m * v.g / 4)
-    z, vz = HOVER_Z, 0.0
+    f = np.full(4, m_true * v.g / 4)
+    z, vz = HOVER_Z, vz0
     ceilings, pair_cmds = [], []
     n_healthy = int(round(healthy_s / Ts))
     for k in range(n_healthy + int(round(ft_s / Ts))):
         if k == n_healthy:
             ctl.report_failure(rotor)
             ctl.set_target((0.0, 0.0, HOVER_Z + 10.0))
-        code, cmd = ctl.step([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z, 0.0, 0.0, vz])
+        phi = tilt if k >= n_healthy else 0.0
+        code, cmd = ctl.step([phi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z, 0.0, 0.0, vz])
         assert code >= 0
         f += lag * (np.clip(cmd, 0.0, F) - f)
         if k >= n_healthy:
             f[rotor - 1] = 0.0
             ceilings.append(ctl.state.ceil_f)
             pair_cmds.append(np.delete(cmd, [rotor - 1, (rotor + 1) % 4]))
-        a = f.sum() / v.m - v.g - v.kt / v.m * vz
+        a = f.sum() * math.cos(phi) / m_true - v.g - v.kt / m_true * vz
         vz += a * Ts
         z += vz * Ts
     fly.pair_cmds = np.array(pair_cmds)
@@ -116,11 +120,49 @@ def test_reflected_rotor_learns_the_same_ceiling():
     assert abs(ceil[-1] - 4.2) < 0.1, ceil[::100]
 
 
-def test_the_weight_is_the_hover_thrust():
-    """The healthy flight's low-passed thrust model is the weight m g."""
-    ctl, _ = fly(6.0, ft_s=0.0)
+@pytest.mark.parametrize("healthy_s", [1.0, 3.0])
+@pytest.mark.parametrize("mass", [0.85, 1.0, 1.15])
+def test_the_weight_is_the_true_weight(mass, healthy_s):
+    """What the hand-over takes as the weight is the true m g, whatever the
+    design's mass, also while the healthy altitude loop still accelerates
+    the vehicle towards its trim (the thrust's low-pass alone is off by
+    2 % at 3 s for a mass 15 % off)."""
+    ctl, _ = fly(6.0, healthy_s=healthy_s, ft_s=0.001, mass=mass)
     v = PAPER_VEHICLE
-    assert ctl.state.ceil_w == pytest.approx(v.m * v.g, rel=1e-3)
+    # the low-pass starts from the design's weight: that start decays as
+    # exp(-t / weight_time), plus 0.1 % for the rest
+    start = math.exp(-healthy_s / OuterLoopDesign().weight_time) * abs(1.0 / mass - 1.0)
+    assert v.g / ctl.state.ceil_g_w == pytest.approx(mass * v.m * v.g, rel=1e-3 + start)
+
+
+def test_the_weight_of_a_vehicle_braking_a_climb():
+    """Started climbing at 1 m/s, the healthy altitude loop brakes it: the
+    weight is still m g (the speed's low-pass starts at the first
+    measurement, not at rest)."""
+    ctl, _ = fly(6.0, healthy_s=1.0, ft_s=0.001, vz0=1.0)
+    v = PAPER_VEHICLE
+    assert v.g / ctl.state.ceil_g_w == pytest.approx(v.m * v.g, rel=1e-3)
+
+
+@pytest.mark.parametrize("mass", [0.85, 1.15])
+def test_a_mass_error_is_no_ceiling(mass):
+    """The weight measured, not the model's: a vehicle 15 % off the design's
+    mass with motors past f_max keeps f_max, and a weak one's ceiling is its own."""
+    _, ceil = fly(6.0, healthy_s=3.0, mass=mass)
+    assert np.all(ceil == PAPER_VEHICLE.f_max), ceil.min()
+    _, ceil = fly(4.4, healthy_s=3.0, mass=mass)
+    assert abs(ceil[-1] - 4.4) < 0.1, ceil[::100]
+
+
+@pytest.mark.parametrize("F", [4.2, 6.0])
+def test_a_tilted_vehicle_counts_only_the_thrust_that_lifts(F):
+    """Tilted by 0.4 rad, cos(phi) cos(theta) of the thrust lifts (Eq. 3): no
+    ceiling past f_max, the true one below it."""
+    _, ceil = fly(F, tilt=0.4)
+    if F > PAPER_VEHICLE.f_max:
+        assert np.all(ceil == PAPER_VEHICLE.f_max), ceil.min()
+    else:
+        assert abs(ceil[-1] - F) < 0.1, ceil[::100]
 
 
 def test_the_weight_holds_while_the_boost_is_engaged():

@@ -118,7 +118,7 @@ class OuterLoopDesign:
     ceiling_steady: float = 0.1    # N: the pair's model moved less than this over the window
     ceiling_floor: float = 0.7     # of f_max: the ceiling never goes lower
     ceiling_leak: float = 0.1      # N/s: the ceiling creeps back up while nothing falls short
-    weight_time: float = 0.5       # s: the healthy weight's low-pass, and the healthy flight it needs
+    weight_time: float = 0.25      # s: the healthy weight's low-pass (trusted after twice this of healthy flight)
     # rotors 2 and 4 flown in the frame reflected across y = -x by the loops of
     # rotors 1 and 3, where the lost axis is the pitch, the middle ZYX angle,
     # as it is for rotors 1 and 3 (docs/robustness.md, "The lost axis as the pitch")
@@ -190,7 +190,7 @@ class OuterLoopDesign:
                 "ceil_steady": self.ceiling_steady, "ceil_floor": self.ceiling_floor * f_max,
                 "ceil_leak": self.ceiling_leak * block * Ts,
                 "ceil_w_alpha": min(1.0, Ts / self.weight_time),
-                "ceil_w_samples": int(round(self.weight_time * rate_hz))}
+                "ceil_w_samples": int(round(2.0 * self.weight_time * rate_hz))}
 
     def as_dict(self):
         return asdict(self)

@@ -421,10 +421,20 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   }
   ctl->samples_ft = 0;
   /* the ceiling (f_max since rl_init_design) is learned only after a
-   * healthy flight long enough to have measured the weight */
-  ctl->ceil_g_w = ctl->design->ceil_enable && ctl->samples >= ctl->design->ceil_w_samples && ctl->ceil_w > RL_C(0.0)
-                      ? ctl->design->params[1] / ctl->ceil_w
-                      : RL_C(0.0);
+   * healthy flight long enough to have measured the weight.  Level flight,
+   * Eq. 3: T = m (g + a) and W = m g, so W = T g / (g + a) with T and a
+   * low-passed alike: the low-pass of vz's derivative is the derivative of
+   * vz's low-pass, (vz - vz_lp) / tau, tau = Ts / alpha (a vehicle whose
+   * altitude loop is still recovering from a mass error accelerates). */
+  {
+    const rl_design* d = ctl->design;
+    const rl_real g = d->params[1];
+    const rl_real lift = g + (ctl->ceil_vz_last - ctl->ceil_vz_lp) * d->ceil_w_alpha / d->Ts;
+    ctl->ceil_g_w = d->ceil_enable && ctl->samples >= d->ceil_w_samples && ctl->ceil_w > RL_C(0.0) &&
+                            lift > RL_C(0.5) * g
+                        ? lift / ctl->ceil_w
+                        : RL_C(0.0);
+  }
   ctl->ceil_count = ctl->design->ceil_start;
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
   /* the fault-tolerant loops start from rest */
@@ -1059,9 +1069,13 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   if (mode == RL_MODE_HEALTHY) {
     actuator_model(d, ctl->failed, f, ctl->f_est, ctl->f_est, d->Ts, d->f_max);
     if (d->ceil_enable && !ctl->att_boost) {
-      /* the weight the rotors carry (N): the thrust model's sum, low-passed
-       * in level healthy flight (not while the boost holds a departing attitude) */
+      /* the weight the rotors carry (N), from level healthy flight (not
+       * while the boost holds a departing attitude): the thrust model's sum
+       * and the vertical speed, low-passed alike (rl_report_failure) */
       ctl->ceil_w += d->ceil_w_alpha * (ctl->f_est[0] + ctl->f_est[1] + ctl->f_est[2] + ctl->f_est[3] - ctl->ceil_w);
+      if (ctl->samples == 0) ctl->ceil_vz_lp = meas[11]; /* from the first measurement */
+      ctl->ceil_vz_lp += d->ceil_w_alpha * (meas[11] - ctl->ceil_vz_lp);
+      ctl->ceil_vz_last = meas[11];
     }
   }
   ++ctl->samples;

@@ -283,7 +283,9 @@ typedef struct {
   /* the working pair's learned ceiling (rl_design.ceil_*) */
   rl_real ceil_f;      /* N: the ceiling (f_max until a shortfall lowers it) */
   rl_real ceil_w;      /* N: the weight the healthy flight carried (its thrust model, low-passed) */
-  rl_real ceil_g_w;    /* g / ceil_w, frozen at the hand-over (0: no weight measured) */
+  rl_real ceil_vz_lp;  /* m/s: the healthy vertical speed, low-passed as ceil_w */
+  rl_real ceil_vz_last; /* m/s: the last one it took */
+  rl_real ceil_g_w;    /* g / W, the weight W from ceil_w, frozen at the hand-over (0: none measured) */
   rl_real ceil_vz0;    /* the window's first sample: the measured vertical speed, ... */
   rl_real ceil_tc0;    /* ... the thrust model's sum times cos(phi) cos(theta), ... */
   rl_real ceil_c0;     /* ... cos(phi) cos(theta), ... */
