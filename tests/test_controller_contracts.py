@@ -289,3 +289,26 @@ def test_the_vertical_feedforward_enters_the_altitude_loop(design):
     up.set_feedforward(vel=(0.0, 0.0, 3.0))
     w3 = kd * (kp / kd * -0.5 + 3.0 - 3.0)
     assert up.step(x)[1].sum() == pytest.approx(v.m * (v.g + w3) + v.kt * 3.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+def test_the_fault_tolerant_loops_start_from_rest(design, rotor):
+    """rl_report_failure does not clear Ks's and W1's states (rotorloss.c:
+    the fault-tolerant step alone writes them, entered once from the zeroed
+    controller): after a second of healthy flight on varied measurements
+    they, and the outer integrators, are at rest at the hand-over, and the
+    first fault-tolerant sample moves them."""
+    ctl = OnboardController(design, position=(0.0, 0.0, 2.0))
+    rng = np.random.default_rng(rotor)
+    for _ in range(1000):
+        meas = np.concatenate([rng.normal(0.0, 0.05, 6), rng.normal(0.0, 0.2, 3) + (0, 0, 2.0),
+                               rng.normal(0.0, 0.2, 3)])
+        code, _ = ctl.step(meas)
+        assert code == 0
+    assert ctl.report_failure(rotor) == 0
+    live = ("ks_x", "w1_x", "oi", "xw2")
+    for name in live:
+        assert not np.any(np.array(getattr(ctl.state, name))), name
+    code, _ = ctl.step(np.concatenate([np.full(6, 0.05), (0.3, -0.2, 1.8), (0.1, 0.1, -0.1)]))
+    assert code == 1
+    assert np.any(np.array(ctl.state.ks_x)) and np.any(np.array(ctl.state.w1_x))

@@ -437,13 +437,16 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   }
   ctl->ceil_count = ctl->design->ceil_start;
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
-  /* the fault-tolerant loops start from rest */
+  /* the fault-tolerant loops start from rest.  Ks's and W1's states (ks_x,
+   * w1_x) are written by the fault-tolerant step alone, which a controller
+   * enters once, from rl_init_design's zeroed controller: they are at rest
+   * here without a clear (two memset calls, 128 instructions of the
+   * declaring call on the Cortex-M4; tests/test_controller_contracts.py checks
+   * them at the hand-over) */
   memset(ctl->oi, 0, sizeof ctl->oi);
   ctl->r_cmd_set = 0;
   memset(ctl->xw2, 0, sizeof ctl->xw2);
-  memset(ctl->ks_x, 0, sizeof ctl->ks_x);
   ctl->sched = ctl->design->sched_home;
-  memset(ctl->w1_x, 0, sizeof ctl->w1_x);
   ctl->f_est[rotor - 1] = RL_C(0.0);
   ctl->f_cmd[rotor - 1] = RL_C(0.0); /* the safe command, too, leaves the stopped rotor at 0 */
   return 0;
