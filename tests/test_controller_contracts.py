@@ -249,7 +249,7 @@ def test_the_acceleration_feedforward_tilts_the_healthy_vehicle(design):
             ctl.set_feedforward(accel=(0.0, bad, 0.0))
         assert list(ctl.state.acc_ff) == pytest.approx(list(a), abs=1e-15)
     # far beyond the tilt limit: clamped at it
-    ctl.set_feedforward(accel=(100.0, 0.0, 0.0))
+    ctl.set_feedforward(vel=(0.5, -0.3, 0.2), accel=(100.0, 0.0, 0.0))
     ctl.step(x)
     assert np.max(np.abs(ctl.references[:2])) == pytest.approx(OuterLoopDesign().tilt_ref_max, abs=1e-15)
     ctl.report_failure(2)

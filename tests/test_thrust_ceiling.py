@@ -29,18 +29,21 @@ HOVER_Z = 2.0
 
 
 @lru_cache(maxsize=None)
-def design(ceiling=True):
-    outer = replace(OuterLoopDesign(), thrust_ceiling=ceiling)
+def design(ceiling=True, pitch_frame=True):
+    outer = replace(OuterLoopDesign(), thrust_ceiling=ceiling, pitch_frame=pitch_frame)
     return build_design(outer=outer, detector=DetectorDesign(enable=False))
 
 
-def fly(F, healthy_s=1.0, ft_s=1.0, ceiling=True, rotor=1, mass=1.0, tilt=0.0, vz0=0.0):
+def fly(F, healthy_s=1.0, ft_s=1.0, ceiling=True, rotor=1, mass=1.0, tilt=0.0, vz0=0.0,
+        pitch_frame=True, refuse=()):
     """Hover healthy for healthy_s, report ``rotor``, then ask for a climb of
     10 m for ft_s; the plant's motors clip at F, its mass is ``mass`` times
     the design's and, once fault tolerant, its roll angle ``tilt`` (held:
-    the thrust's vertical part is cos(tilt)).  Returns (controller, the
-    ceiling after each fault-tolerant sample)."""
-    d = design(ceiling)
+    the thrust's vertical part is cos(tilt)).  At the fault-tolerant samples
+    in ``refuse`` the controller is handed a NaN measurement (it refuses
+    the sample; the plant flies on with the last command).  Returns
+    (controller, the ceiling after each fault-tolerant sample)."""
+    d = design(ceiling, pitch_frame)
     v = PAPER_VEHICLE
     m_true = mass * v.m
     Ts = 1.0 / d.rate_hz
@@ -55,8 +58,12 @@ def fly(F, healthy_s=1.0, ft_s=1.0, ceiling=True, rotor=1, mass=1.0, tilt=0.0, v
             ctl.report_failure(rotor)
             ctl.set_target((0.0, 0.0, HOVER_Z + 10.0))
         phi = tilt if k >= n_healthy else 0.0
-        code, cmd = ctl.step([phi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z, 0.0, 0.0, vz])
-        assert code >= 0
+        if k - n_healthy in refuse:
+            code, cmd = ctl.step([phi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z, 0.0, 0.0, math.nan])
+            assert code < 0 and ctl.state.ceil_started == 0
+        else:
+            code, cmd = ctl.step([phi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z, 0.0, 0.0, vz])
+            assert code >= 0
         f += lag * (np.clip(cmd, 0.0, F) - f)
         if k >= n_healthy:
             f[rotor - 1] = 0.0
@@ -120,6 +127,26 @@ def test_reflected_rotor_learns_the_same_ceiling():
     assert abs(ceil[-1] - 4.2) < 0.1, ceil[::100]
 
 
+@pytest.mark.parametrize("rotor", [2, 4])
+def test_rotor_2_or_4_own_loops_learn_their_pair_ceiling(rotor):
+    """Without the reflected frame rotor 2 or 4's own loops fly, and their
+    working pair is rotors 1 and 3: its ceiling is learned alike."""
+    _, ceil = fly(4.2, rotor=rotor, pitch_frame=False)
+    assert abs(ceil[-1] - 4.2) < 0.1, ceil[::100]
+
+
+def test_a_refused_sample_breaks_the_window():
+    """A refused measurement (NaN) starts the ceiling's window afresh: the
+    samples it skipped are no part of a window's prediction, and a run of
+    refused samples right at a window's start still learns the true
+    ceiling (motors past the model: none)."""
+    refuse = tuple(range(104, 140))
+    _, ceil = fly(4.2, refuse=refuse)
+    assert abs(ceil[-1] - 4.2) < 0.1, ceil[::100]
+    _, ceil = fly(6.0, refuse=refuse)
+    assert np.all(ceil == PAPER_VEHICLE.f_max), ceil.min()
+
+
 @pytest.mark.parametrize("healthy_s", [1.0, 3.0])
 @pytest.mark.parametrize("mass", [0.85, 1.0, 1.15])
 def test_the_weight_is_the_true_weight(mass, healthy_s):
@@ -180,12 +207,36 @@ def test_the_weight_holds_while_the_boost_is_engaged():
 @pytest.mark.parametrize("kw, match", [
     ({"ceiling_floor": 0.8, "ceiling_check": 0.75}, "floor"),
     ({"ceiling_window": 0.0}, "ceiling_window"),
+    ({"ceiling_window": 11.0}, "ceiling_window must be at most 10 s"),
     ({"ceiling_shortfall": float("nan")}, "ceiling_shortfall"),
     ({"weight_time": -1.0}, "weight_time"),
+    ({"weight_time": 1e-4}, "at least half a sample"),
+    ({"weight_time": 61.0}, "weight_time must be at most 60 s"),
 ])
 def test_bad_ceiling_settings_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         replace(OuterLoopDesign(), **kw).ceiling(5.0, 1000.0, 10)
+
+
+def test_a_floor_below_f_min_refused():
+    """0.7 f_max = 3.5 N below a vehicle's f_min of 4 N: the ceiling could
+    clip the thrust model below what the motors always give."""
+    with pytest.raises(ValueError, match="must not lie below f_min"):
+        OuterLoopDesign().ceiling(5.0, 1000.0, 10, f_min=4.0)
+    assert OuterLoopDesign().ceiling(5.0, 1000.0, 10, f_min=3.5)["ceil_floor"] == 3.5
+
+
+@pytest.mark.parametrize("field, value", [("ceil_block", 0), ("ceil_start", 100), ("ceil_floor", 6.0),
+                                          ("ceil_leak", -0.01), ("ceil_w_alpha", 0.0),
+                                          ("ceil_w_samples", 0), ("ceil_span", float("nan"))])
+def test_the_c_controller_refuses_a_bad_ceiling(field, value):
+    """rl_init_design checks the ceil_* fields itself (a design built
+    elsewhere than build_design)."""
+    from rotorloss.controller import ControllerError
+    d = build_design(outer=OuterLoopDesign(), detector=DetectorDesign(enable=False))
+    setattr(d.struct, field, value)
+    with pytest.raises(ControllerError, match="rl_init_design"):
+        OnboardController(d)
 
 
 def test_the_window_is_whole_outer_periods_and_ends_off_them():

@@ -186,7 +186,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
         ctypes.memmove(ctypes.addressof(D.inner[j - 1]), image, len(image))
         r_bars.append(r_bar)
     D.outer_every = outer_every
-    for k, v in outer.ceiling(vehicle.f_max, rate_hz, outer_every).items():
+    for k, v in outer.ceiling(vehicle.f_max, rate_hz, outer_every, vehicle.f_min).items():
         setattr(D, k, v)
     # the washout's gain per outer sample (backward Euler, rotorloss.c)
     D.wash_k = 1.0 / (1.0 + og["ref_washout"] * h_outer)

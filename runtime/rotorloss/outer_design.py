@@ -168,10 +168,10 @@ class OuterLoopDesign:
                 "descent_accel": self.descent_accel,
                 "int_zone_xy": self.int_zone_xy, "ref_washout": self.ref_washout}
 
-    def ceiling(self, f_max, rate_hz, outer_every):
+    def ceiling(self, f_max, rate_hz, outer_every, f_min=0.0):
         """The learned ceiling's C configuration (validated; one-line ValueError):
-        the rl_design.ceil_* fields for a vehicle of ``f_max`` flown at
-        ``rate_hz`` with the outer loop every ``outer_every`` samples."""
+        the rl_design.ceil_* fields for a vehicle of ``f_min``..``f_max`` flown
+        at ``rate_hz`` with the outer loop every ``outer_every`` samples."""
         if not self.thrust_ceiling:
             return {"ceil_enable": 0}
         for name in ("ceiling_window", "ceiling_check", "ceiling_shortfall", "ceiling_steady",
@@ -182,6 +182,15 @@ class OuterLoopDesign:
         if not self.ceiling_floor < self.ceiling_check <= 1.0:
             raise ValueError(f"the ceiling's floor ({self.ceiling_floor:g}) must lie below its check "
                              f"({self.ceiling_check:g}), at most 1 (fractions of f_max)")
+        if self.ceiling_floor * f_max < f_min:
+            raise ValueError(f"the ceiling's floor ({self.ceiling_floor:g} f_max = "
+                             f"{self.ceiling_floor * f_max:g} N) must not lie below f_min ({f_min:g} N)")
+        for name, top in (("ceiling_window", 10.0), ("weight_time", 60.0)):
+            if getattr(self, name) > top:
+                raise ValueError(f"{name} must be at most {top:g} s, got {getattr(self, name)!r}")
+        if 2.0 * self.weight_time * rate_hz < 1.0:
+            raise ValueError(f"weight_time ({self.weight_time:g} s) must be at least half a sample "
+                             f"({0.5 / rate_hz:g} s at {rate_hz:g} Hz)")
         Ts = 1.0 / rate_hz
         block = outer_every * max(1, int(round(self.ceiling_window * rate_hz / outer_every)))
         return {"ceil_enable": 1, "ceil_block": block, "ceil_start": outer_every // 2,

@@ -332,6 +332,17 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
   if (!(d->ref_washout >= RL_C(0.0)) ||
       (d->ref_washout > RL_C(0.0) && !(d->wash_k > RL_C(0.0) && d->wash_k <= RL_C(1.0))))
     return RL_ERR_ARG;
+  /* the learned ceiling: off, or windows of at least one sample starting
+   * within the first, a floor within [f_min, f_max], a leak that only
+   * raises it, a low-pass gain within (0, 1] and a weight trusted after
+   * at least one healthy sample */
+  if (d->ceil_enable &&
+      (d->ceil_block < 1 || d->ceil_start < 0 || d->ceil_start >= d->ceil_block ||
+       !(d->ceil_span > RL_C(0.0)) || !(d->ceil_floor >= d->f_min) || !(d->ceil_floor <= d->f_max) ||
+       !(d->ceil_leak >= RL_C(0.0)) || !(d->ceil_w_alpha > RL_C(0.0)) ||
+       !(d->ceil_w_alpha <= RL_C(1.0)) || d->ceil_w_samples < 1 || !(d->ceil_check >= RL_C(0.0)) ||
+       !(d->ceil_shortfall >= RL_C(0.0)) || !(d->ceil_steady >= RL_C(0.0))))
+    return RL_ERR_ARG;
   for (i = 0; i < 4; ++i) {
     const rl_inner_design* in = &d->inner[i];
     if (d->det_enable && (d->det_window < 2 || d->det_window > RL_DET_N_MAX || d->det_persist < 1))
@@ -436,6 +447,7 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
                         : RL_C(0.0);
   }
   ctl->ceil_count = ctl->design->ceil_start;
+  memset(ctl->vel_ff, 0, sizeof ctl->vel_ff);
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
   /* the fault-tolerant loops start from rest.  Ks's and W1's states (ks_x,
    * w1_x) are written by the fault-tolerant step alone, which a controller
@@ -716,7 +728,8 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
  * and the Hanus update from the predicted realized input. */
 /* The working pair's thrust ceiling (rl_design.ceil_*), at the first sample
  * of each window of N = ceil_block fault-tolerant samples, in the loops'
- * frame (rotors 2 and 4 the working pair), with the thrust model f_est of
+ * frame (the working pair rotors 2 and 4, or 1 and 3 for rotor 2 or 4's
+ * own loops), with the thrust model f_est of
  * the sample that just ended, the measured vertical speed vz and
  * c = cos(phi) cos(theta).
  *
@@ -736,14 +749,17 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
 static void ceiling_update(rl_controller* ctl, rl_real vz, rl_real c) {
   const rl_design* d = ctl->design;
   const rl_real* f = ctl->f_est;
+  /* the working pair (the other axis's rotors): 2 and 4, or 1 and 3 when
+   * rotor 2 or 4's own loops fly (no reflection) */
+  const int a = (ctl->law_rotor == 2 || ctl->law_rotor == 4) ? 0 : 1, b = a + 2;
   const rl_real tc = (f[0] + f[1] + f[2] + f[3]) * c;
   if (ctl->ceil_started) {
     const rl_real g = d->params[1];
-    const rl_real dm = RL_FABS(f[3] - f[1]), hm = f[3] > f[1] ? f[3] : f[1];
+    const rl_real dm = RL_FABS(f[b] - f[a]), hm = f[b] > f[a] ? f[b] : f[a];
     const rl_real pred = d->ceil_span * (ctl->ceil_g_w * RL_C(0.5) * (ctl->ceil_tc0 + tc) - g);
     const rl_real s = (pred - (vz - ctl->ceil_vz0)) /
                       (ctl->ceil_g_w * d->ceil_span * RL_C(0.5) * (ctl->ceil_c0 + c));
-    const int steady = RL_FABS(f[1] - ctl->ceil_s2) < d->ceil_steady && RL_FABS(f[3] - ctl->ceil_s4) < d->ceil_steady;
+    const int steady = RL_FABS(f[a] - ctl->ceil_s2) < d->ceil_steady && RL_FABS(f[b] - ctl->ceil_s4) < d->ceil_steady;
     if (steady && hm > d->ceil_check && s > d->ceil_shortfall && ctl->ceil_c0 + c > RL_C(1.0)) {
       rl_real est = dm < s ? hm - RL_C(0.5) * (s + dm) : hm - s;
       if (est < d->ceil_floor) est = d->ceil_floor;
@@ -757,8 +773,8 @@ static void ceiling_update(rl_controller* ctl, rl_real vz, rl_real c) {
   ctl->ceil_vz0 = vz;
   ctl->ceil_tc0 = tc;
   ctl->ceil_c0 = c;
-  ctl->ceil_s2 = f[1];
-  ctl->ceil_s4 = f[3];
+  ctl->ceil_s2 = f[a];
+  ctl->ceil_s4 = f[b];
 }
 
 static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real* f_cmd) {
@@ -776,19 +792,23 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
   rl_real w[RL_NW_MAX], alpha[3], beta[9], u[3], u_real[3];
   rl_real dv[3], v_real[3];
   int i, s, ceil_slot = 0;
-  /* the ceiling's window: its first sample, off the outer ones (ceil_start) */
-  if (ctl->ceil_g_w > RL_C(0.0) && ctl->ceil_count-- == 0) {
-    ceil_slot = 1;
-    ctl->ceil_count = d->ceil_block - 1;
-  }
   if (reflected) {
     reflect_inner(meas, &m);
     /* the law flies at (phi', theta'): |theta'| <= |phi| always, but |phi'|
      * may pass tilt_max_law within the measured box (up to 1.556 rad) */
-    if (RL_FABS(m.x[0]) > d->tilt_max_law) return RL_ERR_SINGULAR;
+    if (RL_FABS(m.x[0]) > d->tilt_max_law) {
+      ctl->ceil_started = 0; /* a refused sample breaks the ceiling's window */
+      return RL_ERR_SINGULAR;
+    }
     x = m.x;
     hold = m.hold;
     swap_pairs(ctl->f_est); /* the actuator model in the reflected rotors' order */
+  }
+  /* the ceiling's window: its first sample, off the outer ones (ceil_start;
+   * counted on the samples that run, as samples_ft is) */
+  if (ctl->ceil_g_w > RL_C(0.0) && ctl->ceil_count-- == 0) {
+    ceil_slot = 1;
+    ctl->ceil_count = d->ceil_block - 1;
   }
   if (ctl->attitude_only) {
     for (i = 0; i < 3; ++i) ctl->ref[i] = ctl->att_ref[i];
@@ -1043,10 +1063,12 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
   d = ctl->design;
   if (!all_finite(meas, 12) || !(RL_FABS(meas[2]) < RL_YAW_MAX)) {
     for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+    ctl->ceil_started = 0; /* a refused sample breaks the ceiling's window */
     return RL_ERR_NONFINITE;
   }
   if (RL_FABS(meas[0]) > d->tilt_max_law || RL_FABS(meas[1]) > d->tilt_max_law) {
     for (i = 0; i < 4; ++i) thrust_cmd[i] = ctl->f_cmd[i];
+    ctl->ceil_started = 0;
     return RL_ERR_SINGULAR;
   }
   mode = ctl->mode;
@@ -1071,14 +1093,17 @@ int rl_step(rl_controller* ctl, const rl_real meas[12], rl_real thrust_cmd[4]) {
    * step has advanced it already) */
   if (mode == RL_MODE_HEALTHY) {
     actuator_model(d, ctl->failed, f, ctl->f_est, ctl->f_est, d->Ts, d->f_max);
-    if (d->ceil_enable && !ctl->att_boost) {
+    if (d->ceil_enable) {
       /* the weight the rotors carry (N), from level healthy flight (not
        * while the boost holds a departing attitude): the thrust model's sum
-       * and the vertical speed, low-passed alike (rl_report_failure) */
-      ctl->ceil_w += d->ceil_w_alpha * (ctl->f_est[0] + ctl->f_est[1] + ctl->f_est[2] + ctl->f_est[3] - ctl->ceil_w);
-      if (ctl->samples == 0) ctl->ceil_vz_lp = meas[11]; /* from the first measurement */
-      ctl->ceil_vz_lp += d->ceil_w_alpha * (meas[11] - ctl->ceil_vz_lp);
-      ctl->ceil_vz_last = meas[11];
+       * and the vertical speed, low-passed alike (rl_report_failure); the
+       * speed's from the first measurement, boost or not */
+      if (ctl->samples == 0) ctl->ceil_vz_lp = meas[11];
+      if (!ctl->att_boost) {
+        ctl->ceil_w += d->ceil_w_alpha * (ctl->f_est[0] + ctl->f_est[1] + ctl->f_est[2] + ctl->f_est[3] - ctl->ceil_w);
+        ctl->ceil_vz_lp += d->ceil_w_alpha * (meas[11] - ctl->ceil_vz_lp);
+        ctl->ceil_vz_last = meas[11];
+      }
     }
   }
   ++ctl->samples;
