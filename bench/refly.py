@@ -210,9 +210,9 @@ def main(argv=None):
         for k, ok, _status in pool.imap_unordered(_fly, jobs):
             now[k] = ok
     if a.dump:  # written whole or not at all
-        tmp = Path(a.dump).with_name(Path(a.dump).name + ".tmp")
-        tmp.write_text(json.dumps({str(k): now[k] for k in sorted(now)}))
-        tmp.replace(a.dump)
+        from rotorloss.outputs import atomic_path
+        with atomic_path(a.dump) as tmp:
+            tmp.write_text(json.dumps({str(k): now[k] for k in sorted(now)}))
     fixed = sum(1 for k in now if now[k] and not before[k])
     broken = sum(1 for k in now if before[k] and not now[k])
     if a.by_envelope:

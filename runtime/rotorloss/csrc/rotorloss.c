@@ -219,6 +219,12 @@ static void actuator_model(const rl_design* d, int failed, const rl_real* f_cmd,
   }
 }
 
+/* The working pair of failure case `rotor` (the other axis's rotors, whose
+ * difference is the torque about the lost axis, Eq. 4): indices a and a + 2,
+ * a = 0 (rotors 1 and 3) for rotor 2 or 4, a = 1 (rotors 2 and 4) for rotor
+ * 1 or 3. */
+static int pair_first(int rotor) { return (rotor == 2 || rotor == 4) ? 0 : 1; }
+
 /* The reduced inputs u of failure case `rotor` from four thrusts (Eq. 4). */
 static void inputs_from_thrusts(int rotor, const rl_real* p, const rl_real* f, rl_real* u) {
   const rl_real l = p[4], dd = p[5];
@@ -749,9 +755,9 @@ static void schedule(rl_controller* ctl, const rl_inner_design* in) {
 static void ceiling_update(rl_controller* ctl, rl_real vz, rl_real c) {
   const rl_design* d = ctl->design;
   const rl_real* f = ctl->f_est;
-  /* the working pair (the other axis's rotors): 2 and 4, or 1 and 3 when
-   * rotor 2 or 4's own loops fly (no reflection) */
-  const int a = (ctl->law_rotor == 2 || ctl->law_rotor == 4) ? 0 : 1, b = a + 2;
+  /* the working pair: 2 and 4, or 1 and 3 when rotor 2 or 4's own loops
+   * fly (no reflection) */
+  const int a = pair_first(ctl->law_rotor), b = a + 2;
   const rl_real tc = (f[0] + f[1] + f[2] + f[3]) * c;
   if (ctl->ceil_started) {
     const rl_real g = d->params[1];
@@ -759,7 +765,8 @@ static void ceiling_update(rl_controller* ctl, rl_real vz, rl_real c) {
     const rl_real pred = d->ceil_span * (ctl->ceil_g_w * RL_C(0.5) * (ctl->ceil_tc0 + tc) - g);
     const rl_real s = (pred - (vz - ctl->ceil_vz0)) /
                       (ctl->ceil_g_w * d->ceil_span * RL_C(0.5) * (ctl->ceil_c0 + c));
-    const int steady = RL_FABS(f[a] - ctl->ceil_s2) < d->ceil_steady && RL_FABS(f[b] - ctl->ceil_s4) < d->ceil_steady;
+    const int steady = RL_FABS(f[a] - ctl->ceil_pair[0]) < d->ceil_steady &&
+                       RL_FABS(f[b] - ctl->ceil_pair[1]) < d->ceil_steady;
     if (steady && hm > d->ceil_check && s > d->ceil_shortfall && ctl->ceil_c0 + c > RL_C(1.0)) {
       rl_real est = dm < s ? hm - RL_C(0.5) * (s + dm) : hm - s;
       if (est < d->ceil_floor) est = d->ceil_floor;
@@ -773,8 +780,8 @@ static void ceiling_update(rl_controller* ctl, rl_real vz, rl_real c) {
   ctl->ceil_vz0 = vz;
   ctl->ceil_tc0 = tc;
   ctl->ceil_c0 = c;
-  ctl->ceil_s2 = f[a];
-  ctl->ceil_s4 = f[b];
+  ctl->ceil_pair[0] = f[a];
+  ctl->ceil_pair[1] = f[b];
 }
 
 static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real* f_cmd) {
@@ -904,7 +911,7 @@ static int fault_tolerant_step(rl_controller* ctl, const rl_real* meas, rl_real*
      * overstate) or the learned ceiling, shift both by the excess, so that
      * their difference (the torque about the lost axis, Eq. 4) survives and
      * the collective (and the spin-up, tau_r = d u_f) gives way */
-    const int a = (j == 2 || j == 4) ? 0 : 1, b = a + 2;
+    const int a = pair_first(j), b = a + 2;
     const rl_real hi = f_cmd[a] > f_cmd[b] ? f_cmd[a] : f_cmd[b];
     const rl_real lo = f_cmd[a] < f_cmd[b] ? f_cmd[a] : f_cmd[b];
     const rl_real top = d->torque_priority && d->f_pair_max < ctl->ceil_f ? d->f_pair_max : ctl->ceil_f;

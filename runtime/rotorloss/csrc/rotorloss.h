@@ -289,8 +289,7 @@ typedef struct {
   rl_real ceil_vz0;    /* the window's first sample: the measured vertical speed, ... */
   rl_real ceil_tc0;    /* ... the thrust model's sum times cos(phi) cos(theta), ... */
   rl_real ceil_c0;     /* ... cos(phi) cos(theta), ... */
-  rl_real ceil_s2;     /* ... and the pair's model thrusts */
-  rl_real ceil_s4;
+  rl_real ceil_pair[2]; /* ... and the working pair's model thrusts */
   int ceil_started;    /* 1: a window has begun (0 again after a refused sample) */
   long ceil_count;     /* fault-tolerant samples to the next window's first */
   /* the tilt set points' washout (ref_washout): its last input and output, (u~1, u~2) / u~3
