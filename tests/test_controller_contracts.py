@@ -296,8 +296,8 @@ def test_the_fault_tolerant_loops_start_from_rest(design, rotor):
     """rl_report_failure does not clear Ks's and W1's states (rotorloss.c:
     the fault-tolerant step alone writes them, entered once from the zeroed
     controller): after a second of healthy flight on varied measurements
-    they, and the outer integrators, are at rest at the hand-over, and the
-    first fault-tolerant sample moves them."""
+    they, and the horizontal integrators, are at rest at the hand-over, and
+    the first fault-tolerant sample moves them."""
     ctl = OnboardController(design, position=(0.0, 0.0, 2.0))
     rng = np.random.default_rng(rotor)
     for _ in range(1000):
@@ -306,9 +306,12 @@ def test_the_fault_tolerant_loops_start_from_rest(design, rotor):
         code, _ = ctl.step(meas)
         assert code == 0
     assert ctl.report_failure(rotor) == 0
-    live = ("ks_x", "w1_x", "oi", "xw2")
+    live = ("ks_x", "w1_x", "xw2")
     for name in live:
         assert not np.any(np.array(getattr(ctl.state, name))), name
+    # the horizontal integrators at rest; the altitude's holds at most the
+    # weight's trim, which only lowers the lift (tests/test_weight_trim.py)
+    assert ctl.state.oi[0] == 0.0 and ctl.state.oi[1] == 0.0 and ctl.state.oi[2] <= 0.0
     code, _ = ctl.step(np.concatenate([np.full(6, 0.05), (0.3, -0.2, 1.8), (0.1, 0.1, -0.1)]))
     assert code == 1
     assert np.any(np.array(ctl.state.ks_x)) and np.any(np.array(ctl.state.w1_x))

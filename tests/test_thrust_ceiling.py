@@ -30,7 +30,7 @@ HOVER_Z = 2.0
 
 @lru_cache(maxsize=None)
 def design(ceiling=True, pitch_frame=True):
-    outer = replace(OuterLoopDesign(), thrust_ceiling=ceiling, pitch_frame=pitch_frame)
+    outer = replace(OuterLoopDesign(), thrust_ceiling=ceiling, weight_trim=ceiling, pitch_frame=pitch_frame)
     return build_design(outer=outer, detector=DetectorDesign(enable=False))
 
 
@@ -242,5 +242,5 @@ def test_the_c_controller_refuses_a_bad_ceiling(field, value):
 def test_the_window_is_whole_outer_periods_and_ends_off_them():
     c = OuterLoopDesign().ceiling(5.0, 1000.0, 10)
     assert c["ceil_block"] % 10 == 0 and c["ceil_start"] % 10 != 0
-    assert OuterLoopDesign.fixed().ceiling(5.0, 1000.0, 10) == {"ceil_enable": 0}
-    assert OuterLoopDesign.legacy().ceiling(5.0, 1000.0, 10) == {"ceil_enable": 0}
+    assert OuterLoopDesign.fixed().ceiling(5.0, 1000.0, 10) == {"ceil_enable": 0, "weight_trim": 0}
+    assert OuterLoopDesign.legacy().ceiling(5.0, 1000.0, 10) == {"ceil_enable": 0, "weight_trim": 0}

@@ -119,6 +119,10 @@ class OuterLoopDesign:
     ceiling_floor: float = 0.7     # of f_max: the ceiling never goes lower
     ceiling_leak: float = 0.1      # N/s: the ceiling creeps back up while nothing falls short
     weight_time: float = 0.25      # s: the healthy weight's low-pass (trusted after twice this of healthy flight)
+    # the hover trim started from that weight at the hand-over, for a vehicle lighter
+    # than the model (docs/robustness.md, "The weight's trim"); needs thrust_ceiling,
+    # whose weight it is
+    weight_trim: bool = True
     # rotors 2 and 4 flown in the frame reflected across y = -x by the loops of
     # rotors 1 and 3, where the lost axis is the pitch, the middle ZYX angle,
     # as it is for rotors 1 and 3 (docs/robustness.md, "The lost axis as the pitch")
@@ -172,8 +176,15 @@ class OuterLoopDesign:
         """The learned ceiling's C configuration (validated; one-line ValueError):
         the rl_design.ceil_* fields for a vehicle of ``f_min``..``f_max`` flown
         at ``rate_hz`` with the outer loop every ``outer_every`` samples."""
+        if not isinstance(self.weight_trim, bool):
+            raise ValueError(f"weight_trim must be True or False, got {self.weight_trim!r}")
         if not self.thrust_ceiling:
-            return {"ceil_enable": 0}
+            if self.weight_trim:
+                raise ValueError("weight_trim needs thrust_ceiling: the weight it starts the trim "
+                                 "from is the ceiling's measurement (set both False)")
+            return {"ceil_enable": 0, "weight_trim": 0}
+        if self.weight_trim and not self.trim_band > 0:
+            raise ValueError(f"weight_trim needs a trim band (trim_band > 0), got {self.trim_band!r}")
         for name in ("ceiling_window", "ceiling_check", "ceiling_shortfall", "ceiling_steady",
                      "ceiling_floor", "ceiling_leak", "weight_time"):
             x = getattr(self, name)
@@ -199,7 +210,8 @@ class OuterLoopDesign:
                 "ceil_steady": self.ceiling_steady, "ceil_floor": self.ceiling_floor * f_max,
                 "ceil_leak": self.ceiling_leak * block * Ts,
                 "ceil_w_alpha": min(1.0, Ts / self.weight_time),
-                "ceil_w_samples": int(round(2.0 * self.weight_time * rate_hz))}
+                "ceil_w_samples": int(round(2.0 * self.weight_time * rate_hz)),
+                "weight_trim": int(self.weight_trim)}
 
     def as_dict(self):
         return asdict(self)
@@ -213,7 +225,7 @@ class OuterLoopDesign:
         return cls(w_xy=0.4, tilt_ref_max=0.25, spin_band=0.3, trim_band=0.0, spin_slew=0.0,
                    v_max_z=0.0, descent_accel=0.0, int_zone_xy=0.0, schedule=(1.0,), gyroscopic=False, torque_priority=False,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
-                   schedule_bounds=None, ref_washout=0.0, thrust_ceiling=False)
+                   schedule_bounds=None, ref_washout=0.0, thrust_ceiling=False, weight_trim=False)
 
     @classmethod
     def fixed(cls):
@@ -225,7 +237,7 @@ class OuterLoopDesign:
         return cls(schedule=(1.0,), gyroscopic=False, descent_accel=0.0, spin_band=0.3, w_xy=0.25,
                    pitch_frame=False, spin_hold=False, trim_rise=False, w_z=1.0, gyro_scale=1.0,
                    trim_band=0.6, int_zone_xy=2.0, schedule_bounds=None, ref_washout=0.0,
-                   thrust_ceiling=False)
+                   thrust_ceiling=False, weight_trim=False)
 
 
 MIXERS = ("priority", "clip")

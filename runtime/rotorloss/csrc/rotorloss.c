@@ -349,6 +349,9 @@ int rl_init_design(rl_controller* ctl, const rl_design* d, const rl_real positio
        !(d->ceil_w_alpha <= RL_C(1.0)) || d->ceil_w_samples < 1 || !(d->ceil_check >= RL_C(0.0)) ||
        !(d->ceil_shortfall >= RL_C(0.0)) || !(d->ceil_steady >= RL_C(0.0))))
     return RL_ERR_ARG;
+  /* the weight's trim: off, or on the ceiling's weight (it starts nothing without
+   * a trim band and an integrating altitude loop, rl_report_failure) */
+  if (d->weight_trim != 0 && (d->weight_trim != 1 || !d->ceil_enable)) return RL_ERR_ARG;
   for (i = 0; i < 4; ++i) {
     const rl_inner_design* in = &d->inner[i];
     if (d->det_enable && (d->det_window < 2 || d->det_window > RL_DET_N_MAX || d->det_persist < 1))
@@ -465,6 +468,21 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   ctl->r_cmd_set = 0;
   memset(ctl->xw2, 0, sizeof ctl->xw2);
   ctl->sched = ctl->design->sched_home;
+  if (ctl->design->weight_trim && ctl->ceil_g_w > RL_C(0.0) && ctl->design->ki_z > RL_C(0.0) &&
+      ctl->design->trim_band > RL_C(0.0)) {
+    /* the hover trim from the weight the healthy flight measured, W = g /
+     * ceil_g_w: the hover spin is rho r_bar with rho = (m d / k_r) / the
+     * model's, whose weight factor W / (m g) is known before the spin-up.
+     * Only a lighter vehicle's: the model's r_bar asks it for more thrust
+     * than it weighs, and the spin-up throws it up and sideways; a heavier
+     * one's pair needs its thrust for the spin-up's torque first (taken
+     * both ways, docs/robustness.md measured it losing heavy vehicles).
+     * The schedule follows the trim from the first outer sample. */
+    const rl_design* d = ctl->design;
+    const rl_real g = d->params[1];
+    const rl_real trim = (RL_C(1.0) / (ctl->ceil_g_w * d->params[0]) - RL_C(1.0)) * g;
+    if (trim < RL_C(0.0)) ctl->oi[2] = (trim > -d->trim_band * g ? trim : -d->trim_band * g) / d->ki_z;
+  }
   ctl->f_est[rotor - 1] = RL_C(0.0);
   ctl->f_cmd[rotor - 1] = RL_C(0.0); /* the safe command, too, leaves the stopped rotor at 0 */
   return 0;

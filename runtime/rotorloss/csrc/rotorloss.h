@@ -215,6 +215,10 @@ typedef struct {
   rl_real ceil_leak;    /* N per window: the ceiling creeps back up towards f_max */
   rl_real ceil_w_alpha; /* the healthy weight's low-pass gain per sample */
   long ceil_w_samples;  /* healthy samples before the weight is trusted */
+  int weight_trim;      /* 1 (needs ceil_enable; with a trim band and ki_z): a vehicle the healthy flight
+                         * measured lighter than the model starts its hover trim at
+                         * (W / (m g) - 1) g, its hover spin's weight factor, at the hand-over
+                         * (heavier: at 0, as without) */
   /* onboard failure detection (healthy mode): the body-rate change over the
    * last det_window samples against the change the model predicts from the
    * commanded thrusts; a rotor whose signature explains the residual */
