@@ -50,6 +50,14 @@ def test_thrust_ceiling_defaults():
     assert not OuterLoopDesign.fixed().thrust_ceiling and not OuterLoopDesign.legacy().thrust_ceiling
 
 
+def test_weight_trim_defaults():
+    """robustness.md ("The weight's trim"): on, on the ceiling's weight; off
+    in the designs before it."""
+    o = OuterLoopDesign()
+    assert o.weight_trim is True and o.ceiling(5.0, 1000.0, 10)["weight_trim"] == 1
+    assert not OuterLoopDesign.fixed().weight_trim and not OuterLoopDesign.legacy().weight_trim
+
+
 def test_outer_loop_before_the_scheduling():
     """robustness.md: one fixed design without the gyroscopic moment, the 1 m/s
     descent throughout, the +-30 % spin band, the 0.25 rad/s horizontal loop,

@@ -102,8 +102,8 @@ def test_no_weight_no_trim():
 
 def test_the_schedule_follows_the_trim():
     """rho = 0.82 lies below the bound between the designs at 0.85 and 1
-    (0.925 less the hysteresis): the first outer samples leave the home
-    design (rho = 1) for the one at 0.85; a heavier vehicle stays home."""
+    (0.88 less the hysteresis, 0.86): the first outer samples leave the
+    home design (rho = 1) for the one at 0.85; a heavier vehicle stays home."""
     sched = OuterLoopDesign().schedule
     light = hover_then_report(0.82, ft_samples=50)
     assert sched[light.state.sched] == 0.85
