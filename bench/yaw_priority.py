@@ -111,8 +111,9 @@ def main(argv=None):
     plan = Plan(scenarios=["healthy"], rotors=[1], n=args.draws, seed=args.seed, duration=args.duration,
                 dispersions=dsp.load("tolerance10"))
     print(f"\ntolerance10: {args.draws} draws (seed {args.seed}; true vehicle and sensor world), "
-          "the same draws with both mixers; medians over the draws, 'never' counted as the flight's end")
-    print(" | ".join(("r0", "phi0", "dx", "mixer", "ok", "alarms", "spin<0.05", "heading<0.05",
+          "the same draws with both mixers; medians over the draws without a false alarm, 'never' "
+          "counted as the flight's end; a lost flight's saturated time ends with it")
+    print(" | ".join(("r0", "phi0", "dx", "mixer", "ok, healthy throughout", "alarms", "spin<0.05", "heading<0.05",
                       "within 0.1 m", "a command saturated", "max tilt")))
     for r0, phi0, dx in STARTS:
         for mixer in ("priority", "clip"):
@@ -125,9 +126,12 @@ def main(argv=None):
             for k, m in enumerate(rows):
                 if m["false_alarm"]:
                     print(f"  (draw {k}, {mixer}: false alarm at {m['declared_at_s']:.3f} s)")
-            med = lambda key: statistics.median(args.duration if m[key] is None else m[key] for m in rows)
+            # a false alarm hands the flight to the fault-tolerant loops: no longer the healthy
+            # mixer's flight, so it is counted apart and left out of the medians
+            kept = [m for m in rows if not m["false_alarm"]] or rows
+            med = lambda key: statistics.median(args.duration if m[key] is None else m[key] for m in kept)
             print(" | ".join([f"{r0:g}", f"{phi0:g}", f"{dx:g}", mixer,
-                              f"{sum(m['status'] == 'ok' for m in rows)}/{len(rows)}",
+                              f"{sum(m['status'] == 'ok' and not m['false_alarm'] for m in rows)}/{len(rows)}",
                               str(sum(m["false_alarm"] for m in rows)),
                               f"{med('spin_stopped_s'):.2f} s", f"{med('heading_back_s'):.2f} s",
                               f"{med('position_s'):.2f} s", f"{med('saturated_s'):.2f} s",

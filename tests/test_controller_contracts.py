@@ -11,6 +11,8 @@ yaw; the spin trim holds a lighter or heavier vehicle (docs/robustness.md:
 the trim outside the +-30 % band, +-0.6 g); and the world seeds the
 controller's thrust model with the thrusts it starts from.
 """
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -19,6 +21,7 @@ from rotorloss import scenarios as sc
 from rotorloss.controller import ControllerError, OnboardController
 from rotorloss.design import build_design
 from rotorloss.failure_case import TILT_MAX_LAW
+from rotorloss.outer_design import OuterLoopDesign
 from rotorloss.simulator import Simulator
 from rotorloss.vehicle import Vehicle
 
@@ -291,13 +294,17 @@ def test_the_vertical_feedforward_enters_the_altitude_loop(design):
     assert up.step(x)[1].sum() == pytest.approx(v.m * (v.g + w3) + v.kt * 3.0, rel=1e-12)
 
 
+@pytest.mark.parametrize("weight_trim", [True, False])
 @pytest.mark.parametrize("rotor", [1, 2, 3, 4])
-def test_the_fault_tolerant_loops_start_from_rest(design, rotor):
+def test_the_fault_tolerant_loops_start_from_rest(design, rotor, weight_trim):
     """rl_report_failure does not clear Ks's and W1's states (rotorloss.c:
     the fault-tolerant step alone writes them, entered once from the zeroed
     controller): after a second of healthy flight on varied measurements
     they, and the horizontal integrators, are at rest at the hand-over, and
-    the first fault-tolerant sample moves them."""
+    the first fault-tolerant sample moves them.  Without the weight's trim
+    the altitude integrator is at rest too."""
+    if not weight_trim:
+        design = build_design(outer=replace(OuterLoopDesign(), weight_trim=False))
     ctl = OnboardController(design, position=(0.0, 0.0, 2.0))
     rng = np.random.default_rng(rotor)
     for _ in range(1000):
@@ -312,6 +319,8 @@ def test_the_fault_tolerant_loops_start_from_rest(design, rotor):
     # the horizontal integrators at rest; the altitude's holds at most the
     # weight's trim, which only lowers the lift (tests/test_weight_trim.py)
     assert ctl.state.oi[0] == 0.0 and ctl.state.oi[1] == 0.0 and ctl.state.oi[2] <= 0.0
+    if not weight_trim:
+        assert ctl.state.oi[2] == 0.0
     code, _ = ctl.step(np.concatenate([np.full(6, 0.05), (0.3, -0.2, 1.8), (0.1, 0.1, -0.1)]))
     assert code == 1
     assert np.any(np.array(ctl.state.ks_x)) and np.any(np.array(ctl.state.w1_x))

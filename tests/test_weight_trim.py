@@ -26,9 +26,9 @@ TAU = 0.015     # s: the plant's motors
 HOVER_Z = 2.0
 
 
-def _design(**outer):
+def _design(precision="double", **outer):
     return build_design(outer=dataclasses.replace(OuterLoopDesign(), **outer),
-                        detector=DetectorDesign(enable=False))
+                        detector=DetectorDesign(enable=False), precision=precision)
 
 
 DESIGN = _design()
@@ -45,18 +45,18 @@ def hover_then_report(mass, healthy_s=2.0, ft_samples=0, design=DESIGN, rotor=1)
     f = np.full(4, m_true * V.g / 4)
     z, vz = HOVER_Z, 0.0
     n = int(round(healthy_s / Ts))
-    for k in range(n + ft_samples + 1):
+    for k in range(n + ft_samples):
         if k == n:
             assert ctl.report_failure(rotor) == 0
-            if ft_samples == 0:
-                break
         code, cmd = ctl.step([0.0] * 8 + [z, 0.0, 0.0, vz])
-        assert code >= 0
+        assert code >= 0 and np.all(np.isfinite(cmd))
         f += lag * (np.asarray(cmd) - f)
         if k >= n:
             f[rotor - 1] = 0.0
         vz += (f.sum() / m_true - V.g - V.kt / m_true * vz) * Ts
         z += vz * Ts
+    if ft_samples == 0:
+        assert ctl.report_failure(rotor) == 0
     return ctl
 
 
@@ -73,6 +73,23 @@ def test_a_lighter_vehicle_starts_at_its_weights_trim(mass, rotor):
     ctl = hover_then_report(mass, rotor=rotor)
     assert ctl.state.mode == 1
     assert trim(ctl) == pytest.approx((mass - 1.0) * V.g, abs=2e-3 * V.g)
+
+
+def test_the_float_build_starts_at_the_same_trim():
+    """The firmware's float controller: the same trim, to float's precision
+    (the replay of docs/embedded.md flies the design vehicle, whose trim is 0)."""
+    d = _design("float")
+    ctl = hover_then_report(0.82, design=d)
+    assert trim(ctl, d) == pytest.approx(-0.18 * V.g, abs=2e-3 * V.g)
+
+
+def test_no_altitude_integral_no_trim():
+    """A design without the altitude integral (k_i,z = 0, which rl_init_design
+    accepts): nothing to preset, the integrator stays 0 and the commands finite."""
+    d = _design()
+    d.struct.ki_z = 0.0
+    assert hover_then_report(0.82, design=d).state.oi[2] == 0.0
+    hover_then_report(0.82, ft_samples=20, design=d)   # finite commands (asserted there)
 
 
 @pytest.mark.parametrize("mass", [1.0, 1.05, 1.18])
