@@ -117,6 +117,12 @@ def _version(cmd):
         return "?"
 
 
+# the recorded flight: rotor 2 stops after a healthy flight long enough for the
+# thrust ceiling's weight (0.5 s), the recording reports it DETECT_DELAY later
+T_FAIL = 0.6
+DETECT_DELAY = 0.1
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--update-figures", action="store_true")
@@ -135,8 +141,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         bundles = {p: export.export_bundle(Path(tmp) / p, vehicle=vehicle, precision=p)
                    for p in ("float", "double")}
-        flight = rp.record_failure_flight(bundles["double"], vehicle, rotor=2, t_fail=0.6,
-                                          detect_delay=0.1, duration=2.0)
+        flight = rp.record_failure_flight(bundles["double"], vehicle, rotor=2, t_fail=T_FAIL,
+                                          detect_delay=DETECT_DELAY, duration=2.0)
         m4_cmd = {}
         for p, b in bundles.items():
             rp.write_replay_header(flight, b / "replay" / "replay_data.h", p, switch_probe=True)
@@ -174,7 +180,8 @@ def main(argv=None):
     fig["measured_on"] = (f"QEMU mps2-an386 ({_version(['qemu-system-arm', '--version'])}), "
                           f"{_version(['arm-none-eabi-gcc', '--version'])}; host {_cpu()}, "
                           f"{_version(['cc', '--version'])}")
-    fig["flight"] = (f"rotor 2 fails at 0.6 s, hand-over at 0.7 s, {len(flight.meas)} samples "
+    fig["flight"] = (f"rotor 2 fails at {T_FAIL:g} s, hand-over at {T_FAIL + DETECT_DELAY:g} s, "
+                     f"{len(flight.meas)} samples "
                      "at 1 kHz")
 
     f, d = fig["float"], fig["double"]

@@ -33,6 +33,7 @@ import numpy as np
 
 from rotorloss import scenarios as sc
 from rotorloss.failure_case import FailureCase
+from rotorloss.metrics import settled_after
 from rotorloss.outer_design import NominalDesign
 
 STARTS = [  # (r0 rad/s, phi0 rad, dx m)
@@ -40,14 +41,6 @@ STARTS = [  # (r0 rad/s, phi0 rad, dx m)
     (1.0, 0.3, 3.0), (3.0, 0.3, 3.0), (6.0, 0.3, 3.0),
     (3.0, 0.6, 5.0), (6.0, 0.6, 5.0),
 ]
-
-
-def settled_after(t, ok):
-    """First time after which ``ok`` holds to the end (None if it never does)."""
-    bad = np.flatnonzero(~ok)
-    if bad.size == 0:
-        return float(t[0])
-    return None if bad[-1] + 1 >= len(t) else float(t[bad[-1] + 1])
 
 
 def fly(mixer, r0, phi0, dx, duration, true_vehicle=None, world=None):

@@ -424,12 +424,16 @@ int rl_set_thrust_estimate(rl_controller* ctl, const rl_real f[4]) {
 }
 
 int rl_report_failure(rl_controller* ctl, int rotor) {
+  const rl_design* d;
+  rl_real g, lift;
   if (ctl == 0 || rotor < 1 || rotor > 4) return RL_ERR_ARG;
   if (ctl->mode == RL_MODE_FAULT_TOLERANT) return ctl->failed == rotor ? 0 : RL_ERR_ARG;
+  d = ctl->design;
+  g = d->params[1];
   ctl->mode = RL_MODE_FAULT_TOLERANT;
   ctl->failed = rotor;
   ctl->law_rotor = rotor;
-  if (ctl->design->pitch_frame && !ctl->attitude_only && (rotor == 2 || rotor == 4)) {
+  if (d->pitch_frame && !ctl->attitude_only && (rotor == 2 || rotor == 4)) {
     /* the reflection: 2 <-> 1, 4 <-> 3; ctl->ref is kept in the frame the
      * loops fly (the first fault-tolerant sample sets it anew) */
     rl_real trig[4], measured[3], r[2];
@@ -446,16 +450,12 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
    * low-passed alike: the low-pass of vz's derivative is the derivative of
    * vz's low-pass, (vz - vz_lp) / tau, tau = Ts / alpha (a vehicle whose
    * altitude loop is still recovering from a mass error accelerates). */
-  {
-    const rl_design* d = ctl->design;
-    const rl_real g = d->params[1];
-    const rl_real lift = g + (ctl->ceil_vz_last - ctl->ceil_vz_lp) * d->ceil_w_alpha / d->Ts;
-    ctl->ceil_g_w = d->ceil_enable && ctl->samples >= d->ceil_w_samples && ctl->ceil_w > RL_C(0.0) &&
-                            lift > RL_C(0.5) * g
-                        ? lift / ctl->ceil_w
-                        : RL_C(0.0);
-  }
-  ctl->ceil_count = ctl->design->ceil_start;
+  lift = g + (ctl->ceil_vz_last - ctl->ceil_vz_lp) * d->ceil_w_alpha / d->Ts;
+  ctl->ceil_g_w = d->ceil_enable && ctl->samples >= d->ceil_w_samples && ctl->ceil_w > RL_C(0.0) &&
+                          lift > RL_C(0.5) * g
+                      ? lift / ctl->ceil_w
+                      : RL_C(0.0);
+  ctl->ceil_count = d->ceil_start;
   memset(ctl->vel_ff, 0, sizeof ctl->vel_ff);
   memset(ctl->acc_ff, 0, sizeof ctl->acc_ff);
   /* the fault-tolerant loops start from rest.  Ks's and W1's states (ks_x,
@@ -467,9 +467,8 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
   memset(ctl->oi, 0, sizeof ctl->oi);
   ctl->r_cmd_set = 0;
   memset(ctl->xw2, 0, sizeof ctl->xw2);
-  ctl->sched = ctl->design->sched_home;
-  if (ctl->design->weight_trim && ctl->ceil_g_w > RL_C(0.0) && ctl->design->ki_z > RL_C(0.0) &&
-      ctl->design->trim_band > RL_C(0.0)) {
+  ctl->sched = d->sched_home;
+  if (d->weight_trim && ctl->ceil_g_w > RL_C(0.0) && d->ki_z > RL_C(0.0) && d->trim_band > RL_C(0.0)) {
     /* the hover trim from the weight the healthy flight measured, W = g /
      * ceil_g_w: the hover spin is rho r_bar with rho = (m d / k_r) / the
      * model's, whose weight factor W / (m g) is known before the spin-up.
@@ -477,11 +476,10 @@ int rl_report_failure(rl_controller* ctl, int rotor) {
      * than it weighs, and the spin-up throws it up and sideways; a heavier
      * one's pair needs its thrust for the spin-up's torque first (taken
      * both ways, docs/robustness.md measured it losing heavy vehicles).
-     * The schedule follows the trim from the first outer sample. */
-    const rl_design* d = ctl->design;
-    const rl_real g = d->params[1];
+     * The schedule follows the trim from the first sample that checks it
+     * (the second fault-tolerant one). */
     const rl_real trim = (RL_C(1.0) / (ctl->ceil_g_w * d->params[0]) - RL_C(1.0)) * g;
-    if (trim < RL_C(0.0)) ctl->oi[2] = (trim > -d->trim_band * g ? trim : -d->trim_band * g) / d->ki_z;
+    if (trim < RL_C(0.0)) ctl->oi[2] = clamp(trim, -d->trim_band * g, RL_C(0.0)) / d->ki_z;
   }
   ctl->f_est[rotor - 1] = RL_C(0.0);
   ctl->f_cmd[rotor - 1] = RL_C(0.0); /* the safe command, too, leaves the stopped rotor at 0 */
