@@ -57,7 +57,7 @@ def main():
     print(f"{'rotor':<6}{'compiled loop (60 s)':>24}{'Python loop (1 s)':>22}{'ratio':>10}")
     for j in (1, 2, 3, 4):
         case = FailureCase(j)
-        sim = Simulator(case, inner="full")
+        sim = Simulator(case, inner="full", dt=5e-4)   # the Python loop's step
         c = []
         for _ in range(7):
             t0 = time.perf_counter()

@@ -1,9 +1,13 @@
-"""The world's faster paths fly the same bits as the plain ones.
+"""The world's faster paths fly what the plain ones would.
 
 * The RK4 step (csrc/world_plant.c evaluates its own inline copy of the
-  generated plant) equals, bit for bit, the classical step written out here in
-  the world's operation order on the generated plant's own compiled wrapper
-  (generated/plant.c through the runtime library).
+  generated plant, with its own sin and cos) equals the classical step written
+  out here in the world's operation order on the generated plant's own compiled
+  wrapper (generated/plant.c through the runtime library, libm's sin and cos)
+  to the last few bits, and reads each stage's thrust at its own time.
+* Its sin and cos are within 1 ulp of 50-digit references for |x| <= pi/4 and
+  within 2^-52 absolute up to 2^19 rad (mpmath, independent of both libm and
+  the code).
 * The sensor noise (csrc/world.c draws each sample's noise ahead, while the
   plant integrates) is the stream of its documented generator, splitmix64 +
   a 128-layer ziggurat, drawn in the sensors' order, re-implemented here: every
@@ -12,12 +16,13 @@
 import ctypes
 import math
 
+import mpmath
 import numpy as np
 import pytest
 
 from rotorloss.native import default_library, flight_library
 
-H = 5e-4  # the world's RK4 step (s)
+H = 1e-3  # the world's RK4 step at 1 kHz (s)
 PARAMS = np.array([0.5, 9.81, 0.0062, 0.0122, 0.28, 0.0023, 0.0055, 0.0065, 1.4e-5, 3.1e-5])
 
 
@@ -32,40 +37,126 @@ def _world_rk4(params, x, f, h, steps=1):
     return x
 
 
-def _rk4_here(plant, params, x, f, h):
-    """Classical RK4 in the world's order of operations (IEEE double, no contraction)."""
+def _world_rk4_u(params, x, f0, f_mid, f_end, h):
+    fn = flight_library("double").lib.rl_world_plant_rk4_u
+    fn.restype = None
+    fn.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_double]
+    arrs = [np.ascontiguousarray(a, dtype=float) for a in (params, f0, f_mid, f_end)]
+    x = np.array(x, dtype=float)
+    fn(arrs[0].ctypes.data, x.ctypes.data, arrs[1].ctypes.data, arrs[2].ctypes.data,
+       arrs[3].ctypes.data, h)
+    return x
+
+
+def _rk4_here(plant, params, x, f, h, f_mid=None, f_end=None):
+    """Classical RK4 in the world's order of operations (IEEE double, no
+    contraction); thrusts f at the start, f_mid at h/2, f_end at h."""
+    f_mid = f if f_mid is None else f_mid
+    f_end = f if f_end is None else f_end
     k1 = plant(x, f, params)
-    k2 = plant(x + 0.5 * h * k1, f, params)
-    k3 = plant(x + 0.5 * h * k2, f, params)
-    k4 = plant(x + h * k3, f, params)
+    k2 = plant(x + 0.5 * h * k1, f_mid, params)
+    k3 = plant(x + 0.5 * h * k2, f_mid, params)
+    k4 = plant(x + h * k3, f_end, params)
     return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def test_world_rk4_step_is_bit_identical_to_the_generated_plant_step():
+def _random_point(rng, n):
+    x = np.empty(12)
+    x[0:2] = rng.uniform(-1.2, 1.2, 2)
+    x[2] = rng.uniform(-40.0, 40.0) if n % 4 else rng.uniform(-1e4, 1e4)  # spun-up yaw
+    x[3:6] = rng.uniform(-30.0, 30.0, 3)
+    x[6:9] = rng.uniform(-50.0, 50.0, 3)
+    x[9:12] = rng.uniform(-10.0, 10.0, 3)
+    f = rng.uniform(-0.5, 6.0, 4)              # below zero too: the plant's max(0, f)
+    if n % 5 == 0:
+        f[rng.integers(4)] = 0.0               # a stopped rotor
+    return x, f, PARAMS * rng.uniform(0.8, 1.2, 10)
+
+
+def _bits(got, ref, x0):
+    """|got - ref| in units of eps times the state and the step's change (the trig's last bits)."""
+    return np.abs(got - ref) / (np.finfo(float).eps * (np.abs(ref) + np.abs(ref - x0)) + 1e-300)
+
+
+def test_world_rk4_step_is_the_generated_plant_step_to_its_last_bits():
+    """At random states, thrusts and vehicles: within 8 eps of the state plus
+    the step's change, every component (measured: 2.1)."""
     plant = default_library().function("plant")
     rng = np.random.default_rng(20140202)
     for n in range(400):
-        x = np.empty(12)
-        x[0:2] = rng.uniform(-1.2, 1.2, 2)
-        x[2] = rng.uniform(-40.0, 40.0) if n % 4 else rng.uniform(-1e4, 1e4)  # spun-up yaw
-        x[3:6] = rng.uniform(-30.0, 30.0, 3)
-        x[6:9] = rng.uniform(-50.0, 50.0, 3)
-        x[9:12] = rng.uniform(-10.0, 10.0, 3)
-        f = rng.uniform(-0.5, 6.0, 4)              # below zero too: the plant's max(0, f)
-        if n % 5 == 0:
-            f[rng.integers(4)] = 0.0               # a stopped rotor
-        params = PARAMS * rng.uniform(0.8, 1.2, 10)
-        np.testing.assert_array_equal(_world_rk4(params, x, f, H), _rk4_here(plant, params, x, f, H))
+        x, f, params = _random_point(rng, n)
+        got, ref = _world_rk4(params, x, f, H), _rk4_here(plant, params, x, f, H)
+        assert np.max(_bits(got, ref, x)) <= 8.0, (n, got - ref)
 
 
-def test_world_rk4_many_steps_are_the_steps_one_by_one():
+def test_world_rk4_many_steps_stay_with_the_steps_one_by_one():
     plant = default_library().function("plant")
     x = np.array([0.2, -0.3, 0.4, 1.0, -2.0, 25.0, 0.0, 0.0, 1.0, 0.5, -0.2, 0.1])
     f = np.array([1.4, 0.0, 1.3, 1.2])
     y = x.copy()
     for _ in range(200):
         y = _rk4_here(plant, PARAMS, y, f, H)
-    np.testing.assert_array_equal(_world_rk4(PARAMS, x, f, H, 200), y)
+    np.testing.assert_allclose(_world_rk4(PARAMS, x, f, H, 200), y, rtol=1e-13, atol=1e-15)
+
+
+def test_world_rk4_stages_read_the_thrust_of_their_own_time():
+    """rl_world_plant_rk4_u: stage 1 at the start's thrusts, 2 and 3 at the
+    middle's, 4 at the end's, as the step written here; with the thrusts
+    swapped between stages the step moves by far more than its rounding."""
+    plant = default_library().function("plant")
+    rng = np.random.default_rng(7)
+    for n in range(100):
+        x, f0, params = _random_point(rng, n)
+        f_mid, f_end = f0 + rng.uniform(-0.3, 0.3, 4), f0 + rng.uniform(-0.6, 0.6, 4)
+        got = _world_rk4_u(params, x, f0, f_mid, f_end, H)
+        ref = _rk4_here(plant, params, x, f0, H, f_mid, f_end)
+        assert np.max(_bits(got, ref, x)) <= 8.0, (n, got - ref)
+        wrong = _rk4_here(plant, params, x, f_end, H, f_mid, f0)
+        assert np.max(np.abs(wrong - ref)) > 1e6 * np.max(np.abs(got - ref)) + 1e-12
+
+
+def _world_sin_cos():
+    fn = flight_library("double").lib.rl_world_sin_cos
+    fn.restype = None
+    fn.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+    s, c = ctypes.c_double(), ctypes.c_double()
+
+    def sin_cos(x):
+        fn(x, ctypes.byref(s), ctypes.byref(c))
+        return s.value, c.value
+    return sin_cos
+
+
+@pytest.mark.parametrize("lo, hi", [(0.0, math.pi / 4), (math.pi / 4, 40.0), (40.0, 2.0 ** 19)])
+def test_world_sin_cos_against_50_digit_references(lo, hi):
+    """Within 1 ulp on |x| <= pi/4 (measured 0.73), within 2 ulp and 2^-52
+    absolute beyond (measured 1.41 ulp, 1.01 * 2^-53), over random arguments
+    and the quadrant edges; libm itself is within 0.52 ulp."""
+    sin_cos = _world_sin_cos()
+    rng = np.random.default_rng(int(hi))
+    xs = list(rng.uniform(lo, hi, 1500) * rng.choice([-1.0, 1.0], 1500))
+    if lo > 0:  # either side of the quadrant boundaries k pi/2 +- pi/4
+        xs += [math.nextafter((k + 0.5) * math.pi / 2, d) for k in (1, 2, 3, 7) for d in (0, 10)]
+    mpmath.mp.dps = 50
+    ulps, absolute = 0.0, 0.0
+    for x in xs:
+        for got, exact in zip(sin_cos(x), (mpmath.sin(mpmath.mpf(x)), mpmath.cos(mpmath.mpf(x)))):
+            err = abs(mpmath.mpf(got) - exact)
+            ulps = max(ulps, float(err / math.ulp(abs(float(exact)))))
+            absolute = max(absolute, float(err))
+    if hi <= math.pi / 4:
+        assert ulps <= 1.0, ulps
+    else:
+        assert ulps <= 2.0 and absolute <= 2.0 ** -52, (ulps, absolute)
+
+
+def test_world_sin_cos_of_special_arguments():
+    sin_cos = _world_sin_cos()
+    assert sin_cos(0.0) == (0.0, 1.0) and sin_cos(-0.0) == (0.0, 1.0)  # (sin -0 is +0 here)
+    for x in (2.0 ** 19, -3e7, 1e300):          # beyond the reduction: libm's values
+        assert sin_cos(x) == (math.sin(x), math.cos(x))
+    for x in (math.inf, -math.inf, math.nan):
+        assert all(math.isnan(v) for v in sin_cos(x))
 
 
 # -- sensor noise ------------------------------------------------------------------

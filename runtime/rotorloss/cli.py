@@ -204,6 +204,9 @@ def _check_simulate(args):
     if scen == "failure" and fail_at + (delay or 0.0) >= args.duration:
         raise UsageError(f"--fail-at {fail_at:g} s" + (f" + --detect-delay {delay:g} s" if delay else "")
                          + f" is not before the end of the flight (--duration {args.duration:g} s)")
+    if args.step is None:
+        from .defaults import default_step
+        args.step = default_step(args.rate)
     flight_budget(args.duration, args.rate, args.step).check(allow_large=args.allow_large)
     return target, overrides, fail_at, delay
 
@@ -476,8 +479,9 @@ def build_parser():
     sim.add_argument("--crossover", type=positive_arg("--crossover", "crossover", "rad/s"), metavar="W",
                      help=f"--loop full only (default {DEFAULT_CROSSOVER:g} rad/s)")
     sim.add_argument("--rate", type=positive_arg("--rate", "rate", "Hz"), default=DEFAULT_RATE, metavar="HZ")
-    sim.add_argument("--step", type=positive_arg("--step", "step", "s"), default=5e-4, metavar="S",
-                     help="RK4 integration step (default 0.5 ms)")
+    sim.add_argument("--step", type=positive_arg("--step", "step", "s"), metavar="S",
+                     help="RK4 integration step (default: the controller period, in whole "
+                          "steps of at most 1 ms; the motors are exact in time)")
     sim.add_argument("--true-vehicle", dest="true_vehicle", metavar="FILE", type=text_arg("--true-vehicle"),
                      help="vehicle TOML the plant flies (default: --vehicle); the controller is "
                           "designed on --vehicle")

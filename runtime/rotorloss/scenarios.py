@@ -23,7 +23,7 @@ def inner_initial_state(case: FailureCase):
     return x0
 
 
-def run_inner(case: FailureCase, duration=60.0, crossover=None, rate_hz=None, dt=5e-4,
+def run_inner(case: FailureCase, duration=60.0, crossover=None, rate_hz=None, dt=None,
               x0=None, sim=None):
     """Sec. IV.A: inner loop only, phi_d = theta_d = 0, r_d = r_bar.
 
@@ -82,7 +82,7 @@ FAILURE_START = (0.0, 0.0, 2.0)
 FAILURE_TARGET = (0.0, 0.0, 2.0)
 
 
-def outer_simulator(case: FailureCase, rate_hz=None, dt=5e-4, **kw):
+def outer_simulator(case: FailureCase, rate_hz=None, dt=None, **kw):
     """A simulator of the outer and failure scenarios (parked-rotor inner
     loop, docs/outer_loop.md); ``kw``: Simulator's true_vehicle, precision,
     world, outer_design, nominal_design."""

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .defaults import DEFAULT_RATE, INNER_LOOP_NAMES
+from .defaults import DEFAULT_RATE, INNER_LOOP_NAMES, default_step
 from .failure_case import FailureCase
 from .metrics import settled_after
 
@@ -43,6 +43,10 @@ TABLE3 = np.array([0.075, 0.025, 0.1, 0.03, 0.02, 2.7, 5.0, 5.0, 5.0, 0.0, 0.0, 
 MAX_LOG_BYTES = 2 << 30          # the per-sample log
 MAX_RK4_STEPS = 4_000_000_000    # integration steps of one flight
 MAX_STEPS_PER_SAMPLE = 1_000_000
+
+# the world's motor models: exact in time (the default), or the thrust moved once
+# per RK4 step and held over it (the integration study's comparison)
+MOTOR_MODELS = ("exact", "staircase")
 
 WORLD_KEYS = {"tau_motor": (0.0, 1.0), "noise_attitude": (0.0, 1.0), "noise_rate": (0.0, 10.0),
               "noise_position": (0.0, 10.0), "noise_velocity": (0.0, 10.0),
@@ -164,19 +168,22 @@ class Simulator:
     outer_design, nominal_design : OuterLoopDesign, NominalDesign, optional
     """
 
-    def __init__(self, case: FailureCase, crossover=None, rate_hz=DEFAULT_RATE, dt=5e-4,
+    def __init__(self, case: FailureCase, crossover=None, rate_hz=DEFAULT_RATE, dt=None,
                  tilt_limit=1.2, inner=None, true_vehicle=None, precision="double", world=None,
                  outer_design=None, nominal_design=None, inner_weights=None, detector_design=None,
-                 tau_motor_model=None):
+                 tau_motor_model=None, motors="exact"):
         from .design import build_design
         from .native import GeneratedCodeError, flight_library
-        dt = _finite("integration step", dt)
         rate_hz = _finite("controller rate", rate_hz)
-        if not dt > 0:
-            raise ConfigError(f"integration step must be positive, got {dt!r}")
         if not rate_hz > 0:
             raise ConfigError(f"controller rate must be positive, got {rate_hz!r}")
+        dt = default_step(rate_hz) if dt is None else _finite("integration step", dt)
+        if not dt > 0:
+            raise ConfigError(f"integration step must be positive, got {dt!r}")
         self.tilt_limit = _finite("tilt limit", tilt_limit, 1e-3, 1.4)
+        if motors not in MOTOR_MODELS:
+            raise ConfigError(f"motors must be one of {', '.join(MOTOR_MODELS)}, got {motors!r}")
+        self.motors = motors
         if case.library.lib is None:
             raise ConfigError("the simulator needs the compiled C backend (no C compiler found)")
         self.case = case
@@ -330,6 +337,7 @@ class Simulator:
             W.att_ref[:] = list(_vector("inner references", (refs[0], refs[1], r_d), 3))
         wd = self.world
         W.tau_motor = wd.get("tau_motor", 0.0)
+        W.staircase_motors = MOTOR_MODELS.index(self.motors)
         W.noise_attitude = wd.get("noise_attitude", 0.0)
         W.noise_rate = wd.get("noise_rate", 0.0)
         W.noise_position = wd.get("noise_position", 0.0)

@@ -88,7 +88,13 @@ static int gauss_slow(unsigned long long* s, const rl_ziggurat* zg, int i, doubl
   return zg->f[i] + uniform01(s) * (zg->f[i + 1] - zg->f[i]) < exp(-0.5 * z * z);
 }
 
-static double gauss(unsigned long long* s, const rl_ziggurat* zg) {
+#if defined(__GNUC__)
+#define RL_INLINE __attribute__((always_inline)) inline
+#else
+#define RL_INLINE
+#endif
+
+static RL_INLINE double gauss(unsigned long long* s, const rl_ziggurat* zg) {
   for (;;) {
     const unsigned long long u = splitmix64(s);
     const int i = (int)(u & (RL_ZIG_LAYERS - 1));          /* bits 0-6: the layer */
@@ -126,15 +132,92 @@ static void draw_noise(const rl_world_config* w, rl_rng* r, double* nz) {
   r->s = s;
 }
 
-/* motors over one RK4 step: lag towards the saturated command, rate limit, saturation */
-static void motors_step(const rl_world_config* w, double lag, const double* cmd, double* f, double h) {
-  int i;
-  const double step_max = w->rate_limit * h;
-  for (i = 0; i < 4; ++i) {
-    double target = clampd(cmd[i], w->f_min, w->f_max);
-    double step = clampd(lag * (target - f[i]), -step_max, step_max);
-    f[i] = clampd(f[i] + step, w->f_min, w->f_max);
+/* -- the motors, exact in time --
+ *
+ * With the command held over a step, each rotor's thrust follows
+ *   df/dt = clamp((c - f) / tau, -R, R),  c = the command saturated to [f_min, f_max],
+ * a first-order lag of time constant tau whose rate is limited to R (tau = 0:
+ * df/dt = R sgn(c - f) until f = c).  From f0 at the step's start, e = c - f0:
+ *   |e| <= R tau:  f(t) = c - e exp(-t / tau)                 (the lag throughout)
+ *   |e| >  R tau:  f(t) = f0 + R sgn(e) t  until t1 = (|e| - R tau) / R,
+ *                  then c - R tau sgn(e) exp(-(t - t1) / tau) (the lag after the ramp)
+ *   tau = 0:       f(t) = f0 + R sgn(e) t  until it reaches c, then c.
+ * Continuous, monotone from f0 towards c (so within [f_min, f_max] for f0
+ * within; a thrust seeded outside is brought in at once).  The RK4 stages read
+ * it at 0, h/2 and h: the plant sees the thrust of each stage's own time. */
+typedef struct {
+  double tau, R, f_min, f_max;
+  double decay_mid, decay_end; /* exp(-h / (2 tau)), exp(-h / tau) */
+} rl_motors;
+
+static void motors_init(rl_motors* mo, const rl_world_config* w) {
+  mo->tau = w->tau_motor;
+  mo->R = w->rate_limit;
+  mo->f_min = w->f_min;
+  mo->f_max = w->f_max;
+  mo->decay_mid = mo->tau > 0.0 ? exp(-0.5 * w->dt / mo->tau) : 0.0;
+  mo->decay_end = mo->tau > 0.0 ? exp(-w->dt / mo->tau) : 0.0;
+}
+
+/* the thrust at t (0 < t <= h) from f0 under the held command c; decay = exp(-t / tau) */
+static double thrust_at(const rl_motors* mo, double f0, double c, double t, double decay) {
+  const double e = c - f0, a = fabs(e), ramp = (e < 0.0 ? -mo->R : mo->R) * t;
+  double f;
+  if (mo->tau > 0.0) {
+    const double band = mo->R * mo->tau; /* |e| at which the rate limit lets go */
+    if (a <= band) {
+      f = c - e * decay;
+    } else {
+      const double t1 = (a - band) / mo->R;
+      f = t <= t1 ? f0 + ramp : c - (e < 0.0 ? -band : band) * exp(-(t - t1) / mo->tau);
+    }
+  } else {
+    f = a <= mo->R * t ? c : f0 + ramp;
   }
+  return clampd(f, mo->f_min, mo->f_max);
+}
+
+/* the motors over one step of h under the held command: f_start (the step's
+ * start, saturated), f_mid (h/2), and f moved on to the step's end */
+static void motors_step(const rl_motors* mo, const double* cmd, double* f, double* f_start,
+                        double* f_mid, double h) {
+  int i;
+  for (i = 0; i < 4; ++i) {
+    const double c = clampd(cmd[i], mo->f_min, mo->f_max);
+    const double f0 = clampd(f[i], mo->f_min, mo->f_max);
+    f_start[i] = f0;
+    if (mo->tau > 0.0 && fabs(c - f0) <= mo->R * mo->tau) {
+      /* the lag throughout (the common case, inline): thrust_at's first branch */
+      f_mid[i] = clampd(c - (c - f0) * mo->decay_mid, mo->f_min, mo->f_max);
+      f[i] = clampd(c - (c - f0) * mo->decay_end, mo->f_min, mo->f_max);
+    } else {
+      f_mid[i] = thrust_at(mo, f0, c, 0.5 * h, mo->decay_mid);
+      f[i] = thrust_at(mo, f0, c, h, mo->decay_end);
+    }
+  }
+}
+
+/* the staircase: the thrust moved once per step of h (the discrete lag, its
+ * step limited to R h), then held by the plant over the step */
+static void motors_staircase(const rl_motors* mo, double lag, const double* cmd, double* f, double h) {
+  int i;
+  const double step_max = mo->R * h;
+  for (i = 0; i < 4; ++i) {
+    const double target = clampd(cmd[i], mo->f_min, mo->f_max);
+    const double step = clampd(lag * (target - f[i]), -step_max, step_max);
+    f[i] = clampd(f[i] + step, mo->f_min, mo->f_max);
+  }
+}
+
+int rl_world_motor_thrust(const rl_world_config* w, double f0, double cmd, double t, double* out) {
+  rl_motors mo;
+  if (!w || !out || !(t > 0.0 && t <= w->dt) || !(w->rate_limit > 0.0) || !(w->tau_motor >= 0.0) ||
+      !(w->f_max > w->f_min))
+    return 1;
+  motors_init(&mo, w);
+  *out = thrust_at(&mo, clampd(f0, mo.f_min, mo.f_max), clampd(cmd, mo.f_min, mo.f_max), t,
+                   mo.tau > 0.0 ? exp(-t / mo.tau) : 0.0);
+  return 0;
 }
 
 /* thrusts the rotors deliver: the failed one keeps fail_fraction of its own */
@@ -173,7 +256,8 @@ static int config_ok(const rl_world_config* w) {
   if (!(w->dt > 0.0) || w->steps_per_sample < 1 || w->n_samples < 0 || w->latency_samples < 0 ||
       w->latency_samples > 64 || w->n_waypoints < 0 || w->n_waypoints > RL_WORLD_MAX_WAYPOINTS || w->fail_rotor < 0 || w->fail_rotor > 4 || !(w->tilt_limit > 0.0) ||
       !(w->f_max > w->f_min) || !(w->rate_limit > 0.0) || !(w->tau_motor >= 0.0) ||
-      !(w->fail_fraction >= 0.0 && w->fail_fraction <= 1.0) || !(w->window >= 0.0))
+      !(w->fail_fraction >= 0.0 && w->fail_fraction <= 1.0) || !(w->window >= 0.0) ||
+      (w->staircase_motors != 0 && w->staircase_motors != 1))
     return 0;
   for (i = 0; i < 10; ++i)
     if (!isfinite(w->params[i])) return 0;
@@ -196,7 +280,8 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   rl_controller ctl;
   rl_rng rng;
   double x[12], f[4], fd[4], cmd[4] = {0.0, 0.0, 0.0, 0.0}, hist[RL_LAT_MAX][12];
-  double t = 0.0, Ts, lag, t_window;
+  double t = 0.0, Ts, t_window;
+  rl_motors motors;
   double nz[12]; /* the coming sample's sensor noise: drawn ahead, while the plant integrates
                   * (the same draws in the same order as drawing at the sample) */
   rl_real pos[3], meas[12], cmd_r[4], tmp[4];
@@ -213,7 +298,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   sm->status = RL_WORLD_BAD_CONFIG;
   if (!config_ok(w)) return 0;
   Ts = w->dt * w->steps_per_sample;
-  lag = w->tau_motor > 0.0 ? 1.0 - exp(-w->dt / w->tau_motor) : 1.0;
+  motors_init(&motors, w);
   t_window = (double)w->n_samples * Ts - w->window;
   rng_init(&rng, (unsigned long long)w->seed);
   memcpy(x, x0, sizeof x);
@@ -355,9 +440,19 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     draw_noise(w, &rng, nz); /* the next sample's noise (independent of the state) */
     /* -- the plant over one sample -- */
     for (s = 0; s < w->steps_per_sample; ++s) {
-      motors_step(w, lag, cmd, f, w->dt);
-      delivered(w, failed, f, fd);
-      rl_world_plant_rk4(w->params, x, fd, w->dt);
+      double f_start[4], f_mid[4], d_mid[4], d_end[4];
+      if (w->staircase_motors) {
+        motors_staircase(&motors, 1.0 - motors.decay_end, cmd, f, w->dt);
+        delivered(w, failed, f, fd);
+        rl_world_plant_rk4(w->params, x, fd, w->dt);
+        if (!flying(w, x, &status)) break;
+        continue;
+      }
+      motors_step(&motors, cmd, f, f_start, f_mid, w->dt);
+      delivered(w, failed, f_start, fd);
+      delivered(w, failed, f_mid, d_mid);
+      delivered(w, failed, f, d_end);
+      rl_world_plant_rk4_u(w->params, x, fd, d_mid, d_end, w->dt);
       if (!flying(w, x, &status)) break;
     }
     if (status != RL_WORLD_OK) break;

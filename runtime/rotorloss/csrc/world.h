@@ -6,9 +6,10 @@
  * period:
  *
  *   plant: generated `plant` (12 states, gyroscopic moment), fixed-step RK4;
- *   motors, per RK4 step: first-order lag tau_motor towards the saturated
- *     command, thrust rate limit, saturation [f_min, f_max]; a failed rotor
- *     keeps fail_fraction of its thrust from t_fail on (0: complete loss);
+ *   motors, exact in time: a first-order lag tau_motor towards the saturated
+ *     command, its rate limited to rate_limit, in closed form over each RK4
+ *     step (world.c), whose stages read the thrust of their own times; a failed
+ *     rotor keeps fail_fraction of its thrust from t_fail on (0: complete loss);
  *   sensors, per controller sample: white noise on attitude, body rates,
  *     position and velocity, a constant gyro bias, a latency of whole samples;
  *   failure report: at t_report the world tells the controller which rotor
@@ -76,6 +77,9 @@ typedef struct {
   int n_waypoints;       /* position steps: rl_set_target(waypoint[i]) at waypoint_t[i] */
   double waypoint_t[RL_WORLD_MAX_WAYPOINTS];
   double waypoint[RL_WORLD_MAX_WAYPOINTS * 3];
+  int staircase_motors;  /* 1: the motor model of the integration study's comparison, the
+                          * thrust moved once per RK4 step (lag 1 - exp(-dt / tau), the
+                          * rate limit's rate_limit dt) and held over it; 0: exact in time */
 } rl_world_config;
 
 /* What a flight comes to, computed on the fly (no log needed). */
@@ -113,6 +117,12 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
 
 /* RK4 with constant thrusts f: `steps` steps of h from x (in place). */
 int rl_world_rk4(const double params[10], double x[12], const double f[4], double h, long steps);
+
+/* The motors' thrust t after a step's start (0 < t <= dt) from thrust f0 under
+ * the held command cmd, for w's motors (f_min, f_max, rate_limit, tau_motor):
+ * for tests and tools.  Returns 1 (out untouched) for t outside (0, dt] or
+ * motors the world refuses, else 0. */
+int rl_world_motor_thrust(const rl_world_config* w, double f0, double cmd, double t, double* out);
 
 /* The first n standard normal draws of the sensor noise's stream for `seed`
  * (the sensors scale them by their sigma, in their order): for tests and

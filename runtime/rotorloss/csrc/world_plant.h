@@ -7,4 +7,12 @@
 /* One classical RK4 step of h (s) of the generated plant with constant thrusts f (in place). */
 void rl_world_plant_rk4(const double params[10], double x[12], const double f[4], double h);
 
+/* One classical RK4 step of h with time-varying thrusts: f0 at the start, f_mid
+ * at h/2 (stages 2 and 3), f_end at h (stage 4). */
+void rl_world_plant_rk4_u(const double params[10], double x[12], const double f0[4],
+                          const double f_mid[4], const double f_end[4], double h);
+
+/* sin x and cos x as the plant evaluates them (world_plant.c): for tests. */
+void rl_world_sin_cos(double x, double* s, double* c);
+
 #endif
