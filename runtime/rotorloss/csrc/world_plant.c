@@ -6,11 +6,13 @@
  *
  * The generated plant (generated/plant.c, the one source of the model) is
  * compiled into this unit as well, its functions private to it, so that the
- * step below evaluates it inline: the compiler then sees non-null arguments,
- * computes the thrust-only terms (rotor speeds from the four thrusts) once
- * per step instead of once per stage, and pairs each angle's sin and cos into
- * one sincos call.  None of this changes an operation or its order: the step
- * is bit for bit the step through the generated wrapper. */
+ * steps below evaluate it inline: the compiler then sees non-null arguments
+ * and computes the thrust-only terms (rotor speeds from the four thrusts)
+ * once per distinct set of thrusts instead of once per stage.  Its sin, cos
+ * and fmax are the inline ones below: the operations and their order are the
+ * generated plant's, and the step differs from the step through the generated
+ * wrapper (libm's sin and cos) only in the trig's last bits (within 8 eps of
+ * the state and its change, tests/test_world_speed.py). */
 #include <math.h> /* declared here, outside the hidden region below: libm's own symbols */
 #include <string.h>
 
