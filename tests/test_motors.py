@@ -117,17 +117,21 @@ def test_bad_arguments_are_refused():
         Simulator(FailureCase(2), motors="stepped")
 
 
-@pytest.mark.parametrize("dt, tau", [(1e-3, 0.02), (5e-4, 0.0)])
-def test_each_logged_thrust_is_the_model_over_the_sample_before(dt, tau):
+@pytest.mark.parametrize("dt, tau, f_max", [(1e-3, 0.02, None), (5e-4, 0.0, None), (1e-3, 0.01, 3.2)])
+def test_each_logged_thrust_is_the_model_over_the_sample_before(dt, tau, f_max):
     """A noisy failure flight: rotor j's thrust at sample k+1 is the model
     applied to its thrust at k under the command of k, step by step; the
-    failed rotor delivers nothing from t_fail."""
+    failed rotor delivers nothing from t_fail.  With motors weaker than the
+    design's (f_max 3.2 N against 5 N), the commands pass the true limit and
+    the thrust saturates at it."""
+    from rotorloss.vehicle import Vehicle
     case = FailureCase(3)
-    sim = sc.outer_simulator(case, dt=dt, world={"tau_motor": tau, "noise_rate": 3e-3,
-                                                 "noise_attitude": 2e-3, "seed": 5})
+    true = Vehicle.paper(f_max=f_max, name="weak") if f_max else None
+    sim = sc.outer_simulator(case, dt=dt, true_vehicle=true,
+                             world={"tau_motor": tau, "noise_rate": 3e-3, "noise_attitude": 2e-3, "seed": 5})
     x0 = sc.failure_initial_state()
     r = sim.run(3.0, x0=x0, outer={"target": tuple(x0[6:9])}, failure={"t_fail": 1.0, "detect_delay": 0.05})
-    assert r.status == "ok"
+    assert r.status == "ok" or f_max
     lib, W = _config(tau, sim.true_vehicle.rate_limit, dt)
     W.f_min, W.f_max = sim.true_vehicle.f_min, sim.true_vehicle.f_max
     f, cmd, t = r.log[:, 13:17], r.log[:, 20:24], r.log[:, 0]
@@ -144,6 +148,8 @@ def test_each_logged_thrust_is_the_model_over_the_sample_before(dt, tau):
             assert f[k + 1, j] == v, (k, j)
             moved += f[k + 1, j] != f[k, j]
     assert moved > 100
+    if f_max:
+        assert np.max(cmd) > f_max + 0.5 and f_max - 1e-3 < np.max(f) <= f_max
 
 
 def _flight(motors, dt, tau):

@@ -28,8 +28,9 @@
  * the minimax polynomials of fdlibm's __kernel_sin and __kernel_cos (Sun
  * Microsystems, 1993: the published coefficients S1-S6 and C1-C6, accurate
  * to 2^-58 on |r| <= pi/4), the cosine's 1 - r^2/2 with its rounding error
- * added back, and the quadrant k mod 4.  Straight-line code: the sin and the
- * cos of one angle are one computation after inlining.  Measured against
+ * added back, and the quadrant k mod 4.  Straight-line code (the far
+ * arguments' libm value chosen last): the sin and the cos of one angle are
+ * one computation after inlining.  Measured against
  * 50-digit references (tests/test_world_speed.py): within 1 ulp for
  * |x| <= pi/4, within 2^-53 absolute beyond.  Beyond |x| >= 2^19 (and for
  * NaN and infinities), libm's sin and cos. */
@@ -65,22 +66,22 @@ static double trig_cos_kernel(double r) { /* fdlibm's C1-C6 */
   return w + (((1.0 - w) - hz) + z * p);
 }
 
+/* straight-line code, the far arguments' libm call last: the sin and the cos
+ * of one angle share their reduction and kernels after inlining */
 static double plant_sin(double x) {
   int q;
-  double r, a;
-  if (!(fabs(x) < RL_TRIG_LIMIT)) return sin(x);
-  r = trig_reduce(x, &q);
-  a = (q & 1) ? trig_cos_kernel(r) : trig_sin_kernel(r);
-  return (q & 2) ? -a : a;
+  const double r = trig_reduce(fabs(x) < RL_TRIG_LIMIT ? x : 0.0, &q);
+  const double a = (q & 1) ? trig_cos_kernel(r) : trig_sin_kernel(r);
+  const double v = (q & 2) ? -a : a;
+  return fabs(x) < RL_TRIG_LIMIT ? v : sin(x);
 }
 
 static double plant_cos(double x) {
   int q;
-  double r, b;
-  if (!(fabs(x) < RL_TRIG_LIMIT)) return cos(x);
-  r = trig_reduce(x, &q);
-  b = (q & 1) ? trig_sin_kernel(r) : trig_cos_kernel(r);
-  return ((q + 1) & 2) ? -b : b;
+  const double r = trig_reduce(fabs(x) < RL_TRIG_LIMIT ? x : 0.0, &q);
+  const double b = (q & 1) ? trig_sin_kernel(r) : trig_cos_kernel(r);
+  const double v = ((q + 1) & 2) ? -b : b;
+  return fabs(x) < RL_TRIG_LIMIT ? v : cos(x);
 }
 
 void rl_world_sin_cos(double x, double* s, double* c) {
