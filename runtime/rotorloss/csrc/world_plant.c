@@ -155,19 +155,7 @@ RL_FLATTEN void rl_world_plant_rk4_u(const double params[10], double x[12], cons
   for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
-/* constant thrusts: the same step, its thrust terms once */
-RL_FLATTEN void rl_world_plant_rk4(const double params[10], double x[12], const double f[4], double h) {
-  double k1[12], k2[12], k3[12], k4[12], xt[12], x0[12], fl[4], p[10];
-  int i;
-  memcpy(x0, x, sizeof x0);
-  memcpy(fl, f, sizeof fl);
-  memcpy(p, params, sizeof p);
-  eval(x0, fl, p, k1);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k1[i];
-  eval(xt, fl, p, k2);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k2[i];
-  eval(xt, fl, p, k3);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + h * k3[i];
-  eval(xt, fl, p, k4);
-  for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+/* constant thrusts: the same step, the same operations */
+void rl_world_plant_rk4(const double params[10], double x[12], const double f[4], double h) {
+  rl_world_plant_rk4_u(params, x, f, f, f, h);
 }
