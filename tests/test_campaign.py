@@ -270,6 +270,31 @@ def test_wilson_interval_always_holds_the_rate():
             assert 0.0 <= lo <= m / n <= hi <= 1.0, (m, n, lo, hi)
 
 
+def test_a_campaign_resumes_and_replays_only_in_its_own_world(tmp_path, capfd):
+    """The plan stores the world's integration (the motor model, the longest
+    default step); a campaign whose plan records none was flown before the
+    motors were exact in time, in steps of 0.5 ms: it is not resumed (one
+    line, exit 2), and its replay says the row may differ."""
+    import json
+    from rotorloss.campaign.store import Store
+    plan = small_plan(n=1, rotors=[1])
+    out = tmp_path / "c"
+    run_campaign(plan, out, workers=1, progress=False, figures=False)
+    with Store(out) as st:
+        stored = st.plan_json()
+    assert stored["world"] == {"motors": "exact", "max_step_s": 1e-3}
+    del stored["world"]                                       # as the builds before stored it
+    with sqlite3.connect(out / "campaign.sqlite") as c:
+        c.execute("UPDATE meta SET value = ? WHERE key = 'plan'", (json.dumps(stored),))
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1
+    assert "another world (motors staircase, RK4 steps of at most 0.5 ms)" in p.stderr
+    capfd.readouterr()
+    replay(out, 0)
+    assert "flown in another world" in capfd.readouterr().err
+
+
 def test_a_campaign_resumes_and_replays_only_with_its_own_controller(tmp_path, capfd):
     """The plan stores what the named controller was (outer loop, healthy law,
     detector); a campaign flown by another build's controller of the same
@@ -298,4 +323,4 @@ def test_a_campaign_resumes_and_replays_only_with_its_own_controller(tmp_path, c
     # unchanged: no note
     run_campaign(plan, tmp_path / "d", workers=1, progress=False, figures=False)
     replay(tmp_path / "d", 0)
-    assert "flown with" not in capfd.readouterr().err
+    assert "note:" not in capfd.readouterr().err    # neither the controller's nor the world's

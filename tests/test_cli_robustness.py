@@ -199,7 +199,7 @@ def test_log_column_bound_holds():
 
 
 def test_flight_budget_by_hand():
-    b = flight_budget(60.0, 1000.0, 5e-4)          # the default inner flight
+    b = flight_budget(60.0, 1000.0, 5e-4)          # a 60 s flight at 0.5 ms steps
     assert (b.samples, b.steps_per_sample, b.rk4_steps) == (60_000, 2, 120_000)
     assert b.log_bytes == 60_001 * 40 * 8
     b.check()
@@ -395,8 +395,20 @@ def test_precision_float_flies_the_float_controller(tmp_path, capsys):
 # -- processes: environment, pipes, signals ---------------------------------------------------
 
 def rotorloss_process(*args, env=None, **kw):
-    return subprocess.Popen([sys.executable, "-m", "rotorloss.cli", *args], env={**os.environ, **(env or {})},
-                            stderr=subprocess.PIPE, text=True, **kw)
+    """The CLI as a child process, with SIGINT at its default even when this
+    suite runs as a background job without job control (which starts it with
+    SIGINT ignored, and the CLI rightly keeps an ignored SIGINT ignored: the
+    signal tests would then fly to the end).  A handler set here becomes the
+    default in the child at exec; an ignored disposition would be inherited."""
+    ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    if ignored:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([sys.executable, "-m", "rotorloss.cli", *args], env={**os.environ, **(env or {})},
+                                stderr=subprocess.PIPE, text=True, **kw)
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @pytest.mark.parametrize("env,message", [

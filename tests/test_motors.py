@@ -65,7 +65,7 @@ def _integrated(f0, cmd, tau, R, t):
 
 def test_the_closed_form_is_the_integrated_equation():
     rng = np.random.default_rng(11)
-    released = ramped = 0
+    released = ramped = checked = 0
     for n in range(150):
         tau = rng.uniform(0.002, 0.05)
         R = rng.uniform(5.0, 200.0)
@@ -83,7 +83,8 @@ def test_the_closed_form_is_the_integrated_equation():
         e = abs(min(max(cmd, F_MIN), F_MAX) - f0)
         ramped += e > R * tau
         released += R * tau < e < R * tau + R * t
-    assert ramped > 20 and released > 5     # the ramp and the release within the step both seen
+        checked += 1
+    assert checked > 120 and ramped > 20 and released > 5   # ramps and releases within the step seen
 
 
 def test_instant_motors_move_at_the_rate_limit_until_they_reach_the_command():
@@ -105,6 +106,14 @@ def test_the_thrust_is_continuous_monotone_and_never_faster_than_the_rate_limit(
         assert np.all(np.sign(c - f0) * d >= -1e-15)                     # towards c
         assert np.all(np.sign(c - f0) * (c - f) >= -1e-15)               # never past it
         assert np.max(np.abs(d) / np.diff(np.concatenate([[0.0], ts]))) <= R * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.02])
+def test_a_nan_command_gives_a_nan_thrust(tau):
+    """Not a thrust from nowhere: the world's flight then ends as lost control."""
+    lib, W = _config(tau, 50.0)
+    rc, got = motor_thrust(W, lib, 1.0, float("nan"), 5e-4)
+    assert rc == 0 and np.isnan(got)
 
 
 def test_bad_arguments_are_refused():

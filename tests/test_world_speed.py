@@ -7,7 +7,8 @@
   to the last few bits, and reads each stage's thrust at its own time.
 * Its sin and cos are within 1 ulp of 50-digit references for |x| <= pi/4 and
   within 2^-52 absolute up to 2^19 rad (mpmath, independent of both libm and
-  the code).
+  the code); near the zeros beyond pi/4 only absolutely (the reduction's
+  pi/2 in two parts leaves ~1e-21 in r), within 2^-60 there.
 * The sensor noise (csrc/world.c draws each sample's noise ahead, while the
   plant integrates) is the stream of its documented generator, splitmix64 +
   a 128-layer ziggurat, drawn in the sensors' order, re-implemented here: every
@@ -129,9 +130,10 @@ def _world_sin_cos():
 
 @pytest.mark.parametrize("lo, hi", [(0.0, math.pi / 4), (math.pi / 4, 40.0), (40.0, 2.0 ** 19)])
 def test_world_sin_cos_against_50_digit_references(lo, hi):
-    """Within 1 ulp on |x| <= pi/4 (measured 0.73), within 2 ulp and 2^-52
-    absolute beyond (measured 1.41 ulp, 1.01 * 2^-53), over random arguments
-    and the quadrant edges; libm itself is within 0.52 ulp."""
+    """Over random arguments and the quadrant edges: within 1 ulp on
+    |x| <= pi/4 (measured 0.73), within 2 ulp and 2^-52 absolute beyond
+    (measured 1.41 ulp, 1.0014 * 2^-53); libm itself is within 0.52 ulp.
+    (Random arguments do not land near the zeros: the test below.)"""
     sin_cos = _world_sin_cos()
     rng = np.random.default_rng(int(hi))
     xs = list(rng.uniform(lo, hi, 1500) * rng.choice([-1.0, 1.0], 1500))
@@ -148,6 +150,22 @@ def test_world_sin_cos_against_50_digit_references(lo, hi):
         assert ulps <= 1.0, ulps
     else:
         assert ulps <= 2.0 and absolute <= 2.0 ** -52, (ulps, absolute)
+
+
+def test_world_sin_cos_near_their_zeros_beyond_pi_over_4():
+    """At and beside the doubles nearest k pi/2 (k up to 3e5), where the result
+    is tiny: within 2^-60 absolute (measured 1.9e-20, 2^-65.5).  In ulp of such
+    a result the error is large (cos of the double nearest pi/2 is 2.9e5 ulp
+    off): the reduction keeps pi/2 to two parts, which the plant cannot see."""
+    sin_cos = _world_sin_cos()
+    mpmath.mp.dps = 60
+    worst = 0.0
+    for k in list(range(1, 120)) + [1000, 12345, 61422, 300000]:
+        x0 = float(mpmath.mpf(k) * mpmath.pi / 2)
+        for x in (math.nextafter(x0, -math.inf), x0, math.nextafter(x0, math.inf)):
+            for got, exact in zip(sin_cos(x), (mpmath.sin(mpmath.mpf(x)), mpmath.cos(mpmath.mpf(x)))):
+                worst = max(worst, float(abs(mpmath.mpf(got) - exact)))
+    assert worst <= 2.0 ** -60, worst
 
 
 def test_world_sin_cos_of_special_arguments():

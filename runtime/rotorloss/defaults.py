@@ -3,7 +3,7 @@
 DEFAULT_CROSSOVER = 30.0   # rad/s, inner loop; chosen by the crossover study (docs/inner_loop.md)
 DEFAULT_RATE = 1000.0      # Hz, onboard controller rate
 MAX_DEFAULT_STEP = 1e-3    # s: the default RK4 step is the controller period, at most this
-                           # (the motors are exact in time; docs/outputs.md, the integration study)
+                           # (the motors are exact in time: docs/world.md, the integration study)
 
 
 def default_step(rate_hz):

@@ -6,7 +6,7 @@ sees only measurements.  The world (csrc/world.c) has its own *true*
 vehicle, motors (lag, rate limit, saturation), sensors (noise, gyro bias,
 latency) and the failure; it calls the controller through its public C API
 once per controller period.  Python prepares both and reads the log; 60 s of
-flight at 0.5 ms steps takes a few tens of milliseconds.
+flight at the default step (the 1 ms period) takes a few tens of milliseconds.
 """
 from __future__ import annotations
 
@@ -146,9 +146,15 @@ class Simulator:
         Inner-loop crossover (rad/s) of the ``inner='full'`` loop.
     rate_hz : float
         Controller rate (default 1 kHz).
-    dt : float
-        RK4 step (s), default 0.5 ms; the controller period must be a whole
-        number of steps.
+    dt : float, optional
+        RK4 step (s); the controller period must be a whole number of steps.
+        Default: the period in the fewest whole steps of at most 1 ms
+        (``defaults.default_step``; the motors are exact in time,
+        docs/world.md).
+    motors : {'exact', 'staircase'}
+        The world's motor model: exact in time (default), or the thrust
+        moved once per step and held over it (the model before, for the
+        integration study).
     tilt_limit : float
         |phi| or |theta| beyond this is loss of control (rad).
     inner : {'parked', 'full', None}

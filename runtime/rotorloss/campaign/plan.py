@@ -231,7 +231,8 @@ class Plan:
                 "dispersions": dsp.to_json(self.dispersions),
                 "grid": [[k, list(v)] for k, v in self.grid], "design": dict(self.design),
                 "controller": self.controller,
-                "controller_designs": controller_designs_json(self.controller)}
+                "controller_designs": controller_designs_json(self.controller),
+                "world": world_json()}
 
     @classmethod
     def from_json(cls, data):
@@ -240,6 +241,24 @@ class Plan:
                    dispersions=dsp.from_json(data["dispersions"]),
                    grid=[(k, list(v)) for k, v in data["grid"]], design=dict(data["design"]),
                    controller=data.get("controller", "robust"))
+
+
+# the world a campaign was flown in, when its plan records none: the builds
+# before the motors were exact in time moved them once per 0.5 ms RK4 step
+WORLD_BEFORE = {"motors": "staircase", "max_step_s": 5e-4}
+
+
+def world_json():
+    """How this build's world integrates a flight (docs/world.md), as stored
+    with a campaign: its motor model and the longest default RK4 step.  A
+    campaign is resumed, and its flights replay as stored, only in the world
+    it was flown in."""
+    from ..defaults import MAX_DEFAULT_STEP
+    return {"motors": "exact", "max_step_s": MAX_DEFAULT_STEP}
+
+
+def describe_world(world):
+    return f"motors {world['motors']}, RK4 steps of at most {1e3 * world['max_step_s']:g} ms"
 
 
 def controller_designs_json(name):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from . import flight as fl
 from .outputs import write_outputs
-from .plan import CampaignError, Plan
+from .plan import WORLD_BEFORE, CampaignError, Plan, describe_world, world_json
 from .pool import run_dask, run_local
 from .store import DB_NAME, Store
 
@@ -38,7 +38,7 @@ def open_campaign(plan, out, resume=False):
             store.close()
             raise CampaignError(f"--resume: {out / DB_NAME} holds no campaign plan")
         if plan is not None:
-            diff = _differences(plan.to_json(), stored)
+            diff = _differences({**plan.to_json(), "world": None}, {**stored, "world": None})
             if diff:
                 store.close()
                 raise CampaignError(f"--resume: the options differ from the stored campaign in "
@@ -52,6 +52,12 @@ def open_campaign(plan, out, resume=False):
             raise CampaignError(f"--resume: the campaign was flown with another '{plan.controller}' "
                                 f"controller than this build's ({what}); finish it with the build "
                                 "that began it")
+        world = stored.get("world", WORLD_BEFORE)
+        if world != world_json():
+            store.close()
+            raise CampaignError(f"--resume: the campaign was flown in another world ({describe_world(world)}) "
+                                f"than this build's ({describe_world(world_json())}); finish it with the "
+                                "build that began it")
     else:
         store.save_plan(plan.to_json())
     return store, plan
@@ -127,5 +133,11 @@ def replay(directory, k):
         import sys
         print(f"rotorloss: note: this build's '{plan.controller}' controller is not the one the "
               "campaign was flown with; the replay may differ from its row", file=sys.stderr)
+    world = stored.get("world", WORLD_BEFORE)
+    if world != world_json():
+        import sys
+        print(f"rotorloss: note: the campaign was flown in another world ({describe_world(world)}) than "
+              f"this build's ({describe_world(world_json())}); the replay may differ from its row",
+              file=sys.stderr)
     return spec, fl.simulate(spec, log=True)
 

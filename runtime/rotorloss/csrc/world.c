@@ -172,7 +172,7 @@ static double thrust_at(const rl_motors* mo, double f0, double c, double t, doub
       f = t <= t1 ? f0 + ramp : c - (e < 0.0 ? -band : band) * exp(-(t - t1) / mo->tau);
     }
   } else {
-    f = a <= mo->R * t ? c : f0 + ramp;
+    f = a > mo->R * t ? f0 + ramp : c; /* (a NaN command: NaN, as with a lag) */
   }
   return clampd(f, mo->f_min, mo->f_max);
 }

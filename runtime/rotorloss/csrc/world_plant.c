@@ -32,7 +32,9 @@
  * arguments' libm value chosen last): the sin and the cos of one angle are
  * one computation after inlining.  Measured against
  * 50-digit references (tests/test_world_speed.py): within 1 ulp for
- * |x| <= pi/4, within 2^-53 absolute beyond.  Beyond |x| >= 2^19 (and for
+ * |x| <= pi/4, within 2^-52 absolute beyond (1.0014 * 2^-53 measured; near
+ * the zeros of sin and cos, where pi/2's two parts leave ~1e-21 in r, a few
+ * 1e-20, though many ulp of so small a result).  Beyond |x| >= 2^19 (and for
  * NaN and infinities), libm's sin and cos. */
 #define RL_TRIG_LIMIT 524288.0                           /* 2^19 */
 #define RL_TRIG_SHIFTER 6755399441055744.0               /* 1.5 * 2^52 */
