@@ -31,6 +31,7 @@ demo: venv
 bench: venv
 	$(PY) bench/bench_inner_law.py
 	$(PY) bench/bench_simulator.py
+	$(PY) bench/integration_study.py
 	$(PY) bench/bench_campaign.py
 	$(PY) bench/bench_cli.py
 
