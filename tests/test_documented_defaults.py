@@ -141,3 +141,21 @@ def test_detector_defaults():
     f = d.fields()
     assert (f["det_window"], f["det_persist"], f["det_ratio"], f["det_model_error"], f["det_noise"],
             f["det_min_thrust"], f["det_enable"]) == (10, 2, 0.4, 0.6, 0.05, 0.3, 1)
+
+
+@pytest.mark.parametrize("rate_hz, steps", [(1000.0, 1), (2000.0, 1), (600.0, 2), (999.9, 2), (250.0, 4),
+                                            (100.0, 10), (1.0, 1000)])
+def test_default_rk4_step_is_the_period_in_the_fewest_steps_of_at_most_1_ms(rate_hz, steps):
+    """docs/world.md: the controller period cut into the fewest whole steps of
+    at most 1 ms (1 ms at 1 kHz, 0.5 ms at 2 kHz, 0.833 ms at 600 Hz); the
+    simulator and the CLI take it when no step is given."""
+    from rotorloss.defaults import default_step
+    from rotorloss.failure_case import FailureCase
+    from rotorloss.limits import flight_budget
+    from rotorloss.simulator import Simulator
+    dt = default_step(rate_hz)
+    assert dt == pytest.approx(1.0 / rate_hz / steps, rel=1e-12)
+    assert flight_budget(1.0, rate_hz, dt).steps_per_sample == steps
+    if rate_hz == 1000.0:
+        sim = Simulator(FailureCase(2))
+        assert (sim.dt, sim.steps_per_sample) == (1e-3, 1)

@@ -343,7 +343,7 @@ class Simulator:
             W.att_ref[:] = list(_vector("inner references", (refs[0], refs[1], r_d), 3))
         wd = self.world
         W.tau_motor = wd.get("tau_motor", 0.0)
-        W.staircase_motors = MOTOR_MODELS.index(self.motors)
+        W.staircase_motors = int(self.motors == "staircase")
         W.noise_attitude = wd.get("noise_attitude", 0.0)
         W.noise_rate = wd.get("noise_rate", 0.0)
         W.noise_position = wd.get("noise_position", 0.0)

@@ -19,6 +19,15 @@ def _differences(a, b, prefix=""):
     return [] if a == b else [prefix.rstrip(".")]
 
 
+def _other_world(stored):
+    """'another world (...) than this build's (...)' when the stored plan's
+    world is not this build's (a plan without one: the world before), else None."""
+    world = stored.get("world", WORLD_BEFORE)
+    if world == world_json():
+        return None
+    return f"another world ({describe_world(world)}) than this build's ({describe_world(world_json())})"
+
+
 def open_campaign(plan, out, resume=False):
     """The store and the plan of DIR: a new campaign, or the stored one on ``resume``."""
     out = Path(out)
@@ -52,11 +61,10 @@ def open_campaign(plan, out, resume=False):
             raise CampaignError(f"--resume: the campaign was flown with another '{plan.controller}' "
                                 f"controller than this build's ({what}); finish it with the build "
                                 "that began it")
-        world = stored.get("world", WORLD_BEFORE)
-        if world != world_json():
+        other = _other_world(stored)
+        if other:
             store.close()
-            raise CampaignError(f"--resume: the campaign was flown in another world ({describe_world(world)}) "
-                                f"than this build's ({describe_world(world_json())}); finish it with the "
+            raise CampaignError(f"--resume: the campaign was flown in {other}; finish it with the "
                                 "build that began it")
     else:
         store.save_plan(plan.to_json())
@@ -133,11 +141,10 @@ def replay(directory, k):
         import sys
         print(f"rotorloss: note: this build's '{plan.controller}' controller is not the one the "
               "campaign was flown with; the replay may differ from its row", file=sys.stderr)
-    world = stored.get("world", WORLD_BEFORE)
-    if world != world_json():
+    other = _other_world(stored)
+    if other:
         import sys
-        print(f"rotorloss: note: the campaign was flown in another world ({describe_world(world)}) than "
-              f"this build's ({describe_world(world_json())}); the replay may differ from its row",
+        print(f"rotorloss: note: the campaign was flown in {other}; the replay may differ from its row",
               file=sys.stderr)
     return spec, fl.simulate(spec, log=True)
 

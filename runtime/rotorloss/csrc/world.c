@@ -440,19 +440,18 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     draw_noise(w, &rng, nz); /* the next sample's noise (independent of the state) */
     /* -- the plant over one sample -- */
     for (s = 0; s < w->steps_per_sample; ++s) {
-      double f_start[4], f_mid[4], d_mid[4], d_end[4];
       if (w->staircase_motors) {
         motors_staircase(&motors, 1.0 - motors.decay_end, cmd, f, w->dt);
         delivered(w, failed, f, fd);
         rl_world_plant_rk4(w->params, x, fd, w->dt);
-        if (!flying(w, x, &status)) break;
-        continue;
+      } else {
+        double f_start[4], f_mid[4], d_mid[4], d_end[4];
+        motors_step(&motors, cmd, f, f_start, f_mid, w->dt);
+        delivered(w, failed, f_start, fd);
+        delivered(w, failed, f_mid, d_mid);
+        delivered(w, failed, f, d_end);
+        rl_world_plant_rk4_u(w->params, x, fd, d_mid, d_end, w->dt);
       }
-      motors_step(&motors, cmd, f, f_start, f_mid, w->dt);
-      delivered(w, failed, f_start, fd);
-      delivered(w, failed, f_mid, d_mid);
-      delivered(w, failed, f, d_end);
-      rl_world_plant_rk4_u(w->params, x, fd, d_mid, d_end, w->dt);
       if (!flying(w, x, &status)) break;
     }
     if (status != RL_WORLD_OK) break;
