@@ -137,6 +137,9 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY):
                         continue
                     spec, elapsed = s.spec, time.monotonic() - s.started
                     s.spec = None
+                    if pending:  # the next flight first: the worker flies while the result is stored
+                        s.spec, s.started = pending.pop(), time.monotonic()
+                        s.conn.send(s.spec)
                     yield (spec, payload, None, elapsed) if kind == "ok" else (spec, None, payload, elapsed)
                 elif s.spec is not None and time.monotonic() - s.started > time_limit:
                     spec, elapsed = s.spec, time.monotonic() - s.started

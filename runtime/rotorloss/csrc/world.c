@@ -73,7 +73,7 @@ static void rng_init(rl_rng* r, unsigned long long seed) {
   z->f[RL_ZIG_LAYERS] = 1.0;
 }
 
-/* the rare paths, out of line: the base layer's tail and a wedge's test */
+/* the rare paths: the base layer's tail and a wedge's test (1 = accepted, *out the draw) */
 static int gauss_slow(unsigned long long* s, const rl_ziggurat* zg, int i, double z, double* out) {
   if (i == 0) { /* the tail beyond r */
     double a, b;
@@ -90,19 +90,72 @@ static int gauss_slow(unsigned long long* s, const rl_ziggurat* zg, int i, doubl
 
 #if defined(__GNUC__)
 #define RL_INLINE __attribute__((always_inline)) inline
+#define RL_NOINLINE __attribute__((noinline))
 #else
 #define RL_INLINE
+#define RL_NOINLINE
 #endif
 
-static RL_INLINE double gauss(unsigned long long* s, const rl_ziggurat* zg) {
+/* z with its sign bit flipped when bit 7 of the word is set: the same bits
+ * as (-1) z, without a branch on a coin toss */
+static RL_INLINE double with_sign(double z, unsigned long long u) {
+  unsigned long long b;
+  memcpy(&b, &z, sizeof b);
+  b ^= (u & RL_ZIG_LAYERS) << 56; /* bit 7 to the sign bit, 63 */
+  memcpy(&z, &b, sizeof z);
+  return z;
+}
+
+/* one word's try: the layer i (bits 0-6) and the point z across it (bits
+ * 11-63; bit 7 is the sign); 1 when z lies inside the layer's rectangle,
+ * under the curve */
+static RL_INLINE int gauss_try(unsigned long long u, const rl_ziggurat* zg, int* i, double* z) {
+  *i = (int)(u & (RL_ZIG_LAYERS - 1));
+  *z = (double)(long long)(u >> 11) * (1.0 / 9007199254740992.0) * zg->x[*i];
+  return *z < zg->x[*i + 1];
+}
+
+/* a draw and the generator's state after it (returned by value: the common
+ * path keeps the state in a register, no address of it escapes) */
+typedef struct {
+  double g;
+  unsigned long long s;
+} rl_draw;
+
+/* the rest of a draw whose first try (word u: layer i, point z) fell outside
+ * the rectangle: out of line, 2.8 % of draws */
+static RL_NOINLINE rl_draw gauss_rest(unsigned long long s, const rl_ziggurat* zg, unsigned long long u, int i,
+                                      double z) {
+  rl_draw d;
   for (;;) {
-    const unsigned long long u = splitmix64(s);
-    const int i = (int)(u & (RL_ZIG_LAYERS - 1));          /* bits 0-6: the layer */
-    const double sign = (u & RL_ZIG_LAYERS) ? -1.0 : 1.0;  /* bit 7: the sign */
-    const double z = (double)(long long)(u >> 11) * (1.0 / 9007199254740992.0) * zg->x[i]; /* 11-63 */
     double g;
-    if (z < zg->x[i + 1]) return sign * z; /* inside the rectangle under the curve */
-    if (gauss_slow(s, zg, i, z, &g)) return sign * g;
+    if (gauss_slow(&s, zg, i, z, &g)) {
+      d.g = with_sign(g, u);
+      d.s = s;
+      return d;
+    }
+    u = splitmix64(&s);
+    if (gauss_try(u, zg, &i, &z)) {
+      d.g = with_sign(z, u);
+      d.s = s;
+      return d;
+    }
+  }
+}
+
+/* sigma times a standard normal draw */
+static RL_INLINE double gauss(unsigned long long* s, const rl_ziggurat* zg, double sigma) {
+  unsigned long long st = *s;
+  const unsigned long long u = splitmix64(&st);
+  int i;
+  double z;
+  if (gauss_try(u, zg, &i, &z)) {
+    *s = st;
+    return sigma * with_sign(z, u);
+  } else {
+    const rl_draw d = gauss_rest(st, zg, u, i, z);
+    *s = d.s;
+    return sigma * d.g;
   }
 }
 
@@ -113,22 +166,26 @@ int rl_world_normal_draws(unsigned long long seed, long n, double* out) {
   if (n < 0 || !out) return 1;
   rng_init(&rng, seed);
   s = rng.s;
-  for (k = 0; k < n; ++k) out[k] = gauss(&s, &rng.zig);
+  for (k = 0; k < n; ++k) out[k] = gauss(&s, &rng.zig, 1.0);
   return 0;
 }
 
-/* sigma times a standard normal draw; no draw at all for an ideal sensor */
-static double noise(unsigned long long* s, const rl_ziggurat* zg, double sigma) {
-  return sigma > 0.0 ? sigma * gauss(s, zg) : 0.0;
-}
-
-/* one sample's sensor noise, in the order the sensors read it (the state in a
- * local; one call site, so that the draw's fast path is inlined) */
+/* one sample's sensor noise, in the order the sensors read it: three draws per
+ * sensor (attitude, rates, position, velocity), none for an ideal sensor */
 static void draw_noise(const rl_world_config* w, rl_rng* r, double* nz) {
   const double sigma[4] = {w->noise_attitude, w->noise_rate, w->noise_position, w->noise_velocity};
   unsigned long long s = r->s;
-  int i;
-  for (i = 0; i < 12; ++i) nz[i] = noise(&s, &r->zig, sigma[i / 3]);
+  int k;
+  for (k = 0; k < 4; ++k) {
+    double* out = nz + 3 * k;
+    if (sigma[k] > 0.0) {
+      out[0] = gauss(&s, &r->zig, sigma[k]);
+      out[1] = gauss(&s, &r->zig, sigma[k]);
+      out[2] = gauss(&s, &r->zig, sigma[k]);
+    } else {
+      out[0] = out[1] = out[2] = 0.0;
+    }
+  }
   r->s = s;
 }
 
@@ -287,6 +344,7 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
   rl_real pos[3], meas[12], cmd_r[4], tmp[4];
   long k, rows = 0;
   int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
+  int slot = 0; /* the latency ring's slot of this sample, k mod (latency_samples + 1) */
   int ramping = w->ramp_until > 0.0 && w->has_target;
   int accel_fed = !(w->accel_at >= 0.0) || !w->has_target;
   int ff_dirty = 0; /* the guidance's feedforward changed this sample */
@@ -378,13 +436,15 @@ long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0
     }
     /* -- sensors: noise, bias, latency -- */
     {
-      double* m = hist[k % (w->latency_samples + 1)];
+      double* m = hist[slot];
       const double* seen;
       for (i = 0; i < 3; ++i) m[i] = x[i] + nz[i];
       for (i = 0; i < 3; ++i) m[3 + i] = x[3 + i] + w->gyro_bias[i] + nz[3 + i];
       for (i = 0; i < 3; ++i) m[6 + i] = x[6 + i] + nz[6 + i];
       for (i = 0; i < 3; ++i) m[9 + i] = x[9 + i] + nz[9 + i];
-      seen = hist[(k >= w->latency_samples ? k - w->latency_samples : 0) % (w->latency_samples + 1)];
+      /* the sample latency_samples ago: the ring's next slot (the first one until then) */
+      seen = hist[k < w->latency_samples ? 0 : (slot == w->latency_samples ? 0 : slot + 1)];
+      slot = slot == w->latency_samples ? 0 : slot + 1;
       for (i = 0; i < 12; ++i) meas[i] = (rl_real)seen[i];
       if (meas_log)
         for (i = 0; i < 12; ++i) meas_log[rows * 12 + i] = (double)meas[i];
