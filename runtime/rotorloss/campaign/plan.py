@@ -174,7 +174,16 @@ class Plan:
 
     # -- one flight ----------------------------------------------------------------
     def draws(self, draw):
-        """The drawn values of draw index ``draw`` (all scenarios' keys)."""
+        """The drawn values of draw index ``draw`` (all scenarios' keys).
+
+        Every failed rotor and scenario of a campaign flies the same draws:
+        each is computed once per plan (a plan is not changed once made)."""
+        cache = self.__dict__.setdefault("_draws", {})
+        if draw not in cache:
+            cache[draw] = self._draw_values(draw)
+        return dict(cache[draw])
+
+    def _draw_values(self, draw):
         point = dict(zip(self.grid_keys, self.grid_points[draw // self.n]))
         values = {}
         later = []
