@@ -34,7 +34,7 @@ def _machinery(specs, workers, out):
     from rotorloss.campaign.pool import run_local
     from rotorloss.campaign.store import Store
     t0 = time.perf_counter()
-    with Store(out) as st:
+    with Store(out, create=True) as st:
         for spec, row, err, _ in run_local(specs, workers, fn=f"{Path(__file__).stem}:noop"):
             st.record(spec, row=row, error=err)
     return time.perf_counter() - t0

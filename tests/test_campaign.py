@@ -16,7 +16,7 @@ import pytest
 
 from rotorloss.campaign import dispersions as dsp
 from rotorloss.campaign.analysis import wilson
-from rotorloss.campaign.plan import Plan
+from rotorloss.campaign.plan import CampaignError, Plan
 from rotorloss.campaign.pool import run_local
 from rotorloss.campaign.runner import replay, run_campaign
 
@@ -162,13 +162,17 @@ def test_resume_after_kill_9(tmp_path):
     args = [PY, "-m", "rotorloss.campaign", "--scenario", "failure", "--failed-rotor", "1,2", "--n", "60",
             "--dispersions", "tolerance10", "--duration", "6", "--seed", "3", "--workers", "1",
             "--quiet", "--no-figures", "--out", str(out)]
-    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    err = tmp_path / "killed.err"   # the campaign's stderr, and its worker's after the kill
+    with open(err, "w") as fh:
+        proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=fh)
     db = out / "campaign.sqlite"
     deadline = time.monotonic() + 120
     while len(_stored(db)) < 10 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
+    time.sleep(1.5)   # the orphaned worker finds its pipe broken and ends, quietly
+    assert "Traceback" not in err.read_text(), err.read_text()
     before = _stored(db)
     assert 10 <= len(before) < 120, "the campaign was not killed while running"
     assert not (out / "flights.csv").exists()
@@ -324,3 +328,147 @@ def test_a_campaign_resumes_and_replays_only_with_its_own_controller(tmp_path, c
     run_campaign(plan, tmp_path / "d", workers=1, progress=False, figures=False)
     replay(tmp_path / "d", 0)
     assert "note:" not in capfd.readouterr().err    # neither the controller's nor the world's
+
+
+# -- what a campaign refuses before anything is written ------------------------------
+
+def test_a_new_campaign_goes_only_into_a_new_or_empty_directory(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "flights.csv").write_text("precious\n")
+    for out, message in ((mine, "is not empty"), ("", "must not be empty"), ("  ", "must not be empty")):
+        with pytest.raises(CampaignError, match=message):
+            run_campaign(small_plan(n=1), out, workers=1, progress=False, figures=False)
+    assert [p.name for p in mine.iterdir()] == ["flights.csv"]
+    assert (mine / "flights.csv").read_text() == "precious\n"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    s = run_campaign(small_plan(n=1), empty, workers=1, progress=False, figures=False)
+    assert s["campaign"]["stored"] == 2
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(n=10 ** 12), "over the limit of 1,000,000"),
+    (dict(n=1, grid=[("f_max", [3.0 + i * 1e-3 for i in range(1001)]),
+                     ("rate_limit", [10.0 + i for i in range(1001)])]), "over the limit of 1,000,000"),
+    (dict(duration=86400.5), "at most 86400 s"),
+])
+def test_a_campaign_beyond_its_bounds_is_refused_before_any_work(kw, message):
+    with pytest.raises(CampaignError, match=message):
+        small_plan(**kw)
+
+
+def test_a_grid_of_too_many_values_is_refused():
+    with pytest.raises(dsp.DispersionError, match="at most 10000 values"):
+        dsp.parse_grid("f_max=3:6:10001")
+    assert len(dsp.parse_grid("f_max=3:6:10000")[1]) == 10000
+
+
+def test_a_grid_point_is_the_product_of_the_grid_in_order():
+    grid = [("f_max", [3.0, 4.0, 5.0]), ("rate_limit", [10.0, 20.0]), ("tau_motor", [0.0, 0.01])]
+    plan = Plan(scenarios=["outer"], rotors=[1], n=2, seed=1, duration=2.0, dispersions={}, grid=grid)
+    import itertools
+    points = list(itertools.product(*(v for _, v in grid)))
+    assert plan.n_draws == 2 * len(points)
+    assert [plan.grid_point(i) for i in range(len(points))] == points
+
+
+BEYOND = [  # drawn values no single flight could take: refused, naming the first such flight
+    ({"vehicle": {"m": {"uniform": [50.0, 1000.0]}}}, "true vehicle: vehicle parameter m"),
+    ({"vehicle": {"m": {"rel_normal": 2.0}}}, "true vehicle: vehicle parameter m"),
+    ({"vehicle": {"Izz": {"rel_uniform": 0.5}}}, "exceeds Ixx \\+ Iyy"),
+    ({"vehicle": {"f_max": 0.001}}, "f_max"),
+    ({"world": {"tau_motor": 5.0}}, "world.tau_motor = 5 is outside"),
+    ({"world": {"latency_samples": {"uniform": [0, 100000]}}}, "world.latency_samples"),
+    ({"scenario": {"dx": 1e300}}, "initial x = 1e\\+300 m is outside"),
+    ({"scenario": {"dx": 20000.0}}, "initial x = 20000 m"),
+    ({"scenario": {"dpsi": 1e9}}, "initial psi"),
+    ({"scenario": {"speed": 1e6}}, "initial"),
+    ({"scenario": {"detector": 7}}, "detector must be 0 or 1"),
+]
+
+
+@pytest.mark.parametrize("data, message", BEYOND)
+def test_draws_beyond_a_flights_ranges_are_refused_before_anything_is_written(tmp_path, data, message):
+    plan = Plan(scenarios=["failure"], rotors=[2], n=3, seed=5, duration=8.0, dispersions=dsp.parse(data))
+    out = tmp_path / "c"
+    with pytest.raises(CampaignError, match=message) as e:
+        run_campaign(plan, out, workers=1, progress=False, figures=False)
+    assert str(e.value).startswith("flight ") and "\n" not in str(e.value)
+    assert not out.exists()
+
+
+def test_the_presets_draw_only_flyable_flights():
+    from rotorloss.campaign.checks import check_specs
+    for name in ("tolerance10", "tolerance20", "cruise5", "manoeuvre10", "climb10"):
+        plan = Plan(scenarios=["failure", "outer"], rotors=[1, 2, 3, 4], n=50, seed=7, duration=60.0,
+                    dispersions=dsp.load(name)) if name.startswith("tol") else \
+            Plan(scenarios=["failure"], rotors=[1, 3], n=50, seed=7, duration=60.0, dispersions=dsp.load(name))
+        check_specs([plan.spec(k) for k in range(plan.n_flights)])
+
+
+def test_a_damaged_or_foreign_database_is_refused_and_left_unchanged(tmp_path):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "campaign.sqlite").write_bytes(b"garbage\n")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    with sqlite3.connect(foreign / "campaign.sqlite") as c:
+        c.execute("CREATE TABLE mine (x)")
+    before = {d: (d / "campaign.sqlite").read_bytes() for d in (bad, foreign)}
+    for d, message in ((bad, "not a campaign database"), (foreign, "holds no campaign plan")):
+        with pytest.raises(ValueError, match=message):
+            run_campaign(None, d, resume=True, progress=False, figures=False)
+        with pytest.raises(ValueError, match=message):
+            replay(d, 0)
+        assert (d / "campaign.sqlite").read_bytes() == before[d]
+        assert [p.name for p in d.iterdir()] == ["campaign.sqlite"]
+
+
+def test_a_campaign_being_flown_is_locked_against_a_second_process(tmp_path):
+    from rotorloss.campaign.runner import open_campaign
+    out = tmp_path / "c"
+    store, _ = open_campaign(small_plan(n=1), out)
+    try:
+        with pytest.raises(ValueError, match="being flown by another process"):
+            open_campaign(None, out, resume=True)
+    finally:
+        store.close()
+    store, _ = open_campaign(None, out, resume=True)   # free again once the first is closed
+    store.close()
+
+
+def test_a_new_campaign_that_stores_no_flight_leaves_nothing_behind(tmp_path, monkeypatch):
+    from rotorloss.campaign import runner
+
+    def unreachable(*a, **k):
+        raise OSError("Timed out trying to connect to tcp://127.0.0.1:1 after 30 s")
+        yield
+    monkeypatch.setattr(runner, "run_local", unreachable)
+    out = tmp_path / "deep" / "c"
+    with pytest.raises(OSError, match="Timed out"):
+        run_campaign(small_plan(n=1), out, workers=1, progress=False, figures=False)
+    assert not out.exists()
+    kept = tmp_path / "kept"   # a directory the user made is kept (empty), not removed
+    kept.mkdir()
+    with pytest.raises(OSError):
+        run_campaign(small_plan(n=1), kept, workers=1, progress=False, figures=False)
+    assert kept.is_dir() and not any(kept.iterdir())
+
+
+def test_resume_compares_only_the_options_given(tmp_path):
+    out = tmp_path / "c"
+    run_campaign(small_plan(n=1), out, workers=1, progress=False, figures=False)
+
+    def resume(*opts):
+        return subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures",
+                               "--out", str(out), *opts], cwd=ROOT, capture_output=True, text=True)
+    for opts in ((), ("--seed", "11"), ("--n", "1", "--scenario", "outer", "--failed-rotor", "1,2"),
+                 ("--duration", "2")):
+        p = resume(*opts)
+        assert p.returncode == 0, (opts, p.stderr)
+    p = resume("--seed", "12")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1
+    assert p.stderr.rstrip().endswith("differ from the stored campaign in seed")
+    p = resume("--seed", "11", "--duration", "3")
+    assert p.returncode == 2 and p.stderr.rstrip().endswith("in duration")

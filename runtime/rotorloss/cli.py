@@ -43,6 +43,28 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _recording(action_class):
+    """``action_class`` that also notes, in ``namespace.given``, each option the
+    command line gives (in the order given): a default and a value given equal
+    to it then look different, which `simulate --replay` needs to refuse every
+    option that does not apply."""
+    class Recording(action_class):
+        def __call__(self, parser, namespace, values, option_string=None):
+            super().__call__(parser, namespace, values, option_string)
+            given = dict(getattr(namespace, "given", None) or {})
+            given.setdefault(self.dest, option_string)
+            namespace.given = given
+    Recording.__name__ = f"Recording{action_class.__name__}"
+    return Recording
+
+
+def _record_given_options(parser):
+    """Every option added to ``parser`` from now on records itself (``_recording``)."""
+    for name in (None, "store", "store_true"):
+        parser.register("action", name, _recording(parser._registry_get("action", name)))
+    parser.set_defaults(given={})
+
+
 # -- inputs ----------------------------------------------------------------------
 
 def load_vehicle(path):
@@ -353,10 +375,21 @@ def _write_flight_files(args, tmp, result, summary, scen):
         outputs.animate(result, tmp / "flight.gif")
 
 
+# What `simulate --replay DIR --flight K` takes: which flight, and its outputs.
+# Every other option of `simulate` (the flight's scenario, rotor, vehicle,
+# world, state, timing, build, --allow-large) is refused: the replay flies
+# the stored flight, and the campaign's own checks, as they were.
+REPLAY_OPTIONS = frozenset({"replay", "flight", "out", "force", "no_plots", "animate"})
+
+
 def cmd_replay(args):
     """`simulate --replay DIR --flight K`: one campaign flight again, with its full log."""
     if args.replay is None or args.flight is None:
         raise UsageError("--replay DIR and --flight K go together")
+    refused = [option for dest, option in getattr(args, "given", {}).items() if dest not in REPLAY_OPTIONS]
+    if refused:
+        raise UsageError(f"--replay flies the stored flight as it was: {', '.join(refused)} "
+                         + ("does" if len(refused) == 1 else "do") + " not apply")
     from . import scenarios as sc
     from .campaign import replay
     out = _out_dir(args, f"out/replay-{Path(args.replay).name}-{args.flight}")
@@ -449,6 +482,7 @@ def build_parser():
     design.set_defaults(func=cmd_design)
 
     sim = sub.add_parser("simulate", help="fly a scenario on the verification model", allow_abbrev=False)
+    _record_given_options(sim)   # args.given: what --replay refuses (cmd_replay)
     sim.add_argument("--failed-rotor", type=rotor_or_all_arg, metavar="J|all",
                      help="the rotor that fails, or all: the four cases side by side "
                           "(healthy: the controller build's label)")

@@ -180,6 +180,16 @@ def check_initial_altitude(overrides, scenario):
                          "ground contact: start above it")
 
 
+class _JSONObject(dict):
+    """A JSON object that keeps its pairs as written (``json.loads`` keeps only
+    the last value of a repeated key), so that `--initial '{"x": 1, "x": 2}'`
+    is refused like `x=1,x=2`."""
+
+    def __init__(self, pairs):
+        super().__init__(pairs)
+        self.pairs = list(pairs)
+
+
 def parse_initial(text):
     """Initial-state overrides {state: value}: a JSON list of all 12 states, a
     JSON object, or key=value pairs; applied over the scenario's default state.
@@ -194,7 +204,7 @@ def parse_initial(text):
     text = text.strip()
     if text.startswith(("[", "{")):
         try:
-            data = json.loads(text)
+            data = json.loads(text, object_pairs_hook=_JSONObject)
         except json.JSONDecodeError as e:
             raise UsageError(f"--initial is not valid JSON: {e}") from None
         except (RecursionError, ValueError):
@@ -204,7 +214,7 @@ def parse_initial(text):
                 raise UsageError(f"--initial list must have 12 states ({', '.join(STATE_KEYS)})")
             items = list(zip(STATE_KEYS, data))
         elif isinstance(data, dict):
-            items = list(data.items())
+            items = data.pairs      # every pair as written: a repeated key is refused below
         else:
             raise UsageError("--initial JSON must be a list of 12 numbers or an object")
         for _, v in items:

@@ -17,7 +17,10 @@ DEFAULTS = {"scenario": "failure", "failed_rotor": "all", "n": 1000, "dispersion
             "seed": 7, "duration": 60.0}
 
 
-def _int(name, minimum):
+MAX_WORKERS = 256   # local worker processes: more would only exhaust the machine
+
+
+def _int(name, minimum, maximum=None):
     def parse(text):
         try:
             v = int(text)
@@ -25,6 +28,8 @@ def _int(name, minimum):
             raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
         if v < minimum:
             raise argparse.ArgumentTypeError(f"{name} must be >= {minimum}, got {v}")
+        if maximum is not None and v > maximum:
+            raise argparse.ArgumentTypeError(f"{name} must be <= {maximum}, got {v}")
         return v
     return parse
 
@@ -64,8 +69,8 @@ def register(subparsers):
     p.add_argument("--duration", type=_positive("--duration"), metavar="S",
                    help=f"seconds per flight (default {DEFAULTS['duration']:g})")
     p.add_argument("--vehicle", metavar="FILE", help="design vehicle TOML (default: the paper's)")
-    p.add_argument("--workers", type=_int("--workers", 1), metavar="N",
-                   help="local worker processes (default: all cores)")
+    p.add_argument("--workers", type=_int("--workers", 1, MAX_WORKERS), metavar="N",
+                   help=f"local worker processes (default: all cores; at most {MAX_WORKERS})")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="fly on a dask.distributed cluster")
     p.add_argument("--time-limit", dest="time_limit", type=_positive("--time-limit"), default=300.0,
                    metavar="S", help="wall time after which a flight is recorded as an error (default 300)")
@@ -98,20 +103,49 @@ def _list(text, known, what):
     return out
 
 
+def _given(args):
+    return {k: getattr(args, k) for k in ("scenario", "failed_rotor", "n", "dispersions", "seed",
+                                         "duration") if getattr(args, k) is not None}
+
+
+def resume_overrides(args):
+    """On --resume: the Plan fields of the options given (only those are
+    compared with the stored campaign; the others are the stored ones)."""
+    g = _given(args)
+    o = {}
+    if "scenario" in g:
+        o["scenarios"] = _list(g["scenario"], SCENARIOS, "--scenario")
+    if "failed_rotor" in g:
+        o["rotors"] = _list(str(g["failed_rotor"]), ROTORS, "--failed-rotor")
+    for k in ("n", "seed"):
+        if k in g:
+            o[k] = g[k]
+    if "duration" in g:
+        o["duration"] = float(g["duration"])
+    if "dispersions" in g:
+        o["dispersions"] = load(g["dispersions"])
+    if args.detector:
+        o["detector"] = True   # the stored dispersions (or the given ones) with the detector's
+    if args.grid:
+        o["grid"] = [parse_grid(t) for t in args.grid]
+    if args.vehicle:
+        from ..vehicle import Vehicle
+        o["design"] = vehicle_mapping(Vehicle.from_toml(args.vehicle))
+    if args.controller:
+        o["controller"] = args.controller
+    return o
+
+
 def plan_from_args(args):
-    """The Plan the options describe (None on --resume when no plan option is given)."""
-    given = {k: getattr(args, k) for k in ("scenario", "failed_rotor", "n", "dispersions", "seed",
-                                          "duration") if getattr(args, k) is not None}
-    if args.resume and not given and not args.grid and not args.vehicle and not args.detector \
-            and not args.controller:
+    """The Plan the options describe (None on --resume: see ``resume_overrides``)."""
+    if args.resume:
         return None
+    given = _given(args)
     o = {**DEFAULTS, **given}
     if args.grid and "n" not in given:
         o["n"] = 1
     from ..vehicle import Vehicle
     design = Vehicle.from_toml(args.vehicle) if args.vehicle else Vehicle.paper()
-    if args.scheduler and not args.scheduler.strip():
-        raise CampaignError("--scheduler needs an address, e.g. tcp://127.0.0.1:8786")
     dispersions = load(o["dispersions"])
     if getattr(args, "detector", False):
         from .dispersions import Dispersion
@@ -125,13 +159,16 @@ def plan_from_args(args):
 
 def run(args):
     """Run ``rotorloss campaign`` (exit code 0; bad input raises ValueError subclasses)."""
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise CampaignError("--scheduler needs an address, e.g. tcp://127.0.0.1:8786")
     plan = plan_from_args(args)
+    overrides = resume_overrides(args) if args.resume else None
     if args.scheduler and args.workers:
         raise CampaignError("--workers is for the local pool; with --scheduler the cluster decides")
     from .runner import run_campaign
     summary = run_campaign(plan, args.out, workers=args.workers, scheduler=args.scheduler,
                            resume=args.resume, time_limit=args.time_limit, progress=not args.quiet,
-                           figures=not args.no_figures)
+                           figures=not args.no_figures, overrides=overrides)
     _print(summary, args.out)
     return 0
 

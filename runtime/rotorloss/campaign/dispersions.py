@@ -248,6 +248,9 @@ def from_json(data):
     return {k: Dispersion(v["table"], k, v["form"], tuple(v["args"])) for k, v in data.items()}
 
 
+MAX_GRID_VALUES = 10_000   # values of one --grid quantity
+
+
 def parse_grid(text):
     """``KEY=LO:HI:N`` -> (key, values): N evenly spaced values from LO to HI."""
     if "=" not in text:
@@ -262,6 +265,8 @@ def parse_grid(text):
             raise ValueError
     except (ValueError, IndexError):
         raise DispersionError(f"--grid {key}: expected LO:HI:N (numbers, N a whole number), got {rng!r}") from None
+    if n > MAX_GRID_VALUES:
+        raise DispersionError(f"--grid {key}: at most {MAX_GRID_VALUES} values a quantity, got {n}")
     if not (math.isfinite(lo) and math.isfinite(hi)) or n < 1 or (n == 1 and lo != hi) or lo > hi:
         raise DispersionError(f"--grid {key}: need finite LO <= HI and N >= 1 (N = 1 only with LO = HI), "
                               f"got {rng!r}")

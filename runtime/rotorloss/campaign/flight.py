@@ -256,6 +256,8 @@ def outcome(spec, result):
         summary = sc.summarize_scenario(spec["scenario"], result)
         metrics = flatten_metrics(summary)
         reported = {k: summary[k] for k in REPORTED if k in summary}
+    # a non-finite outcome (a vehicle far beyond any range) is no number: stored as null
+    metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
     status = result.status
     if spec["scenario"] == "healthy":
         metrics["false_alarm"] = float(bool(reported.get("declared_rotor")))

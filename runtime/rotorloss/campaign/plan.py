@@ -11,11 +11,13 @@ With a grid, draw ``i`` sits at grid point ``i // n`` (its repeat ``i % n``).
 from __future__ import annotations
 
 import itertools
+import math
 import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..limits import RANGES
 from ..vehicle import PARAMETER_TABLE, Vehicle
 from . import dispersions as dsp
 
@@ -24,6 +26,9 @@ ROTORS = (1, 2, 3, 4)
 # initial altitude of each scenario's default initial state (m): scenarios.py
 # FAILURE_START and Table 3
 _START_Z = {"failure": 2.0, "outer": 5.0, "healthy": 2.0}
+# bounds before work: a campaign's size and a flight's length (the flight's as simulate's)
+MAX_FLIGHTS = 1_000_000
+MAX_DURATION = RANGES["duration"][1]   # s, as simulate's
 CLIMB_START_MIN_Z = 0.5  # m: the lowest start of a commanded climb to its failure point
 
 
@@ -71,6 +76,11 @@ class Plan:
         keys = [k for k, _ in self.grid]
         if len(set(keys)) != len(keys):
             raise CampaignError(f"--grid names a quantity twice: {', '.join(keys)}")
+        if self.n_flights > MAX_FLIGHTS:
+            raise CampaignError(f"the campaign would fly {self.n_flights:.4g} flights, over the limit of "
+                                f"{MAX_FLIGHTS:,} (fewer --n, scenarios, rotors or grid points)")
+        if self.duration > MAX_DURATION:
+            raise CampaignError(f"--duration must be at most {MAX_DURATION:g} s, got {self.duration:g}")
         Vehicle(**self.design)  # a design vehicle that can be flown
         self._check_feasible()
 
@@ -141,7 +151,15 @@ class Plan:
 
     @property
     def n_draws(self):
-        return self.n * len(self.grid_points)
+        return self.n * math.prod(len(v) for _, v in self.grid)
+
+    def grid_point(self, i):
+        """Grid point ``i`` in the order of ``grid_points`` (the last key fastest)."""
+        point = []
+        for _, values in reversed(self.grid):
+            i, r = divmod(i, len(values))
+            point.append(values[r])
+        return tuple(reversed(point))
 
     @property
     def n_flights(self):
@@ -184,7 +202,7 @@ class Plan:
         return dict(cache[draw])
 
     def _draw_values(self, draw):
-        point = dict(zip(self.grid_keys, self.grid_points[draw // self.n]))
+        point = dict(zip(self.grid_keys, self.grid_point(draw // self.n)))
         values = {}
         later = []
         for k in self.quantities:

@@ -49,17 +49,27 @@ def _resolve(name):
 
 
 def _worker(conn, fn_name):
-    """Worker process: receive specs, send back ``fn(spec)``, until None."""
+    """Worker process: receive specs, send back ``fn(spec)``, until None (or
+    until the campaign's process is gone: the pipe breaks, the worker ends quietly)."""
     fly = _resolve(fn_name)
-    conn.send(("ready", None, None))
-    while True:
-        spec = conn.recv()
-        if spec is None:
-            return
-        try:
-            conn.send(("ok", spec["flight"], fly(spec)))
-        except Exception as e:  # the flight's error, recorded; the worker lives on
-            conn.send(("error", spec["flight"], _message(e)))
+    try:
+        conn.send(("ready", None, None))
+        while True:
+            spec = conn.recv()
+            if spec is None:
+                return
+            try:
+                result = ("ok", spec["flight"], fly(spec))
+            except Exception as e:  # the flight's error, recorded; the worker lives on
+                result = ("error", spec["flight"], _message(e))
+            try:
+                conn.send(result)
+            except (EOFError, OSError):
+                raise
+            except Exception as e:  # a result that cannot be sent (pickled)
+                conn.send(("error", spec["flight"], _message(e)))
+    except (EOFError, OSError):  # BrokenPipeError, ConnectionResetError: the parent is gone
+        return
 
 
 def _message(e):

@@ -28,26 +28,56 @@ def _other_world(stored):
     return f"another world ({describe_world(world)}) than this build's ({describe_world(world_json())})"
 
 
-def open_campaign(plan, out, resume=False):
-    """The store and the plan of DIR: a new campaign, or the stored one on ``resume``."""
+def check_out(out):
+    """``--out`` as a directory for a campaign (not empty, not a file)."""
+    if not str(out).strip():
+        raise CampaignError("--out must not be empty")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise CampaignError(f"--out {out} exists and is not a directory")
+    return out
+
+
+def open_campaign(plan, out, resume=False, overrides=None):
+    """The store and the plan of DIR: a new campaign, or the stored one on ``resume``.
+
+    A new campaign goes into a new or empty directory only; the campaign is
+    locked for this process until the store is closed.  On ``resume``,
+    ``plan`` (when given) must equal the stored one; ``overrides`` (Plan
+    fields, e.g. from the options a command line gave) must not change it."""
+    out = check_out(out)
     has_db = (out / DB_NAME).exists()
     if resume and not has_db:
         raise CampaignError(f"--resume: {out} holds no campaign ({DB_NAME} not found)")
     if has_db and not resume:
         raise CampaignError(f"{out} already holds a campaign: pass --resume to finish it, or choose "
                             "another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    store = Store(out)
+    if not resume and out.is_dir() and any(out.iterdir()):
+        raise CampaignError(f"--out {out} is not empty and holds no campaign: choose a new or empty "
+                            "directory")
+    if resume:
+        store = Store(out, lock=True)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        store = Store(out, create=True, lock=True)
     stored = store.plan_json()
     if resume:
         if stored is None:
             store.close()
             raise CampaignError(f"--resume: {out / DB_NAME} holds no campaign plan")
-        if plan is not None:
-            diff = _differences({**plan.to_json(), "world": None}, {**stored, "world": None})
+        candidate = plan
+        if candidate is None and overrides:
+            from dataclasses import replace
+            fields = dict(overrides)
+            base = Plan.from_json(stored)
+            if fields.pop("detector", False):  # --detector: the detector's constant added
+                from .dispersions import Dispersion
+                fields["dispersions"] = {**fields.get("dispersions", base.dispersions),
+                                         "detector": Dispersion("scenario", "detector", "constant", (1,))}
+            candidate = replace(base, **fields)
+        if candidate is not None:
+            skip = {"world": None, "controller_designs": None}  # (checked below, with their own message)
+            diff = _differences({**candidate.to_json(), **skip}, {**stored, **skip})
             if diff:
                 store.close()
                 raise CampaignError(f"--resume: the options differ from the stored campaign in "
@@ -81,22 +111,59 @@ def _check_flyable(specs):
                                 "(true_vehicle=/world=): only [scenario] dispersions can be flown")
 
 
+def _discard_new(store, out, created_dir):
+    """Remove a new campaign that stored no flight (an error or an interrupt
+    before the first one): nothing half-written is left in --out."""
+    try:
+        empty = not store.done()
+    except Exception:
+        empty = False
+    store.close()
+    if not empty:
+        return
+    for suffix in ("", "-wal", "-shm", "-journal"):
+        (out / (DB_NAME + suffix)).unlink(missing_ok=True)
+    if created_dir:
+        try:
+            out.rmdir()
+        except OSError:
+            pass
+
+
 def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_limit=300.0,
-                 progress=True, figures=True):
+                 progress=True, figures=True, overrides=None):
     """Fly ``plan`` (or, with ``resume``, the campaign stored in ``out``) and write
     ``out/flights.csv``, ``out/summary.json`` and ``out/figures/``.
 
-    Returns the summary dict.  Flights already stored are not flown again.
+    Every flight of a new campaign is checked before anything is written
+    (``checks.check_specs``: what a single ``simulate`` would refuse, the
+    campaign refuses).  Returns the summary dict.  Flights already stored are
+    not flown again.
     """
-    store, plan = open_campaign(plan, out, resume)
+    from .checks import check_specs
+    out = check_out(out)
+    specs = None
+    if not resume:
+        specs = [plan.spec(k) for k in range(plan.n_flights)]
+        _check_flyable(specs)
+        check_specs(specs)
+    created_dir = not out.exists()
+    store, plan = open_campaign(plan, out, resume, overrides=overrides)
+    new_store = not resume
     try:
         done = store.done()
-        specs = [plan.spec(k) for k in range(plan.n_flights) if k not in done]
-        _check_flyable(specs)
+        if specs is None:
+            specs = [plan.spec(k) for k in range(plan.n_flights) if k not in done]
+            _check_flyable(specs)
         flown = (run_dask(specs, scheduler, time_limit) if scheduler
                  else run_local(specs, workers, time_limit))
         _progress_loop(store, flown, plan.n_flights, len(done), progress)
+        new_store = False
         summary = write_outputs(out, plan, store.flights(), figures=figures)
+    except BaseException:
+        if new_store:
+            _discard_new(store, out, created_dir)
+        raise
     finally:
         store.close()
     return summary

@@ -11,6 +11,7 @@ import json
 import sqlite3
 import time
 from pathlib import Path
+from urllib.parse import quote
 
 DB_NAME = "campaign.sqlite"
 SCHEMA_VERSION = 1
@@ -30,19 +31,76 @@ CREATE TABLE IF NOT EXISTS flights (
 """
 
 
-class Store:
-    """Open (create) ``DIR/campaign.sqlite``."""
+class StoreError(ValueError):
+    """A campaign database that cannot be used (one line)."""
 
-    def __init__(self, directory):
+
+def _check_existing(path):
+    """An existing file must be a campaign database holding a plan; it is read, not changed."""
+    try:
+        db = sqlite3.connect(f"file:{quote(str(Path(path).resolve()))}?mode=ro", uri=True, timeout=30)
+        try:
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if not {"meta", "flights"} <= tables or db.execute(
+                    "SELECT 1 FROM meta WHERE key = 'plan'").fetchone() is None:
+                raise StoreError(f"{path} is not a campaign database (it holds no campaign plan)")
+        finally:
+            db.close()
+    except sqlite3.Error as e:
+        raise StoreError(f"{path} is not a campaign database ({e})") from None
+
+
+class Store:
+    """Open ``DIR/campaign.sqlite``: an existing campaign's (checked first, and
+    left unchanged when it is not one), or a new one (``create``).
+
+    With ``lock`` the campaign is locked for this process (an exclusive
+    ``flock`` on the database file, released on close): a second process
+    that would fly the same campaign is refused instead of colliding with
+    this one's flights."""
+
+    def __init__(self, directory, create=False, lock=False):
         self.path = Path(directory) / DB_NAME
-        self.db = sqlite3.connect(self.path, timeout=30)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=NORMAL")
-        self.db.executescript(_SCHEMA)
-        self.db.commit()
+        self._lock = None
+        if not create:
+            if not self.path.is_file():
+                raise StoreError(f"{Path(directory)} holds no campaign ({DB_NAME} not found)")
+            _check_existing(self.path)
+        if lock:  # before SQLite opens the file: closing our descriptor later drops no lock of its
+            self._take_lock()
+        try:
+            self.db = sqlite3.connect(self.path, timeout=30)
+        except sqlite3.Error as e:
+            self._release()
+            raise StoreError(f"cannot open {self.path} ({e})") from None
+        try:
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=NORMAL")
+            self.db.executescript(_SCHEMA)
+            self.db.commit()
+        except BaseException:
+            self.close()
+            raise
+
+    def _take_lock(self):
+        import fcntl
+        fh = open(self.path, "ab")  # (creates the file of a new campaign)
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise StoreError(f"{self.path.parent} is being flown by another process: wait for it to "
+                             "finish (then --resume if it stopped early), or choose another --out") from None
+        self._lock = fh
+
+    def _release(self):
+        if self._lock is not None:
+            self._lock.close()  # releases the flock
+            self._lock = None
 
     def close(self):
-        self.db.close()
+        self.db.close()  # SQLite's own locks first, then ours
+        self._release()
 
     def __enter__(self):
         return self
