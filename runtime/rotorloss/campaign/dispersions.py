@@ -75,7 +75,7 @@ SCENARIO_KEYS = {
              "accelerates horizontally (an acceleration feedforward of g tilt, the tilt of the "
              "healthy law's small-angle set points) toward a direction drawn uniformly in [0, 2 pi)"),
     "manoeuvre": (1.0, "s", ("failure",),
-                  "how long before the failure the acceleration of `tilt` starts (at most t_fail)"),
+                  "how long before the failure the acceleration of `tilt` starts (a longer one starts at 0 s: cut to t_fail)"),
     **{k: (0.0, "rad" if k in ("dphi", "dtheta", "dpsi") else "rad/s" if k in ("dp", "dq", "dr") else "m",
            ("failure", "outer", "inner", "healthy") if k not in ("dx", "dy", "dz")
            else ("failure", "outer", "healthy"),
