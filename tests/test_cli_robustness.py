@@ -151,7 +151,7 @@ REFUSED = [
     (["info", "--failed-rotor", "1" * 5000], "failed rotor must be 1, 2, 3 or 4"),
     (["info", "--failed-rotor", " "], "failed rotor must be 1, 2, 3 or 4"),
     (["info"], "required"),
-    (["export", "--rate", "-5"], "--rate must be positive"),      # the other commands, wired in too
+    (["export", "--rate", "-5"], "--rate must be within [1, 100000] Hz"),      # the other commands, wired in too
     (["campaign", "--n", "0"], "--n must be >= 1"),
     ([], "required"),
 ]

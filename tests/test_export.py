@@ -263,7 +263,7 @@ def _parser():
 
 @pytest.mark.parametrize("argv, message", [
     (["export", "--precision", "half", "--out", "x"], "invalid choice"),
-    (["export", "--rate", "-5", "--out", "x"], "--rate must be positive"),
+    (["export", "--rate", "-5", "--out", "x"], r"--rate must be within \[1, 100000\] Hz"),
     (["export", "--rate", "fast", "--out", "x"], "--rate must be a number"),
     (["export"], "--out"),
 ])

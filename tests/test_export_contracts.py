@@ -19,10 +19,11 @@ def test_cli_defaults_are_the_documented_ones():
     assert args.rate == 1000.0 and args.precision == "float"
 
 
-def test_rate_option_takes_any_positive_finite_number():
-    """Range checks belong to the design (the 10x crossover rule), not to parsing."""
-    assert _rate("0.5") == 0.5 and _rate("1e5") == 1e5
-    for bad in ("0", "-1", "nan", "inf", "fast"):
+def test_rate_option_takes_simulates_documented_range():
+    """The option takes simulate's range, 1-100,000 Hz (a bundle simulate could
+    not fly is refused); the 10x crossover rule inside it is the design's."""
+    assert _rate("1") == 1.0 and _rate("1e5") == 1e5 and _rate("250.5") == 250.5
+    for bad in ("0.999", "100001", "1e6", "0", "-1", "nan", "inf", "fast"):
         with pytest.raises(argparse.ArgumentTypeError, match="--rate must be"):
             _rate(bad)
 

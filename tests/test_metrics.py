@@ -183,11 +183,13 @@ def test_recovery_waits_for_the_spin():
 
 
 def test_failure_after_the_last_sample():
-    """Nothing flown after the failure: no tilt and no altitude lost after it."""
+    """Nothing flown after the failure: it never happened, so no after-failure numbers (null)."""
     res, _ = failure_log()
     res.settings["failure"]["t_fail"] = T[-1] + 1.0
     s = summarize_flight(res)
-    assert s["max_tilt_after_failure_rad"] == 0.0 and s["altitude_lost_m"] == 0.0
+    assert s["failure_time_s"] is None
+    assert s["max_tilt_after_failure_rad"] is None and s["altitude_lost_m"] is None
+    assert s["time_to_spin_up_s"] is None and s["time_to_recover_s"] is None
 
 
 def test_climbing_after_the_failure_loses_no_altitude():

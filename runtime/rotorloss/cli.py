@@ -237,11 +237,14 @@ def load_world(path):
     """The world TOML of `--world` (motors and sensors), checked key by key."""
     import tomllib
     from .simulator import WORLD_KEYS
+    from .vehicle import MAX_FILE_BYTES   # the same bound as a vehicle file's
     try:
         with open(path, "rb") as fh:
-            raw = fh.read(1 << 20 + 1)
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as e:
         raise UsageError(f"cannot read world file {path}: {e.strerror or e}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise UsageError(f"world file {path} is larger than {MAX_FILE_BYTES >> 20} MiB")
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
@@ -345,8 +348,8 @@ def _print_table(flights, scen):
         rows.append((str(case.rotor), s["status"],
                      f"{s['max_abs_last_5s']['phi']:.2e}" if scen == "inner"
                      else f"{s['final_position_error_m']:.4f}",
-                     f"{s['max_tilt']:.3f}", f"{s.get('altitude_lost_m', 0.0):.2f}",
-                     f"{s.get('largest_distance_from_target_m', 0.0):.1f}",
+                     f"{s['max_tilt']:.3f}", _num(s.get("altitude_lost_m"), ".2f"),
+                     _num(s.get("largest_distance_from_target_m"), ".1f"),   # (none in the inner scenario)
                      "-" if not s.get("declared_rotor") else f"{s['declared_rotor']} @ {s['declared_at_s']:.3f} s"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
@@ -403,9 +406,18 @@ def cmd_replay(args):
     return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
 
 
+def _num(v, spec):
+    """``v`` formatted by ``spec``, or "-" for a value the flight did not reach (None)."""
+    return "-" if v is None or not math.isfinite(v) else format(v, spec)
+
+
 def _print_flight(summary, case, scen, fail_at, delay):
-    print(f"rotor {case.rotor} failed, {scen} scenario: {summary['status']} after "
-          f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s)")
+    if scen == "healthy":   # no rotor fails: the build is the one for rotor J's loss
+        print(f"healthy scenario (the controller built for rotor {case.rotor}'s loss): "
+              f"{summary['status']} after {summary['duration_flown_s']:.2f} s")
+    else:
+        print(f"rotor {case.rotor} failed, {scen} scenario: {summary['status']} after "
+              f"{summary['duration_flown_s']:.2f} s (r_bar = {case.r_bar:+.3f} rad/s)")
     if scen == "inner":
         st = summary["settling_time_s"]
         last = summary["max_abs_last_5s"]
@@ -417,7 +429,9 @@ def _print_flight(summary, case, scen, fail_at, delay):
         print(f"  target {summary['target']}: final error {summary['final_position_error_m']:.4f} m, "
               f"last 10 s max error {summary['max_position_error_last_10s_m']:.4f} m, "
               f"max speed {summary['max_speed_last_10s_mps']:.4f} m/s")
-        print(f"  settling to 0.05 m: {summary['settling_time_0.05m_s']} s; max tilt "
+        settle = summary["settling_time_0.05m_s"]
+        settle = "never" if settle is None else f"{settle:.3g} s"
+        print(f"  settling to 0.05 m: {settle}; max tilt "
               f"{summary['max_tilt']:.3f} rad; largest distance "
               f"{summary['largest_distance_from_target_m']:.2f} m; lowest z {summary['min_altitude_m']:.2f} m")
         if scen in ("failure", "healthy"):
@@ -428,11 +442,14 @@ def _print_flight(summary, case, scen, fail_at, delay):
             if scen == "healthy":
                 print(f"  healthy flight with position steps: {how}")
             else:
-                rec = summary['time_to_recover_s']
-                rec = "not recovered" if rec is None else f"recovered after {rec:.3f} s"
-                print(f"  failure at {fail_at:g} s, {how}: max tilt "
-                      f"{summary['max_tilt_after_failure_rad']:.3f} rad, altitude lost "
-                      f"{summary['altitude_lost_m']:.2f} m, {rec}")
+                if summary.get("failure_time_s") is None:
+                    print(f"  the flight ended before the failure at {fail_at:g} s")
+                else:
+                    rec = summary['time_to_recover_s']
+                    rec = "not recovered" if rec is None else f"recovered after {rec:.3f} s"
+                    print(f"  failure at {fail_at:g} s, {how}: max tilt "
+                          f"{_num(summary['max_tilt_after_failure_rad'], '.3f')} rad, altitude lost "
+                          f"{_num(summary['altitude_lost_m'], '.2f')} m, {rec}")
     for j in range(1, 5):
         sj = summary["saturation_s"][f"f{j}"]
         tag = " (failed)" if sj.get("failed_rotor") else ""

@@ -78,12 +78,44 @@ def _figures():
         return None
 
 
-def _check_out(out: Path):
+# what a bundle's own Makefile leaves beside its files (`make test`)
+BUILD_OUTPUTS = ("build",)
+
+
+def _check_out(out) -> Path:
+    """The bundle's directory: new, empty, or a previous bundle holding only
+    its own files (and its build directory), which is replaced whole; a
+    symbolic link is followed.  Anything else is refused, before any work."""
+    from .outputs import OutputError, check_protected
+    if not str(out).strip():
+        raise ExportError("--out must not be empty")
+    out = Path(out)
+    if out.is_symlink():
+        out = Path(os.path.realpath(out))
+    try:
+        check_protected(out)
+    except OutputError as e:
+        raise ExportError(str(e)) from None
     if out.exists() and not out.is_dir():
         raise ExportError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
-        raise ExportError(f"--out {out} is a non-empty directory that holds no bundle "
-                          f"({MANIFEST}); choose an empty or new directory")
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / MANIFEST).is_file():
+            raise ExportError(f"--out {out} is a non-empty directory that holds no bundle "
+                              f"({MANIFEST}); choose an empty or new directory")
+        try:
+            own = set(json.loads((out / MANIFEST).read_text())["files"])
+        except (OSError, ValueError, KeyError, TypeError):
+            raise ExportError(f"--out {out}: its {MANIFEST} is not a bundle's; choose an empty or "
+                              "new directory") from None
+        own |= {MANIFEST, *BUILD_OUTPUTS}
+        foreign = sorted(str(p.relative_to(out)) for p in out.rglob("*")
+                         if p.is_file() and p.relative_to(out).parts[0] not in own
+                         and str(p.relative_to(out)) not in own)
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise ExportError(f"--out {out} holds files that are not the bundle's ({shown}): a bundle "
+                              "is replaced whole, so move them out first or choose another --out")
+    return out
 
 
 def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", design=None) -> Path:
@@ -111,8 +143,7 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         raise ExportError(f"precision must be float or double, got {precision!r}")
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise ExportError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
-    out = Path(out_dir)
-    _check_out(out)
+    out = _check_out(out_dir)
     laws = law_dir(precision)
     if design is None:
         design = build_design(vehicle, rate_hz=rate_hz, precision=precision)
@@ -170,9 +201,8 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(stage, 0o777 & ~umask)  # mkdtemp's 0700 would outlive the move
-        if out.is_dir():
-            shutil.rmtree(out)
-        os.replace(stage, out)
+        from .outputs import _commit
+        _commit(stage, out, force=True)  # atomic: an exchange of the two (the old bundle then removed)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
@@ -184,8 +214,10 @@ def _rate(text):
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--rate must be a number of Hz, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"--rate must be positive and finite, got {text}")
+    from .limits import RANGES
+    lo, hi = RANGES["rate"]
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise argparse.ArgumentTypeError(f"--rate must be within [{lo:g}, {hi:g}] Hz, got {text}")
     return v
 
 
@@ -206,7 +238,7 @@ def register(subparsers):
 def run(args):
     """``rotorloss export``: returns the exit code (bad input raises ExportError/VehicleError)."""
     from .vehicle import Vehicle
-    _check_out(Path(args.out))  # before the design work: bad input fails fast
+    _check_out(args.out)  # before the design work: bad input fails fast
     vehicle = Vehicle.from_toml(args.vehicle) if args.vehicle else Vehicle.paper()
     out = export_bundle(args.out, vehicle=vehicle, rate_hz=args.rate, precision=args.precision)
     caps = ", ".join(f"{k}={v}" for k, v in sorted(json.loads((out / MANIFEST).read_text())

@@ -43,12 +43,35 @@ class OutputError(ValueError):
 
 # -- the output directory, staged ------------------------------------------------
 
+def _protected():
+    """What no --out may replace: the current directory, the home directory,
+    this package, the generated laws beside it and the compiled-library cache
+    (an --out that is one of them or holds one)."""
+    from .native import PACKAGE_DIR, cache_dir
+    places = [("the current directory", Path.cwd()), ("the home directory", Path.home()),
+              ("rotorloss itself", PACKAGE_DIR), ("rotorloss's generated laws",
+                                                   PACKAGE_DIR.parent.parent / "generated"),
+              ("the compiled-library cache", cache_dir())]
+    return [(what, Path(os.path.realpath(p))) for what, p in places]
+
+
+def check_protected(out):
+    """Refuse an ``--out`` that is, or holds, one of :func:`_protected`'s places."""
+    real = Path(os.path.realpath(out))
+    for what, place in _protected():
+        if real == place or real in place.parents:
+            raise OutputError(f"--out {out} holds {what} ({place}): name a directory of its own")
+
+
 def check_out(out, force=False):
     """Refuse an unusable ``--out`` before any work is done; returns the path
     the results will land at (a symbolic link is followed)."""
+    if not str(out).strip():
+        raise OutputError("--out must not be empty")
     out = Path(out)
     if out.is_symlink():
         out = Path(os.path.realpath(out))
+    check_protected(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} exists and is not a directory")
     if out.is_dir() and not force and any(out.iterdir()):
@@ -73,6 +96,7 @@ def staged_directory(out, force=False):
         created = _make_parents(out.parent)
         try:
             tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp's 0700 would outlive the move
         except BaseException:
             with _signals_ignored():
                 _remove_dirs(created)
@@ -87,6 +111,20 @@ def staged_directory(out, force=False):
         with _signals_ignored(), _LOCK:
             _discard(tmp)
         raise
+
+
+def _read_umask():
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()   # read once, at import: os.umask is process-wide, flights write from threads
+
+
+def _umask():
+    """The process's umask, as it was when rotorloss started."""
+    return _UMASK
 
 
 def _discard(tmp):
@@ -228,6 +266,7 @@ def atomic_path(path):
         yield Path(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would outlive the rename
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -536,6 +575,11 @@ SUMMARY_ROWS = (
 )
 
 
+# the rows about the time after the failure: absent (not "never") when the
+# flight ended before the failure
+_AFTER_FAILURE = ("time_to_spin_up_s", "max_tilt_after_failure_rad", "altitude_lost_m", "time_to_recover_s")
+
+
 def summary_table(summary):
     """The overview's rows: ``(quantity, value, unit)`` strings, with units,
     in the order of :data:`SUMMARY_ROWS`."""
@@ -547,6 +591,8 @@ def summary_table(summary):
         if value is None:
             if key in ("failure_time_s", "declared_at_s"):
                 continue                      # no failure, or never declared: said elsewhere
+            if key in _AFTER_FAILURE and summary.get("failure_time_s") is None:
+                continue                      # the flight ended before the failure
             text = "never"
         else:
             text = fmt.format(value)

@@ -166,6 +166,9 @@ def summarize_scenario(scenario, result: SimulationResult):
     return summarize(result) if scenario == "inner" else summarize_flight(result)
 
 
+_FAIL_TOL = 1e-12   # the world's tolerance on the failure's sample time (csrc/world.c)
+
+
 def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
     """Position-level summary of an outer or failure flight (JSON-ready)."""
     base = summarize(result, window=window)
@@ -187,7 +190,11 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
     })
     world = result.summary or {}
     fail = result.settings.get("failure")
-    failed = bool(fail) and fail.get("t_fail") is not None
+    scheduled = bool(fail) and fail.get("t_fail") is not None
+    # the world fails the rotor at the first sample t with t + 1e-12 >= t_fail
+    # (csrc/world.c): a flight that ended (crashed, lost control, or was
+    # shorter) before that never had the failure, and has no after-failure numbers
+    failed = scheduled and bool(len(t)) and t[-1] + _FAIL_TOL >= fail["t_fail"]
     declared = int(world.get("declared_rotor", 0)) or None
     base.update({
         "failure_time_s": (fail["t_fail"] if failed else None) if fail else 0.0,
@@ -196,9 +203,15 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
         "declared_by": ("detector" if fail and fail.get("detect_delay") is None else "oracle")
         if declared else None,
     })
+    if scheduled and not failed:
+        base.update({
+            "fail_at_s": fail["t_fail"], "detect_delay_s": fail["detect_delay"],
+            "time_to_spin_up_s": None, "max_tilt_after_failure_rad": None,
+            "altitude_lost_m": None, "time_to_recover_s": None,
+        })
     if failed:
         t_fail = fail["t_fail"]
-        after = t >= t_fail
+        after = t + _FAIL_TOL >= t_fail
         z_fail = float(np.interp(t_fail, t, result["z"]))
         tilt = np.maximum(np.abs(result["phi"]), np.abs(result["theta"]))
         # recovered: the spinning hover's inner loop has caught the vehicle, i.e. the
@@ -217,8 +230,8 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
         base.update({
             "fail_at_s": t_fail, "detect_delay_s": fail["detect_delay"],
             "time_to_spin_up_s": spin_up,
-            "max_tilt_after_failure_rad": float(np.max(tilt[after])) if after.any() else 0.0,
-            "altitude_lost_m": float(max(0.0, z_fail - np.min(result["z"][after]))) if after.any() else 0.0,
+            "max_tilt_after_failure_rad": float(np.max(tilt[after])) if after.any() else None,
+            "altitude_lost_m": float(max(0.0, z_fail - np.min(result["z"][after]))) if after.any() else None,
             "time_to_recover_s": recover,
         })
     return base

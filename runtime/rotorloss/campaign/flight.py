@@ -236,10 +236,14 @@ def _world_metrics(spec, s):
         reported["detection_time_s"] = None if s["declared_at"] < 0 else float(s["declared_at"])
     if spec["scenario"] == "failure":
         t_fail = spec["scenario_values"]["t_fail"]
-        m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"])
-        m["drop_below_failure_altitude_m"] = max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
-        m["vertical_speed_at_failure_mps"] = float(s["vz_at_fail"])
-        m["tilt_at_failure_rad"] = float(s["tilt_at_fail"])
+        # the world fails the rotor at the first sample t with t + 1e-12 >= t_fail: a flight
+        # that ended before it (lost or crashed) has no failure, and nothing after one
+        happened = float(s["t_end"]) + 1e-12 >= t_fail
+        m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"]) if happened else None
+        m["drop_below_failure_altitude_m"] = (max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
+                                              if happened else None)
+        m["vertical_speed_at_failure_mps"] = float(s["vz_at_fail"]) if happened else None
+        m["tilt_at_failure_rad"] = float(s["tilt_at_fail"]) if happened else None
         reported["declared_rotor"] = int(s["declared_rotor"]) or None
         reported["detection_time_s"] = (None if s["declared_at"] < 0
                                         else float(s["declared_at"]) - t_fail)
