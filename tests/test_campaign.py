@@ -445,10 +445,10 @@ def test_a_new_campaign_that_stores_no_flight_leaves_nothing_behind(tmp_path, mo
         raise OSError("Timed out trying to connect to tcp://127.0.0.1:1 after 30 s")
         yield
     monkeypatch.setattr(runner, "run_local", unreachable)
-    out = tmp_path / "deep" / "c"
+    out = tmp_path / "deep" / "er" / "c"
     with pytest.raises(OSError, match="Timed out"):
         run_campaign(small_plan(n=1), out, workers=1, progress=False, figures=False)
-    assert not out.exists()
+    assert not (tmp_path / "deep").exists()   # nor the parents it made
     kept = tmp_path / "kept"   # a directory the user made is kept (empty), not removed
     kept.mkdir()
     with pytest.raises(OSError):
@@ -472,3 +472,65 @@ def test_resume_compares_only_the_options_given(tmp_path):
     assert p.stderr.rstrip().endswith("differ from the stored campaign in seed")
     p = resume("--seed", "11", "--duration", "3")
     assert p.returncode == 2 and p.stderr.rstrip().endswith("in duration")
+
+
+def test_a_new_campaigns_directory_is_checked_before_its_flights(tmp_path):
+    """A non-empty --out is refused first (before the plan's flights are drawn
+    and checked, which at a million flights takes minutes)."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("x")
+    plan = Plan(scenarios=["failure"], rotors=[2], n=3, seed=5, duration=8.0,
+                dispersions=dsp.parse({"world": {"tau_motor": 5.0}}))   # flights that would be refused
+    with pytest.raises(CampaignError, match="is not empty"):
+        run_campaign(plan, mine, workers=1, progress=False, figures=False)
+
+
+def test_resume_with_the_stored_dispersions_needs_no_detector_option(tmp_path):
+    out = tmp_path / "c"
+    plan = Plan(scenarios=["failure"], rotors=[1], n=1, seed=3, duration=8.0,
+                dispersions={**dsp.load("ideal"),
+                             "detector": dsp.Dispersion("scenario", "detector", "constant", (1,))})
+    run_campaign(plan, out, workers=1, progress=False, figures=False)
+
+    def resume(*opts):
+        return subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures",
+                               "--out", str(out), *opts], cwd=ROOT, capture_output=True, text=True)
+    for opts in (("--dispersions", "ideal"), ("--dispersions", "ideal", "--detector"), ("--detector",)):
+        p = resume(*opts)
+        assert p.returncode == 0, (opts, p.stderr)
+    p = resume("--dispersions", "tolerance10")
+    assert p.returncode == 2 and "dispersions" in p.stderr and "detector" not in p.stderr, p.stderr
+
+
+def test_a_campaign_database_damaged_inside_or_with_a_bad_plan_is_refused_unchanged(tmp_path):
+    good = tmp_path / "good"
+    run_campaign(small_plan(n=2), good, workers=1, progress=False, figures=False)
+    import shutil
+    damaged = tmp_path / "damaged"
+    shutil.copytree(good, damaged)
+    db = damaged / "campaign.sqlite"
+    data = bytearray(db.read_bytes())
+    at = data.find(b'"true_vehicle"')             # a stored row's text: SQLite's structure intact
+    assert at > 0
+    data[at:at + 40] = b"\xa5" * 40
+    db.write_bytes(bytes(data))
+    broken = tmp_path / "broken"                  # the flights table's root page: its structure
+    shutil.copytree(good, broken)
+    with sqlite3.connect(broken / "campaign.sqlite") as c:
+        root = c.execute("SELECT rootpage FROM sqlite_master WHERE name = 'flights'").fetchone()[0]
+        page = c.execute("PRAGMA page_size").fetchone()[0]
+    data = bytearray((broken / "campaign.sqlite").read_bytes())
+    data[(root - 1) * page:(root - 1) * page + 12] = b"\xff" * 12
+    (broken / "campaign.sqlite").write_bytes(bytes(data))
+    badplan = tmp_path / "badplan"
+    shutil.copytree(good, badplan)
+    with sqlite3.connect(badplan / "campaign.sqlite") as c:
+        c.execute("UPDATE meta SET value = '{}' WHERE key = 'plan'")
+    for d in (damaged, broken, badplan):
+        before = (d / "campaign.sqlite").read_bytes()
+        for call in (lambda: run_campaign(None, d, resume=True, progress=False, figures=False),
+                     lambda: replay(d, 0)):
+            with pytest.raises(ValueError, match="damaged|not a campaign database|no usable campaign plan"):
+                call()
+        assert (d / "campaign.sqlite").read_bytes() == before

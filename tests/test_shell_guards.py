@@ -44,11 +44,26 @@ def test_force_refuses_an_out_that_holds_rotorloss_itself(tmp_path, capsys, monk
     def never(tmp, out, force):   # should the guard break, the checkout is not replaced all the same
         raise RuntimeError(f"would have replaced {out}")
     monkeypatch.setattr(outputs, "_commit", never)
-    for out, what in ((PACKAGE_DIR, "rotorloss itself"), (PACKAGE_DIR.parent, "rotorloss itself"),
-                      (ROOT / "generated", "generated laws")):
+    for out, what in ((PACKAGE_DIR, "holds rotorloss itself"), (PACKAGE_DIR.parent, "holds rotorloss itself"),
+                      (ROOT / "generated", "holds rotorloss's generated laws"),
+                      (PACKAGE_DIR / "presets", "lies inside rotorloss itself"),
+                      (ROOT / "generated" / "onboard", "lies inside rotorloss's generated laws")):
         code, _, err = run(["design", "--failed-rotor", "1", "--out", str(out), "--force"], capsys)
         assert code == 2 and err.count("\n") == 1 and what in err, err
     assert (PACKAGE_DIR / "cli.py").is_file() and (ROOT / "generated" / "manifest.json").is_file()
+    assert (PACKAGE_DIR / "presets" / "tolerance10.toml").is_file()
+
+
+def test_force_refuses_the_generated_laws_named_by_the_environment(tmp_path, capsys, monkeypatch):
+    import shutil
+    from rotorloss import outputs
+    gen = tmp_path / "gen"
+    shutil.copytree(ROOT / "generated", gen)
+    monkeypatch.setenv("ROTORLOSS_GENERATED_DIR", str(gen))
+    monkeypatch.setattr(outputs, "_commit", lambda *a: (_ for _ in ()).throw(RuntimeError("replaced")))
+    code, _, err = run([*SIM, "--scenario", "inner", *QUICK, "--out", str(gen), "--force"], capsys)
+    assert code == 2 and "generated laws" in err, err
+    assert (gen / "manifest.json").is_file()
 
 
 # -- the firmware bundle's directory ---------------------------------------------------
@@ -75,6 +90,13 @@ def test_export_replaces_a_bundle_only_when_it_holds_its_own_files(bundle, capsy
     assert code == 2 and err.count("\n") == 1 and "my_main.c" in err, err
     assert _tree(bundle) == before
     (bundle / "my_main.c").unlink()
+    example = bundle / "example.c"
+    mine = example.read_bytes()
+    example.write_bytes(mine + b"/* my change */\n")   # a bundle file edited: not replaced silently
+    code, _, err = run(["export", "--rate", "500", "--out", str(bundle)], capsys)
+    assert code == 2 and "changed since it was written (example.c)" in err, err
+    assert example.read_bytes().endswith(b"/* my change */\n")
+    example.write_bytes(mine)
     (bundle / "build").mkdir(exist_ok=True)   # what its own `make test` leaves
     (bundle / "build" / "example").write_bytes(b"\x7fELF")
     code, out, err = run(["export", "--rate", "500", "--out", str(bundle)], capsys)

@@ -235,20 +235,9 @@ def _check_simulate(args):
 
 def load_world(path):
     """The world TOML of `--world` (motors and sensors), checked key by key."""
-    import tomllib
     from .simulator import WORLD_KEYS
-    from .vehicle import MAX_FILE_BYTES   # the same bound as a vehicle file's
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as e:
-        raise UsageError(f"cannot read world file {path}: {e.strerror or e}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise UsageError(f"world file {path} is larger than {MAX_FILE_BYTES >> 20} MiB")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise UsageError(f"world file {path} is not valid TOML: {e}") from None
+    from .tomlfile import load_toml
+    data = load_toml(path, "world file", UsageError)
     known = [k for k in WORLD_KEYS if k != "fail_fraction"]
     unknown = sorted(set(data) - set(known))
     if unknown:

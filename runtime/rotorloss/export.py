@@ -103,18 +103,27 @@ def _check_out(out) -> Path:
             raise ExportError(f"--out {out} is a non-empty directory that holds no bundle "
                               f"({MANIFEST}); choose an empty or new directory")
         try:
-            own = set(json.loads((out / MANIFEST).read_text())["files"])
+            own = json.loads((out / MANIFEST).read_text())["files"]
+            if not (isinstance(own, dict) and all(isinstance(v, str) for v in own.values())):
+                raise TypeError
         except (OSError, ValueError, KeyError, TypeError):
             raise ExportError(f"--out {out}: its {MANIFEST} is not a bundle's; choose an empty or "
                               "new directory") from None
-        own |= {MANIFEST, *BUILD_OUTPUTS}
-        foreign = sorted(str(p.relative_to(out)) for p in out.rglob("*")
-                         if p.is_file() and p.relative_to(out).parts[0] not in own
-                         and str(p.relative_to(out)) not in own)
-        if foreign:
-            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-            raise ExportError(f"--out {out} holds files that are not the bundle's ({shown}): a bundle "
-                              "is replaced whole, so move them out first or choose another --out")
+        foreign, changed = [], []
+        for p in sorted(out.rglob("*")):
+            rel = p.relative_to(out)
+            if not p.is_file() or str(rel) == MANIFEST or rel.parts[0] in BUILD_OUTPUTS:
+                continue
+            if str(rel) not in own:
+                foreign.append(str(rel))
+            elif hashlib.sha256(p.read_bytes()).hexdigest() != own[str(rel)]:
+                changed.append(str(rel))
+        for names, what in ((foreign, "files that are not the bundle's"),
+                            (changed, "bundle files changed since it was written")):
+            if names:
+                shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+                raise ExportError(f"--out {out} holds {what} ({shown}): a bundle is replaced whole, so "
+                                  "move them out first or choose another --out")
     return out
 
 
@@ -198,10 +207,8 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         # the whole bundle moves into place at once; a previous bundle (or an
         # empty directory) is replaced, nothing else (checked above)
         _check_out(out)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(stage, 0o777 & ~umask)  # mkdtemp's 0700 would outlive the move
-        from .outputs import _commit
+        from .outputs import _commit, _umask
+        os.chmod(stage, 0o777 & ~_umask())  # mkdtemp's 0700 would outlive the move
         _commit(stage, out, force=True)  # atomic: an exchange of the two (the old bundle then removed)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)

@@ -44,23 +44,30 @@ class OutputError(ValueError):
 # -- the output directory, staged ------------------------------------------------
 
 def _protected():
-    """What no --out may replace: the current directory, the home directory,
-    this package, the generated laws beside it and the compiled-library cache
-    (an --out that is one of them or holds one)."""
+    """What no --out may replace: ``(what, path, inside)``.  The current and the
+    home directory may hold an --out but not be one or lie inside it; this
+    package, the generated laws (``$ROTORLOSS_GENERATED_DIR`` too) and the
+    compiled-library cache may neither (``inside``: nothing within them either)."""
     from .native import PACKAGE_DIR, cache_dir
-    places = [("the current directory", Path.cwd()), ("the home directory", Path.home()),
-              ("rotorloss itself", PACKAGE_DIR), ("rotorloss's generated laws",
-                                                   PACKAGE_DIR.parent.parent / "generated"),
-              ("the compiled-library cache", cache_dir())]
-    return [(what, Path(os.path.realpath(p))) for what, p in places]
+    places = [("the current directory", Path.cwd(), False), ("the home directory", Path.home(), False),
+              ("rotorloss itself", PACKAGE_DIR, True),
+              ("rotorloss's generated laws", PACKAGE_DIR.parent.parent / "generated", True),
+              ("the compiled-library cache", cache_dir(), True)]
+    env = os.environ.get("ROTORLOSS_GENERATED_DIR")
+    if env:
+        places.append(("rotorloss's generated laws", Path(env), True))
+    return [(what, Path(os.path.realpath(p)), inside) for what, p, inside in places]
 
 
 def check_protected(out):
-    """Refuse an ``--out`` that is, or holds, one of :func:`_protected`'s places."""
+    """Refuse an ``--out`` that is, or holds, one of :func:`_protected`'s places,
+    or lies inside one of rotorloss's own."""
     real = Path(os.path.realpath(out))
-    for what, place in _protected():
+    for what, place, inside in _protected():
         if real == place or real in place.parents:
             raise OutputError(f"--out {out} holds {what} ({place}): name a directory of its own")
+        if inside and place in real.parents:
+            raise OutputError(f"--out {out} lies inside {what} ({place}): name a directory of its own")
 
 
 def check_out(out, force=False):

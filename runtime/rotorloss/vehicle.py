@@ -11,11 +11,12 @@ User vehicles are TOML files with one key per parameter::
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+
+from .tomlfile import MAX_FILE_BYTES  # input files are read up to 1 MiB
 
 
 class VehicleError(ValueError):
@@ -75,7 +76,6 @@ PHYSICAL_RANGE = {
 # rotor-failure hover is not a flight but a centrifuge.
 MAX_SPIN_RATE = 100.0
 MAX_NAME_LENGTH = 80
-MAX_FILE_BYTES = 1 << 20
 
 
 def _number(key, v, source):
@@ -139,22 +139,9 @@ class Vehicle:
     @classmethod
     def from_toml(cls, path):
         """Load a vehicle from a TOML file (see module docstring); at most 1 MiB."""
+        from .tomlfile import load_toml
         path = Path(path)
-        try:
-            with open(path, "rb") as fh:
-                raw = fh.read(MAX_FILE_BYTES + 1)
-        except FileNotFoundError:
-            raise VehicleError(f"vehicle file not found: {path}") from None
-        except OSError as e:
-            raise VehicleError(f"cannot read vehicle file {path}: {e.strerror or e}") from None
-        if len(raw) > MAX_FILE_BYTES:
-            raise VehicleError(f"vehicle file {path} is larger than {MAX_FILE_BYTES >> 20} MiB")
-        try:
-            data = tomllib.loads(raw.decode("utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise VehicleError(f"vehicle file {path} is not valid TOML: {e}") from None
-        except RecursionError:
-            raise VehicleError(f"vehicle file {path} is not valid TOML: nested too deeply") from None
+        data = load_toml(path, "vehicle file", VehicleError)
         return cls.from_mapping(data, source=str(path))
 
     @classmethod

@@ -32,7 +32,6 @@ draws of the others unchanged.
 from __future__ import annotations
 
 import math
-import tomllib
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -218,18 +217,8 @@ def _load_tables(name_or_path, seen):
     elif not path.is_file():
         known = ", ".join(sorted(p.stem for p in PRESET_DIR.glob("*.toml")))
         raise DispersionError(f"dispersions {text!r}: no such file and no such preset (presets: {known})")
-    from ..vehicle import MAX_FILE_BYTES   # the same bound as a vehicle file's
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as e:
-        raise DispersionError(f"cannot read dispersions {path}: {e.strerror or e}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise DispersionError(f"dispersions {path} is larger than {MAX_FILE_BYTES >> 20} MiB")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise DispersionError(f"dispersions {path} is not valid TOML: {e}") from None
+    from ..tomlfile import load_toml
+    data = load_toml(path, "dispersions", DispersionError)
     base = data.pop("extends", None)
     if base is None:
         return data

@@ -38,6 +38,16 @@ def check_out(out):
     return out
 
 
+def _check_new_out(out):
+    """A new campaign's --out: new or empty (an existing campaign: --resume)."""
+    if (out / DB_NAME).exists():
+        raise CampaignError(f"{out} already holds a campaign: pass --resume to finish it, or choose "
+                            "another --out")
+    if out.is_dir() and any(out.iterdir()):
+        raise CampaignError(f"--out {out} is not empty and holds no campaign: choose a new or empty "
+                            "directory")
+
+
 def open_campaign(plan, out, resume=False, overrides=None):
     """The store and the plan of DIR: a new campaign, or the stored one on ``resume``.
 
@@ -46,18 +56,12 @@ def open_campaign(plan, out, resume=False, overrides=None):
     ``plan`` (when given) must equal the stored one; ``overrides`` (Plan
     fields, e.g. from the options a command line gave) must not change it."""
     out = check_out(out)
-    has_db = (out / DB_NAME).exists()
-    if resume and not has_db:
-        raise CampaignError(f"--resume: {out} holds no campaign ({DB_NAME} not found)")
-    if has_db and not resume:
-        raise CampaignError(f"{out} already holds a campaign: pass --resume to finish it, or choose "
-                            "another --out")
-    if not resume and out.is_dir() and any(out.iterdir()):
-        raise CampaignError(f"--out {out} is not empty and holds no campaign: choose a new or empty "
-                            "directory")
     if resume:
-        store = Store(out, lock=True)
+        if not (out / DB_NAME).exists():
+            raise CampaignError(f"--resume: {out} holds no campaign ({DB_NAME} not found)")
+        store = Store(out, lock=True, validate=Plan.from_json)
     else:
+        _check_new_out(out)
         out.mkdir(parents=True, exist_ok=True)
         store = Store(out, create=True, lock=True)
     stored = store.plan_json()
@@ -74,6 +78,9 @@ def open_campaign(plan, out, resume=False, overrides=None):
                 from .dispersions import Dispersion
                 fields["dispersions"] = {**fields.get("dispersions", base.dispersions),
                                          "detector": Dispersion("scenario", "detector", "constant", (1,))}
+            elif "dispersions" in fields and "detector" in base.dispersions:
+                # --dispersions without --detector: the stored campaign's detector is not compared
+                fields["dispersions"] = {**fields["dispersions"], "detector": base.dispersions["detector"]}
             candidate = replace(base, **fields)
         if candidate is not None:
             skip = {"world": None, "controller_designs": None}  # (checked below, with their own message)
@@ -111,23 +118,35 @@ def _check_flyable(specs):
                                 "(true_vehicle=/world=): only [scenario] dispersions can be flown")
 
 
-def _discard_new(store, out, created_dir):
+def _missing_dirs(out):
+    """``out`` and its ancestors that do not exist yet (deepest first)."""
+    missing = []
+    p = Path(out)
+    while not p.exists() and p.parent != p:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def _discard_new(store, out, created_dirs):
     """Remove a new campaign that stored no flight (an error or an interrupt
-    before the first one): nothing half-written is left in --out."""
+    before the first one): its database, and the directories the campaign
+    made, so that nothing half-written is left.  The files go while the
+    campaign's lock is still held."""
     try:
         empty = not store.done()
     except Exception:
         empty = False
+    if empty:
+        for suffix in ("", "-wal", "-shm", "-journal"):
+            (out / (DB_NAME + suffix)).unlink(missing_ok=True)
     store.close()
-    if not empty:
-        return
-    for suffix in ("", "-wal", "-shm", "-journal"):
-        (out / (DB_NAME + suffix)).unlink(missing_ok=True)
-    if created_dir:
-        try:
-            out.rmdir()
-        except OSError:
-            pass
+    if empty:
+        for d in created_dirs:   # deepest first; only if still empty
+            try:
+                d.rmdir()
+            except OSError:
+                break
 
 
 def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_limit=300.0,
@@ -144,10 +163,11 @@ def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_lim
     out = check_out(out)
     specs = None
     if not resume:
+        _check_new_out(out)   # the directory first: a bad --out is refused before any planning
         specs = [plan.spec(k) for k in range(plan.n_flights)]
         _check_flyable(specs)
         check_specs(specs)
-    created_dir = not out.exists()
+    created_dirs = _missing_dirs(out)
     store, plan = open_campaign(plan, out, resume, overrides=overrides)
     new_store = not resume
     try:
@@ -162,7 +182,7 @@ def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_lim
         summary = write_outputs(out, plan, store.flights(), figures=figures)
     except BaseException:
         if new_store:
-            _discard_new(store, out, created_dir)
+            _discard_new(store, out, created_dirs)
         raise
     finally:
         store.close()
@@ -197,7 +217,7 @@ def replay(directory, k):
     path = Path(directory) / DB_NAME
     if not path.exists():
         raise CampaignError(f"--replay: {directory} holds no campaign ({DB_NAME} not found)")
-    with Store(directory) as store:
+    with Store(directory, validate=Plan.from_json) as store:
         stored = store.plan_json()
         plan = Plan.from_json(stored)
         if not (isinstance(k, int) and 0 <= k < plan.n_flights):

@@ -35,37 +35,56 @@ class StoreError(ValueError):
     """A campaign database that cannot be used (one line)."""
 
 
-def _check_existing(path):
-    """An existing file must be a campaign database holding a plan; it is read, not changed."""
+def _check_existing(path, validate=None):
+    """An existing file must be a sound campaign database holding a plan
+    (``validate(plan)`` accepts it, when given); it is read, not changed."""
     try:
         db = sqlite3.connect(f"file:{quote(str(Path(path).resolve()))}?mode=ro", uri=True, timeout=30)
         try:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-            if not {"meta", "flights"} <= tables or db.execute(
-                    "SELECT 1 FROM meta WHERE key = 'plan'").fetchone() is None:
+            row = (db.execute("SELECT value FROM meta WHERE key = 'plan'").fetchone()
+                   if {"meta", "flights"} <= tables else None)
+            if row is None:
                 raise StoreError(f"{path} is not a campaign database (it holds no campaign plan)")
+            check = db.execute("PRAGMA quick_check").fetchone()[0]
+            if check != "ok":
+                raise StoreError(f"{path} is damaged (SQLite's check: {check})")
+            for flight, spec, result in db.execute("SELECT flight, spec, result FROM flights"):
+                try:   # every stored row readable (SQLite checks the structure, not the text)
+                    json.loads(spec)
+                    if result is not None:
+                        json.loads(result)
+                except (TypeError, ValueError):
+                    raise StoreError(f"{path} is damaged (flight {flight}'s row cannot be read)") from None
         finally:
             db.close()
     except sqlite3.Error as e:
         raise StoreError(f"{path} is not a campaign database ({e})") from None
+    if validate is not None:
+        try:
+            validate(json.loads(row[0]))
+        except Exception as e:  # any way the stored plan is not one this build can read
+            raise StoreError(f"{path} holds no usable campaign plan ({type(e).__name__}: {e})") from None
 
 
 class Store:
     """Open ``DIR/campaign.sqlite``: an existing campaign's (checked first, and
     left unchanged when it is not one), or a new one (``create``).
 
+    ``validate(plan_json)`` (e.g. ``Plan.from_json``) must accept an existing
+    campaign's plan before anything is written to its file.
     With ``lock`` the campaign is locked for this process (an exclusive
     ``flock`` on the database file, released on close): a second process
     that would fly the same campaign is refused instead of colliding with
     this one's flights."""
 
-    def __init__(self, directory, create=False, lock=False):
+    def __init__(self, directory, create=False, lock=False, validate=None):
         self.path = Path(directory) / DB_NAME
         self._lock = None
         if not create:
             if not self.path.is_file():
                 raise StoreError(f"{Path(directory)} holds no campaign ({DB_NAME} not found)")
-            _check_existing(self.path)
+            _check_existing(self.path, validate)
         if lock:  # before SQLite opens the file: closing our descriptor later drops no lock of its
             self._take_lock()
         try:
