@@ -113,12 +113,11 @@ def test_replay_refuses_each_flight_option(campaign, world_file, tmp_path, capsy
 def test_replay_names_every_refused_option_in_the_order_given(campaign, world_file, tmp_path, capsys):
     out = tmp_path / "never"
     argv = (replay_args(campaign) + ["--failed-rotor", "1", "--no-plots", "--duration", "5", "--world",
-                                     str(world_file), "--duration", "6", "--out", str(out), "--precision",
-                                     "float"])
+                                     str(world_file), "--out", str(out), "--precision", "float"])
     code, _, err = run(argv, capsys)
     assert_refused(code, err, out)
     names, tail = refused_options(err)
-    assert names == ["--failed-rotor", "--duration", "--world", "--precision"], err   # each once
+    assert names == ["--failed-rotor", "--duration", "--world", "--precision"], err
     assert tail == " do not apply"
 
 

@@ -173,3 +173,30 @@ def test_the_four_inner_flights_table_shows_what_they_do_not_have_as_a_dash(tmp_
     header = next(line for line in out.splitlines() if "alt lost m" in line)
     rows = [line.split() for line in out.splitlines()[out.splitlines().index(header) + 1:][:4]]
     assert len(rows) == 4 and all(r[4] == "-" and r[5] == "-" for r in rows), out
+
+
+# -- what simulate parses --------------------------------------------------------------
+
+@pytest.mark.parametrize("argv, message", [
+    (["--failed-rotor", "1", "--failed-rotor", "2", "--duration", "0.05"], "--failed-rotor is given twice"),
+    (["--failed-rotor", "2", "--duration", "0.5", "--duration", "0.05"], "--duration is given twice"),
+    (["--failed-rotor", "2", "--no-plots", "--no-plots", "--duration", "0.05"], "--no-plots is given twice"),
+    (["--failed-rotor", "2", "--scenario", "outer", "--target", "1_0,0,1", "--duration", "0.05"],
+     "--target must be X,Y,Z"),
+    (["--failed-rotor", "2", "--scenario", "outer", "--target", "\uff11,0,1", "--duration", "0.05"],
+     "--target must be X,Y,Z"),
+    (["--failed-rotor", "2", "--duration", "1_0"], "--duration must be a number"),
+    (["--failed-rotor", "2", "--scenario", "outer", "--initial", "x=1_0", "--duration", "0.05"],
+     "--initial values must be numbers"),
+])
+def test_simulate_refuses_repeated_options_and_numbers_written_otherwise(tmp_path, capsys, argv, message):
+    code, _, err = run(["simulate", *argv, "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_simulate_takes_plain_numbers_in_every_written_form(tmp_path, capsys):
+    for i, target in enumerate(("10,0,1", "1e1,-0.5,.5", "+3.,0,1E0")):
+        code, _, err = run(["simulate", "--failed-rotor", "2", "--scenario", "outer", "--target", target,
+                            *QUICK, "--out", str(tmp_path / f"o{i}")], capsys)
+        assert code in (0, 3), err

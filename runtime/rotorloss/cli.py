@@ -50,9 +50,12 @@ def _recording(action_class):
     option that does not apply."""
     class Recording(action_class):
         def __call__(self, parser, namespace, values, option_string=None):
-            super().__call__(parser, namespace, values, option_string)
             given = dict(getattr(namespace, "given", None) or {})
-            given.setdefault(self.dest, option_string)
+            if self.dest in given:   # the last one would silently win
+                raise UsageError(f"{option_string} is given twice" if option_string == given[self.dest]
+                                 else f"{given[self.dest]} and {option_string} are the same option")
+            super().__call__(parser, namespace, values, option_string)
+            given[self.dest] = option_string
             namespace.given = given
     Recording.__name__ = f"Recording{action_class.__name__}"
     return Recording

@@ -52,12 +52,27 @@ def _show(text, n=40):
     return r if len(r) <= n else f"{r[:n - 14]}...' ({len(text)} chars)"
 
 
+# a number as the docs write one: ASCII digits, an optional point and exponent
+# (Python's float() would also take "1_000" and other scripts' digits, "１")
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", re.ASCII)
+_NON_FINITE = {"inf", "infinity", "nan"}
+
+
+def _float(text):
+    """float(text) for a plain decimal number (or inf/nan, refused later as
+    not finite); ValueError for anything else."""
+    t = text.strip()
+    if not _NUMBER.fullmatch(t) and t.lstrip("+-").lower() not in _NON_FINITE:
+        raise ValueError(text)
+    return float(t)
+
+
 def parse_number(name, text):
     """A finite float from ``text`` (one-line UsageError otherwise)."""
     if len(text) > MAX_VALUE_CHARS:
         raise UsageError(f"{name} must be a number, got {len(text)} characters")
     try:
-        v = float(text)
+        v = _float(text)
     except ValueError:
         raise UsageError(f"{name} must be a number, got {_show(text)}") from None
     if not math.isfinite(v):
@@ -132,7 +147,7 @@ def parse_target(text):
     vals = []
     for name, part in zip("xyz", parts):
         try:
-            v = float(part) if len(part) <= 100 else float("nan")
+            v = _float(part) if len(part) <= 100 else float("nan")
         except ValueError:
             raise UsageError(f"--target must be X,Y,Z in metres, got {_show(text)}") from None
         if not math.isfinite(v):
@@ -148,7 +163,7 @@ def _state_value(key, v):
     if isinstance(v, str):
         text = v.strip()
         try:
-            v = float(text) if len(text) <= 100 else float("nan")
+            v = _float(text) if len(text) <= 100 else float("nan")
         except ValueError:
             raise UsageError(f"--initial values must be numbers, got {key}={_show(text)}") from None
     else:
