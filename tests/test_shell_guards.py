@@ -200,3 +200,22 @@ def test_simulate_takes_plain_numbers_in_every_written_form(tmp_path, capsys):
         code, _, err = run(["simulate", "--failed-rotor", "2", "--scenario", "outer", "--target", target,
                             *QUICK, "--out", str(tmp_path / f"o{i}")], capsys)
         assert code in (0, 3), err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scenario", "outer", "--target", "10000.001,0,1"], "x = 10000.001 m is outside"),
+    (["--duration", "86400.0001"], "got 86400.0001"),
+    (["--scenario", "outer", "--initial", "vx=100.0000001"], "vx = 100.0000001 m/s is outside"),
+])
+def test_a_refused_value_is_shown_as_given_not_rounded(tmp_path, capsys, argv, message):
+    code, _, err = run(["simulate", "--failed-rotor", "2", *argv, "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and message in err, err
+
+
+def test_a_target_of_minus_zero_is_zero(tmp_path, capsys):
+    import json
+    code, out, _ = run(["simulate", "--failed-rotor", "2", "--scenario", "outer", "--target", "-0,-0,1",
+                        *QUICK, "--out", str(tmp_path / "o")], capsys)
+    assert code in (0, 3) and "[0.0, 0.0, 1.0]" in out
+    text = (tmp_path / "o" / "summary.json").read_text()
+    assert "-0.0" not in text and json.loads(text)["target"] == [0.0, 0.0, 1.0]

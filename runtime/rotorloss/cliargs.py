@@ -11,7 +11,7 @@ import json
 import math
 import re
 
-from .limits import RANGES, STATE_RANGES, STATE_UNITS, LimitError, check_range
+from .limits import RANGES, STATE_RANGES, STATE_UNITS, LimitError, check_range, shown
 
 STATE_KEYS = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
 MAX_VALUE_CHARS = 10_000  # longer option values are refused before parsing
@@ -132,9 +132,9 @@ def _check_position(option, name, value):
     lo, hi = STATE_RANGES[name]
     if name == "z" and value <= 0:
         where = "below ground" if value < 0 else "on the ground (a hover target needs z > 0)"
-        raise UsageError(f"{option} is {where} (z = {value:g} m)")
+        raise UsageError(f"{option} is {where} (z = {shown(value)} m)")
     if not lo <= value <= hi:
-        raise UsageError(f"{option}: {name} = {value:g} m is outside its range [{lo:g}, {hi:g}] m")
+        raise UsageError(f"{option}: {name} = {shown(value)} m is outside its range [{lo:g}, {hi:g}] m")
 
 
 def parse_target(text):
@@ -153,7 +153,7 @@ def parse_target(text):
         if not math.isfinite(v):
             raise UsageError(f"--target must be three finite numbers X,Y,Z, got {_show(text)}")
         _check_position("--target", name, v)
-        vals.append(v)
+        vals.append(v + 0.0)   # -0 is 0 (not -0.0 in the summary)
     return tuple(vals)
 
 
@@ -182,8 +182,8 @@ def _state_value(key, v):
             raise UsageError(f"--initial: |{key}| = {abs(v):g} rad is not below the loss-of-control "
                              f"tilt limit {hi:g} rad")
         if key == "z" and v < lo:
-            raise UsageError(f"--initial starts below ground (z = {v:g} m)")
-        raise UsageError(f"--initial: {key} = {v:g} {unit} is outside its range [{lo:g}, {hi:g}] {unit}")
+            raise UsageError(f"--initial starts below ground (z = {shown(v)} m)")
+        raise UsageError(f"--initial: {key} = {shown(v)} {unit} is outside its range [{lo:g}, {hi:g}] {unit}")
     return v
 
 

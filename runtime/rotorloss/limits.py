@@ -95,20 +95,27 @@ def flight_budget(duration, rate_hz, step):
     period = 1.0 / rate_hz
     ratio = period / step
     if ratio < 1 - 1e-9:
-        raise LimitError(f"--step {step:g} s is longer than the controller period {period:g} s (--rate)")
+        raise LimitError(f"--step {shown(step)} s is longer than the controller period {period:g} s (--rate)")
     steps_per_sample = round(ratio)
     if abs(ratio - steps_per_sample) > 1e-6:  # the simulator's rule, in steps
         raise LimitError(f"the controller period {period:g} s (--rate) is not a whole number of "
                          f"--step {step:.12g} s steps ({ratio:.12g} per period)")
     samples = round(duration * rate_hz)
     if samples < 1:
-        raise LimitError(f"--duration {duration:g} s is shorter than one controller period "
+        raise LimitError(f"--duration {shown(duration)} s is shorter than one controller period "
                          f"({period:g} s)")
     rows = samples + 1
     return FlightBudget(samples=samples, steps_per_sample=steps_per_sample,
                         rk4_steps=samples * steps_per_sample,
                         log_bytes=rows * LOG_COLUMNS_BOUND * BYTES_PER_VALUE,
                         csv_bytes=rows * LOG_COLUMNS_BOUND * CSV_BYTES_PER_VALUE)
+
+
+def shown(value):
+    """``value`` as a message shows it: ``:g`` unless that rounds it (10000.001
+    is not "10000"), then every digit."""
+    text = format(value, "g")
+    return text if float(text) == value else repr(float(value))
 
 
 def check_range(option, value, key=None, unit=""):
@@ -118,7 +125,7 @@ def check_range(option, value, key=None, unit=""):
     if not (math.isfinite(value) and (lo < value if low_open else lo <= value) and value <= hi):
         bracket = "(" if low_open else "["
         raise LimitError(f"{option} must be within {bracket}{lo:g}, {hi:g}]{' ' + unit if unit else ''}, "
-                         f"got {value:g}")
+                         f"got {shown(value)}")
     return value
 
 
