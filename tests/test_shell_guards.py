@@ -219,3 +219,19 @@ def test_a_target_of_minus_zero_is_zero(tmp_path, capsys):
     assert code in (0, 3) and "[0.0, 0.0, 1.0]" in out
     text = (tmp_path / "o" / "summary.json").read_text()
     assert "-0.0" not in text and json.loads(text)["target"] == [0.0, 0.0, 1.0]
+
+
+def test_design_records_the_rate_and_the_vehicle_it_was_made_for(tmp_path, capsys):
+    import json
+    reps = {}
+    for rate, fmax in ((300, None), (1000, 4.0)):
+        out = tmp_path / f"d{rate}"
+        argv = ["design", "--failed-rotor", "2", "--rate", str(rate), "--out", str(out)]
+        if fmax is not None:
+            argv += ["--f-max", str(fmax)]
+        code, _, err = run(argv, capsys)
+        assert code == 0, err
+        reps[rate] = json.loads((out / "design.json").read_text())
+    assert reps[300]["rate_hz"] == 300 and reps[1000]["rate_hz"] == 1000
+    assert reps[1000]["vehicle"]["f_max"] == 4.0 and reps[300]["vehicle"]["f_max"] != 4.0
+    assert reps[300]["vehicle"]["m"] == reps[1000]["vehicle"]["m"]

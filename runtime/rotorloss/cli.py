@@ -199,8 +199,12 @@ def cmd_design(args):
         design = design_inner_loop(case, crossover)
         rep = design.report()
     design.discretize(args.rate)  # rate check before writing anything
+    # what it was designed for: the vehicle (with its actuator options) and the
+    # rate its discretization was checked at (the loop itself is continuous)
+    record = {"rate_hz": args.rate,
+              "vehicle": {k: getattr(vehicle, k) for k in vehicle.__dataclass_fields__}}
     with outputs.staged_directory(out, force=args.force) as tmp:
-        outputs.write_json(outputs.finite_or_none(rep), tmp / "design.json")
+        outputs.write_json(outputs.finite_or_none({**rep, **record}), tmp / "design.json")
         outputs.plot_singular_values(design, tmp / "singular_values")
     (_print_parked_report if parked else _print_report)(rep)
     print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")
