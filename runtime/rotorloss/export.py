@@ -86,18 +86,11 @@ def _check_out(out) -> Path:
     """The bundle's directory: new, empty, or a previous bundle holding only
     its own files (and its build directory), which is replaced whole; a
     symbolic link is followed.  Anything else is refused, before any work."""
-    from .outputs import OutputError, check_protected
-    if not str(out).strip():
-        raise ExportError("--out must not be empty")
-    out = Path(out)
-    if out.is_symlink():
-        out = Path(os.path.realpath(out))
-    try:
-        check_protected(out)
+    from .outputs import OutputError, check_out
+    try:  # the shared checks (empty, a file, protected places, a link followed), as with --force
+        out = check_out(out, force=True)
     except OutputError as e:
         raise ExportError(str(e)) from None
-    if out.exists() and not out.is_dir():
-        raise ExportError(f"--out {out} exists and is not a directory")
     if out.is_dir() and any(out.iterdir()):
         if not (out / MANIFEST).is_file():
             raise ExportError(f"--out {out} is a non-empty directory that holds no bundle "

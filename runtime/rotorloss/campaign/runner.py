@@ -119,13 +119,14 @@ def _check_flyable(specs):
 
 
 def _missing_dirs(out):
-    """``out`` and its ancestors that do not exist yet (deepest first)."""
+    """``out`` and its ancestors that do not exist yet (shallowest first, as
+    ``outputs._make_parents`` lists what it made)."""
     missing = []
     p = Path(out)
     while not p.exists() and p.parent != p:
         missing.append(p)
         p = p.parent
-    return missing
+    return missing[::-1]
 
 
 def _discard_new(store, out, created_dirs):
@@ -142,11 +143,8 @@ def _discard_new(store, out, created_dirs):
             (out / (DB_NAME + suffix)).unlink(missing_ok=True)
     store.close()
     if empty:
-        for d in created_dirs:   # deepest first; only if still empty
-            try:
-                d.rmdir()
-            except OSError:
-                break
+        from ..outputs import _remove_dirs
+        _remove_dirs(created_dirs)   # deepest first, each only if still empty
 
 
 def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_limit=300.0,
