@@ -86,6 +86,14 @@ def test_bad_file_via_cli_one_line_exit_2(tmp_path):
     assert not (tmp_path / "c").exists()
 
 
+def test_standalone_campaign_takes_no_abbreviation(tmp_path):
+    """``python -m rotorloss.campaign --wor 3`` once flew a whole default campaign on 3 workers."""
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--wor", "3", "--out", str(tmp_path / "c")],
+                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert p.returncode == 2 and p.stderr.strip() == "rotorloss: error: unrecognized arguments: --wor 3"
+    assert not (tmp_path / "c").exists()
+
+
 def test_presets_load_and_grid_parses():
     for name in ("tolerance10", "tolerance20", "ideal"):
         dsp.load(name)
@@ -415,8 +423,16 @@ def test_a_damaged_or_foreign_database_is_refused_and_left_unchanged(tmp_path):
     foreign.mkdir()
     with sqlite3.connect(foreign / "campaign.sqlite") as c:
         c.execute("CREATE TABLE mine (x)")
-    before = {d: (d / "campaign.sqlite").read_bytes() for d in (bad, foreign)}
-    for d, message in ((bad, "not a campaign database"), (foreign, "holds no campaign plan")):
+    wal = tmp_path / "foreign-wal"                # in WAL mode, which a read-only look would litter
+    wal.mkdir()
+    c = sqlite3.connect(wal / "campaign.sqlite")
+    c.execute("PRAGMA journal_mode=WAL")
+    c.execute("CREATE TABLE mine (x)")
+    c.commit()
+    c.close()
+    before = {d: (d / "campaign.sqlite").read_bytes() for d in (bad, foreign, wal)}
+    for d, message in ((bad, "not a campaign database"), (foreign, "holds no campaign plan"),
+                       (wal, "holds no campaign plan")):
         with pytest.raises(ValueError, match=message):
             run_campaign(None, d, resume=True, progress=False, figures=False)
         with pytest.raises(ValueError, match=message):
@@ -529,8 +545,10 @@ def test_a_campaign_database_damaged_inside_or_with_a_bad_plan_is_refused_unchan
         c.execute("UPDATE meta SET value = '{}' WHERE key = 'plan'")
     for d in (damaged, broken, badplan):
         before = (d / "campaign.sqlite").read_bytes()
+        names = sorted(p.name for p in d.iterdir())   # (a WAL database: no -wal, -shm once closed)
         for call in (lambda: run_campaign(None, d, resume=True, progress=False, figures=False),
                      lambda: replay(d, 0)):
             with pytest.raises(ValueError, match="damaged|not a campaign database|no usable campaign plan"):
                 call()
         assert (d / "campaign.sqlite").read_bytes() == before
+        assert sorted(p.name for p in d.iterdir()) == names   # the look left no -wal or -shm beside it

@@ -10,6 +10,7 @@ import inspect
 import itertools
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -151,6 +152,16 @@ REFUSED = [
     (["info", "--failed-rotor", "1" * 5000], "failed rotor must be 1, 2, 3 or 4"),
     (["info", "--failed-rotor", " "], "failed rotor must be 1, 2, 3 or 4"),
     (["info"], "required"),
+    # a flight is whole controller periods: a duration between two is refused, not rounded
+    (SIM + ["--duration", "0.0505"], "--duration 0.0505 s is 50.5 controller periods of 0.001 s; it must be a "
+                                     "whole number of them, e.g. 0.05 or 0.051 s"),
+    (SIM + ["--duration", "0.0051", "--rate", "600"], "e.g. 0.005 or 0.006666666666666667 s"),
+    (SIM + ["--scenario", "failure", "--duration", "2.0004", "--fail-at", "2.0003"], "2.0004 s is 2000.4"),
+    (["campaign", "--duration", "10.0005"], "must be a whole number of them, e.g. 10 or 10.001 s"),
+    # an unknown option is named, even when a required one is missing too
+    (["info", "--failed"], "unrecognized arguments: --failed"),
+    (["info", "--failed-rotor", "2", "surplus"], "unrecognized arguments: surplus"),
+    (["campaign", "--wor", "3"], "unrecognized arguments: --wor 3"),   # no abbreviations anywhere
     (["export", "--rate", "-5"], "--rate must be within [1, 100000] Hz"),      # the other commands, wired in too
     (["campaign", "--n", "0"], "--n must be >= 1"),
     ([], "required"),
@@ -590,3 +601,65 @@ def test_property_vehicle_files(tmp_path, capsys, entries, junk, command):
         assert code == 0 and stdout.startswith("vehicle ")
     else:
         assert_complete(code, out)
+
+
+@pytest.mark.parametrize("kr", [0.9, 1.2e-4])
+def test_vehicle_beyond_the_schedule_is_refused_in_its_own_terms(tmp_path, capsys, kr):
+    """A kr whose scheduled fault-tolerant designs (kr / rho) are no vehicle is
+    refused naming the kr the user wrote and the range that fits, not a
+    design vehicle's kr the user never wrote."""
+    f = tmp_path / "v.toml"
+    f.write_text(f'extends = "paper"\nkr = {kr!r}\n')
+    out = tmp_path / "never"
+    code, _, err = run(SIM + QUICK + ["--vehicle", str(f), "--out", str(out)], capsys)
+    assert_refused(code, err, out, f"kr = {kr:g} N m s leaves no fault-tolerant design")
+    lo, hi = map(float, re.search(r"a kr within \[([^,]+), ([^\]]+)\] N m s fits them all", err).groups())
+    # the range is the one the designs accept: its ends fit, just past them does not
+    from rotorloss.design import scheduled_vehicles
+    from rotorloss.outer_design import OuterLoopDesign
+    from rotorloss.vehicle import Vehicle, VehicleError
+    sched = OuterLoopDesign().schedule
+    for inside in (lo * (1 + 1e-3), hi * (1 - 1e-3)):
+        scheduled_vehicles(Vehicle.paper(kr=inside), sched)
+    for outside in (lo * (1 - 1e-3), hi * (1 + 1e-3)):
+        with pytest.raises(VehicleError, match="fits them all"):
+            scheduled_vehicles(Vehicle.paper(kr=outside), sched)
+
+
+def test_thrust_floor_above_zero_is_flown_with_one_warning(tmp_path, capsys):
+    """0 < f_min: flown (a floor the vehicle can hover on), with one warning
+    line that the fault-tolerant law parks the opposite rotor at 0 N; f_min = 0
+    (the default) says nothing."""
+    out = tmp_path / "floor"
+    code, _, err = run(SIM + QUICK + ["--f-min", "0.01", "--out", str(out)], capsys)
+    assert_complete(code, out)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rotorloss: warning: f_min = 0.01 N > 0: "), err
+    assert "l f_min = 0.00255 N m" in lines[0]          # l = 0.255 m (Table 1) times 0.01 N
+    out0 = tmp_path / "no-floor"
+    code, _, err = run(SIM + QUICK + ["--out", str(out0)], capsys)
+    assert_complete(code, out0) and err == ""
+
+
+@pytest.mark.parametrize("argv,message", [
+    (SIM + ["--rate", "5"], "controller rate 5 Hz is slower than 10x the crossover (10 rad/s needs >= 15.9 Hz)"),
+    (SIM + ["--scenario", "inner", "--loop", "full", "--crossover", "40", "--rate", "60"], "(40 rad/s needs >= 63.7 Hz)"),
+    (["design", "--failed-rotor", "1", "--rate", "30"], "(30 rad/s needs >= 47.7 Hz)"),
+    (["design", "--failed-rotor", "1", "--loop", "parked", "--rate", "15"], "(10 rad/s needs >= 15.9 Hz)"),
+    (["export", "--rate", "15"], "(10 rad/s needs >= 15.9 Hz)"),
+])
+def test_rate_below_ten_crossovers_is_refused_before_any_design(tmp_path, capsys, monkeypatch, argv, message):
+    """The rate rule (2 pi rate >= 10 crossover; 10 rad/s for the parked-rotor
+    loop, 2 pi 15.9 = 99.9) is checked before the seconds of design work: no
+    design function is reached."""
+    import rotorloss.design
+    import rotorloss.inner_design
+
+    def reached(*a, **k):
+        raise AssertionError("design work before the rate check")
+    for mod, name in ((rotorloss.design, "build_design"), (rotorloss.inner_design, "design_inner_loop"),
+                      (rotorloss.inner_design, "design_parked_rotor_loop")):
+        monkeypatch.setattr(mod, name, reached)
+    out = tmp_path / "never"
+    code, _, err = run(argv + ["--out", str(out)], capsys)
+    assert_refused(code, err, out, message)

@@ -155,7 +155,7 @@ def test_default_rk4_step_is_the_period_in_the_fewest_steps_of_at_most_1_ms(rate
     from rotorloss.simulator import Simulator
     dt = default_step(rate_hz)
     assert dt == pytest.approx(1.0 / rate_hz / steps, rel=1e-12)
-    assert flight_budget(1.0, rate_hz, dt).steps_per_sample == steps
+    assert flight_budget(1000.0 / rate_hz, rate_hz, dt).steps_per_sample == steps   # 1000 periods
     if rate_hz == 1000.0:
         sim = Simulator(FailureCase(2))
         assert (sim.dt, sim.steps_per_sample) == (1e-3, 1)

@@ -355,3 +355,21 @@ def test_capacities_are_the_entries_the_schedule_uses():
     assert caps["RL_KS_NNZ_MAX"] == max(ks) and caps["RL_MAP_NNZ_MAX"] == max(maps)
     one = build_design(outer=OuterLoopDesign.fixed()).capacities
     assert one["RL_NSCHED_MAX"] == 1 and one["RL_MAP_NNZ_MAX"] == 1   # no maps: the smallest array
+
+
+def test_a_design_beyond_the_ks_pool_is_refused_naming_the_capacity():
+    """docs/embedded.md, "Capacities": a K_s pool over RL_KS_NNZ_MAX (255 in the
+    simulator's library) is refused in one line that names the capacity, and
+    one that fills it exactly is taken whole."""
+    from rotorloss.design import _put_rows, sparse_block
+    from rotorloss.native import flight_library
+    I = flight_library("double").structs["rl_inner_design"]()
+    cap = len(I.ks)
+    assert cap == 255
+    dense = lambda n: sparse_block(np.ones((n, n)), np.ones((n, 1)), np.ones((1, n)), np.ones((1, 1)), 1, 1)
+    blocks = [dense(14)] + [dense(1)] * 2      # 15 x 15 + 2 x 4 = 233 entries: fits
+    _put_rows(I, "ks", blocks)
+    assert list(I.ks_row[:len(blocks[0][0])]) == blocks[0][0]
+    with pytest.raises(ValueError, match=r"^ks has 256 non-zero entries, more than the controller's capacity "
+                                         r"\(RL_KS_NNZ_MAX = 255\)$"):
+        _put_rows(I, "ks", [dense(15)])        # 16 x 16: one entry too many

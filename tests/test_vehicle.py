@@ -30,6 +30,7 @@ def test_every_key_has_a_range_that_holds_the_paper_vehicle():
     ({"kr": 0.0}, "kr = 0 N m s is outside"),
     ({"f_max": 2.0}, "cannot hover"),
     ({"f_min": 5.0}, "f_min"),
+    ({"f_min": 1.23}, "too high to hover"),      # 4 x 1.23 N = 4.92 N >= m g = 4.905 N
     ({"m": float("nan")}, "finite"),
     ({"m": float("inf")}, "finite"),
     ({"m": True}, "must be a number"),
@@ -183,3 +184,8 @@ def test_name_of_80_printable_characters_and_the_rigid_body_bound_itself():
     Vehicle.paper(Izz=2 * v.Ixx)
     with pytest.raises(VehicleError, match="no rigid body"):
         Vehicle.paper(Izz=2 * v.Ixx * (1 + 1e-6))
+
+
+def test_a_floor_just_below_hover_is_a_vehicle():
+    """4 f_min just below m g hovers (with every rotor at its floor): not refused."""
+    Vehicle.paper(f_min=1.226)   # 4 x 1.226 N = 4.904 N < 4.905 N

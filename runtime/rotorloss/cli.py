@@ -23,7 +23,7 @@ import threading
 import time
 import warnings
 
-from .cliargs import (STATE_KEYS, UsageError, check_initial_altitude, join_negative_values, nonneg_arg,
+from .cliargs import (STATE_KEYS, Parser, UsageError, check_initial_altitude, join_negative_values, nonneg_arg,
                       rotor_or_all_arg,
                       number_arg, parse_initial, parse_target, positive_arg, rotor_arg, text_arg)
 from .limits import LimitError, flight_budget
@@ -38,7 +38,7 @@ class Terminated(KeyboardInterrupt):
     KeyboardInterrupt, such as the simulator's worker, stops on it too)."""
 
 
-class _Parser(argparse.ArgumentParser):
+class _Parser(Parser):
     def error(self, message):  # one line, exit 2 (argparse prints usage too)
         raise UsageError(message)
 
@@ -163,15 +163,14 @@ def _scheduled_parked_designs(vehicle, rotor):
     """The parked-rotor designs the controller flies (the default schedule on
     the hover spin, design.scheduled_vehicle), and a report: the home design's,
     with every scheduled design's margins under ``scheduled``."""
-    from .design import home_index, scheduled_vehicle
+    from .design import home_index, scheduled_vehicles
     from .failure_case import FailureCase
     from .inner_design import design_parked_rotor_loop
     from .outer_design import OuterLoopDesign
     o = OuterLoopDesign()
     scales = o.gyro_scales()
-    designs = [(rho, g, design_parked_rotor_loop(FailureCase(rotor, scheduled_vehicle(vehicle, rho)),
-                                                 gyroscopic=o.gyroscopic, gyro_scale=g))
-               for rho, g in zip(o.schedule, scales)]
+    designs = [(rho, g, design_parked_rotor_loop(FailureCase(rotor, v), gyroscopic=o.gyroscopic, gyro_scale=g))
+               for rho, g, v in zip(o.schedule, scales, scheduled_vehicles(vehicle, o.schedule))]
     home_rho, _g, home = designs[home_index(o.schedule)]
     rep = dict(home.report(), rho=home_rho, schedule=list(o.schedule), gyroscopic=o.gyroscopic,
                gyro_scale=list(scales), schedule_bounds=list(o.schedule_thresholds()),
@@ -186,6 +185,8 @@ def cmd_design(args):
     if parked and args.crossover is not None:
         raise UsageError("--crossover belongs to --loop full (the parked-rotor loop has its own design)")
     crossover = DEFAULT_CROSSOVER if args.crossover is None else args.crossover
+    from .defaults import PARKED_PREWARP, check_rate
+    check_rate(args.rate, PARKED_PREWARP if parked else crossover)   # before the design work
     out = _out_dir(args, f"out/design-rotor{args.failed_rotor}" + ("-parked" if parked else ""))
     vehicle = vehicle_from_args(args)
 
@@ -233,6 +234,9 @@ def _check_simulate(args):
     if scen == "failure" and fail_at + (delay or 0.0) >= args.duration:
         raise UsageError(f"--fail-at {fail_at:g} s" + (f" + --detect-delay {delay:g} s" if delay else "")
                          + f" is not before the end of the flight (--duration {args.duration:g} s)")
+    from .defaults import DEFAULT_CROSSOVER, PARKED_PREWARP, check_rate
+    check_rate(args.rate, PARKED_PREWARP if args.loop == "parked" else
+               DEFAULT_CROSSOVER if args.crossover is None else args.crossover)   # before the design work
     if args.step is None:
         from .defaults import default_step
         args.step = default_step(args.rate)

@@ -24,6 +24,38 @@ class UsageError(ValueError):
     """Bad command-line input (exit 2)."""
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser that names an unknown option before a missing one.
+
+    argparse checks the required options before it looks at what is left
+    over, so ``info --failed`` (an unknown option, no ``--failed-rotor``)
+    would say that ``--failed-rotor`` is required and never mention the
+    mistyped option.  Here the command line is first parsed with nothing
+    required; anything left over is refused by name, then the real parse
+    runs (and reports what is missing).  Options are never abbreviated
+    (``--wor 3`` is not ``--workers 3``).  ``error`` is left to subclasses.
+    """
+
+    def __init__(self, *args, allow_abbrev=False, **kwargs):
+        super().__init__(*args, allow_abbrev=allow_abbrev, **kwargs)
+
+    def parse_known_args(self, args=None, namespace=None):
+        import sys
+        args = list(sys.argv[1:] if args is None else args)
+        required = [a for a in self._actions if a.required]
+        if required:
+            for a in required:
+                a.required = False
+            try:
+                _, extras = super().parse_known_args(args, None)
+            finally:
+                for a in required:
+                    a.required = True
+            if extras:
+                self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return super().parse_known_args(args, namespace)
+
+
 def join_negative_values(argv, value_options):
     """``--opt -1,0,1`` -> ``--opt=-1,0,1`` for options that take a value.
 

@@ -3,6 +3,7 @@ import math
 
 DEFAULT_CROSSOVER = 30.0   # rad/s, inner loop; chosen by the crossover study (docs/inner_loop.md)
 DEFAULT_RATE = 1000.0      # Hz, onboard controller rate
+PARKED_PREWARP = 10.0      # rad/s: the parked-rotor loop's Tustin prewarp (its crossover region)
 MAX_DEFAULT_STEP = 1e-3    # s: the default RK4 step is the controller period, at most this
                            # (the motors are exact in time: docs/world.md, the integration study)
 
@@ -14,3 +15,12 @@ def default_step(rate_hz):
     return period / max(1, math.ceil(period / MAX_DEFAULT_STEP - 1e-9))
 # the inner loops' names (Simulator(inner=...) -> the design's name)
 INNER_LOOP_NAMES = {"full": "glover-mcfarlane", "parked": "parked-rotor"}
+
+
+def check_rate(rate_hz, crossover):
+    """Refuse a controller rate slower than ten times the inner loop's
+    crossover (rad/s), the rule of its discretization (Tustin, prewarped
+    there): cheap, so the command line says it before any design work."""
+    if 2 * math.pi * rate_hz < 10 * crossover:
+        raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
+                         f"({crossover:g} rad/s needs >= {10 * crossover / (2 * math.pi):.1f} Hz)")

@@ -127,6 +127,8 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
                          "has its own weights)")
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
+    if vehicle.f_min > 0:
+        warn_thrust_floor(vehicle)
     outer = outer or OuterLoopDesign()
     nominal = nominal or NominalDesign()
     detector = detector or DetectorDesign()
@@ -196,11 +198,51 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
                   outer=outer, nominal=nominal, detector=detector, struct=D, r_bar=tuple(r_bars))
 
 
+def warn_thrust_floor(vehicle: Vehicle):
+    """Say (a RuntimeWarning) that a thrust floor f_min > 0 is outside what the
+    fault-tolerant law is designed for: it parks the rotor opposite the
+    failed one at 0 N (its spinning hover needs that rotor at exactly 0), so
+    the floor leaves a torque l f_min it cannot cancel (docs/robustness.md,
+    "A thrust floor": the paper's vehicle ends 0.11 m off target at 0.002 N
+    and is lost at 0.05 N)."""
+    import warnings
+    warnings.warn(f"f_min = {vehicle.f_min:g} N > 0: the fault-tolerant law parks the rotor opposite the failed "
+                  f"one at 0 N, and its floor leaves a torque l f_min = {vehicle.l * vehicle.f_min:.3g} N m it "
+                  "cannot cancel: expect an offset or a loss (docs/robustness.md, \"A thrust floor\")", RuntimeWarning, stacklevel=3)
+
+
 def scheduled_vehicle(vehicle: Vehicle, rho):
     """The design vehicle of the scheduled design at hover-spin ratio ``rho``:
     k_r / rho, so that it hovers at rho r_bar on the same thrust m g (the
-    yaw-drag balance k_r r = d m g, Eq. 22a), everything else the model's."""
-    return vehicle if rho == 1.0 else vehicle.replace(kr=vehicle.kr / rho)
+    yaw-drag balance k_r r = d m g, Eq. 22a), everything else the model's.
+
+    A ``rho`` whose k_r / rho is no vehicle (beyond k_r's physical range, or
+    a hover spin above MAX_SPIN_RATE) is refused in the terms of the
+    vehicle the user gave (:func:`scheduled_vehicles` says which k_r fits)."""
+    return scheduled_vehicles(vehicle, (rho,))[0]
+
+
+def scheduled_vehicles(vehicle: Vehicle, sched):
+    """The design vehicles of the schedule ``sched`` (hover-spin ratios), or a
+    one-line VehicleError naming the k_r range every design of it needs."""
+    from .vehicle import MAX_SPIN_RATE, PHYSICAL_RANGE, VehicleError
+    out = []
+    for rho in sched:
+        try:
+            out.append(vehicle if rho == 1.0 else vehicle.replace(kr=vehicle.kr / rho))
+        except VehicleError as e:
+            lo, hi = PHYSICAL_RANGE["kr"]
+            top, bottom = max(sched), min(sched)
+            kr_lo = max(lo * top, vehicle.m * vehicle.g * vehicle.d * top / MAX_SPIN_RATE)
+            kr_hi = hi * bottom
+            fits = (f"a kr within [{kr_lo:.4g}, {kr_hi:.4g}] N m s fits them all" if kr_lo <= kr_hi
+                    else "no kr fits them all")
+            raise VehicleError(
+                f"vehicle {vehicle.name!r}: kr = {vehicle.kr:g} N m s leaves no fault-tolerant design at "
+                f"{rho:g} times its hover spin (the inner loop is scheduled at {bottom:g} to {top:g} times it, "
+                f"each design on kr / rho; {fits}): with kr / {rho:g} = {vehicle.kr / rho:.4g} N m s, {e}"
+            ) from None
+    return out
 
 
 def _schedule(outer, inner):
@@ -264,8 +306,8 @@ def _fill_schedule(D, vehicle, sched, bounds, hysteresis):
         D.sched_up[k] = bounds[k] + hysteresis if k + 1 < n else 0.0
         D.sched_down[k] = bounds[k - 1] - hysteresis if k > 0 else 0.0
     nk = len(D.k)
-    for k, rho in enumerate(sched):
-        p = scheduled_vehicle(vehicle, rho).params
+    for k, v in enumerate(scheduled_vehicles(vehicle, sched)):
+        p = v.params
         D.k_sched[k * nk:(k + 1) * nk] = list(np.asarray(default_library().function("law_constants")(p)).ravel())
 
 
@@ -369,8 +411,8 @@ def _inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, weights, 
 def _compute_inner_image(precision, vehicle, rotor, inner, crossover, rate_hz, weights, sched, home):
     """The image of :func:`_inner_image`, designed and discretized."""
     from .native import flight_library
-    flown = [discretized_inner_loop(scheduled_vehicle(vehicle, rho), rotor, inner, crossover,
-                                    rate_hz, _design_weights(weights, k)) for k, rho in enumerate(sched)]
+    flown = [discretized_inner_loop(v, rotor, inner, crossover, rate_hz, _design_weights(weights, k))
+             for k, v in enumerate(scheduled_vehicles(vehicle, sched))]
     I = flight_library(precision).structs["rl_inner_design"]()
     _fill_inner(I, flown[home][0], [f[2] for f in flown], [f[0].r_bar for f in flown])
     return ctypes.string_at(ctypes.addressof(I), ctypes.sizeof(I)), flown[home][0].r_bar

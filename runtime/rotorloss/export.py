@@ -145,6 +145,9 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         raise ExportError(f"precision must be float or double, got {precision!r}")
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise ExportError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
+    if design is None:
+        from .defaults import PARKED_PREWARP, check_rate
+        check_rate(rate_hz, PARKED_PREWARP)   # the bundle flies the parked-rotor loop; before the design work
     out = _check_out(out_dir)
     laws = law_dir(precision)
     if design is None:

@@ -33,6 +33,7 @@ from .failure_case import FailureCase
 from .loopshaping import NcfsynResult, _loop, hinfnorm, ncfmargin, ncfsyn
 
 from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE, INNER_LOOP_NAMES  # noqa: F401  (re-exported)
+from .defaults import PARKED_PREWARP, check_rate
 
 s = control.tf("s")
 
@@ -165,9 +166,7 @@ class InnerLoopDesign:
         straight through the lead: 4x the first-sample kick here.)
         """
         Ts = 1.0 / rate_hz
-        if 2 * np.pi * rate_hz < 10 * self.crossover:
-            raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
-                             f"({self.crossover:g} rad/s needs >= {10 * self.crossover / (2 * np.pi):.1f} Hz)")
+        check_rate(rate_hz, self.crossover)
         W2d = _tustin(self.ncf.W2, Ts, self.crossover)
         Ksd = _tustin(self.ncf.Ks, Ts, self.crossover)
         W1h = _hanus(_tustin(self.ncf.W1, Ts, self.crossover))
@@ -276,9 +275,7 @@ class ParkedRotorDesign:
     def discretize(self, rate_hz=DEFAULT_RATE):
         """Tustin (prewarped at ``crossover``) Ks and W1 (Hanus form); W2 static."""
         Ts = 1.0 / rate_hz
-        if 2 * np.pi * rate_hz < 10 * self.crossover:
-            raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
-                             f"({self.crossover:g} rad/s)")
+        check_rate(rate_hz, self.crossover)
         W2 = np.asarray(self.ncf.W2.D, dtype=float)
         return DiscreteInnerController(
             Ts=Ts, W2=(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((5, 0)), W2),
@@ -344,4 +341,4 @@ def design_parked_rotor_loop(case: FailureCase, tilt_weight=10.0, rate_weight=1.
         _static([[1.0]]), control.tf2ss((s + integral) / s))
     W2 = _static(np.diag([tilt_weight, tilt_weight, rate_weight, rate_weight, spin_weight]))
     ncf = ncfsyn(G, control.ss(W1), W2, factor=factor)
-    return ParkedRotorDesign(case=case, S=S, G=G, ncf=ncf, crossover=10.0)
+    return ParkedRotorDesign(case=case, S=S, G=G, ncf=ncf, crossover=PARKED_PREWARP)

@@ -100,15 +100,32 @@ def flight_budget(duration, rate_hz, step):
     if abs(ratio - steps_per_sample) > 1e-6:  # the simulator's rule, in steps
         raise LimitError(f"the controller period {period:g} s (--rate) is not a whole number of "
                          f"--step {step:.12g} s steps ({ratio:.12g} per period)")
-    samples = round(duration * rate_hz)
-    if samples < 1:
-        raise LimitError(f"--duration {shown(duration)} s is shorter than one controller period "
-                         f"({period:g} s)")
+    samples = whole_periods(duration, rate_hz)
     rows = samples + 1
     return FlightBudget(samples=samples, steps_per_sample=steps_per_sample,
                         rk4_steps=samples * steps_per_sample,
                         log_bytes=rows * LOG_COLUMNS_BOUND * BYTES_PER_VALUE,
                         csv_bytes=rows * LOG_COLUMNS_BOUND * CSV_BYTES_PER_VALUE)
+
+
+def whole_periods(duration, rate_hz, option="--duration"):
+    """The controller samples of a flight of ``duration`` s at ``rate_hz``.
+
+    The world flies whole controller periods: a duration that is not a
+    whole number of them (within float rounding) is refused rather than
+    rounded, since every time checked against it (a failure before the end,
+    say) would be checked against a flight that is not the one flown."""
+    period = 1.0 / rate_hz
+    periods = duration * rate_hz
+    samples = round(periods)
+    if samples < 1:
+        raise LimitError(f"{option} {shown(duration)} s is shorter than one controller period ({period:g} s)")
+    if abs(periods - samples) > 1e-6 + 1e-12 * periods:
+        below, above = math.floor(periods), math.ceil(periods)
+        raise LimitError(f"{option} {shown(duration)} s is {periods:.6g} controller periods of {period:g} s; "
+                         f"it must be a whole number of them, e.g. {shown(below / rate_hz)} or "
+                         f"{shown(above / rate_hz)} s")
+    return samples
 
 
 def shown(value):

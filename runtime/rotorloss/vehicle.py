@@ -183,6 +183,7 @@ class Vehicle:
     def validate(self):
         """Refuse what cannot be flown: non-numbers, NaN/inf, values outside
         PHYSICAL_RANGE, f_min >= f_max, Izz > 2 Ixx (no rigid body has it),
+        a floor too high to hover on (4 f_min >= m g),
         a hover the two remaining opposite rotors cannot hold (2 f_max < m g)
         and a hover spin |r_bar| above MAX_SPIN_RATE."""
         if not isinstance(self.name, str) or not self.name.strip() or len(self.name) > MAX_NAME_LENGTH \
@@ -201,6 +202,10 @@ class Vehicle:
             raise VehicleError(f"Izz = {self.Izz:g} kg m^2 exceeds Ixx + Iyy = {2 * self.Ixx:g} kg m^2 "
                                "(no rigid body has that)")
         weight = self.m * self.g
+        if 4 * self.f_min >= weight:
+            raise VehicleError(
+                f"f_min = {self.f_min:g} N is too high to hover: the four rotors at their lowest thrust "
+                f"lift 4 f_min = {4 * self.f_min:g} N >= m g = {weight:g} N")
         if 2 * self.f_max < weight:
             raise VehicleError(
                 f"the two remaining opposite rotors cannot hover this vehicle: "

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..cliargs import Parser
 from .dispersions import DispersionError, load, parse_grid
 from ..outer_design import CONTROLLERS
 from .plan import ROTORS, SCENARIOS, CampaignError, Plan, vehicle_mapping
@@ -189,7 +190,7 @@ def _print(summary, out):
                 f"{e['quantity']} ({e['mutual_information_bits']:.3f} bit)" for e in top))
 
 
-class _Parser(argparse.ArgumentParser):
+class _Parser(Parser):
     def error(self, message):
         raise CampaignError(message)
 

@@ -81,6 +81,12 @@ class Plan:
                                 f"{MAX_FLIGHTS:,} (fewer --n, scenarios, rotors or grid points)")
         if self.duration > MAX_DURATION:
             raise CampaignError(f"--duration must be at most {MAX_DURATION:g} s, got {self.duration:g}")
+        from ..defaults import DEFAULT_RATE
+        from ..limits import LimitError, whole_periods
+        try:
+            whole_periods(self.duration, DEFAULT_RATE)   # the campaign's controller rate
+        except LimitError as e:
+            raise CampaignError(str(e)) from None
         Vehicle(**self.design)  # a design vehicle that can be flown
         self._check_feasible()
 

@@ -7,7 +7,9 @@ exactly the flights that are missing, and ``replay`` needs nothing else.
 """
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import sqlite3
 import time
 from pathlib import Path
@@ -37,7 +39,27 @@ class StoreError(ValueError):
 
 def _check_existing(path, validate=None):
     """An existing file must be a sound campaign database holding a plan
-    (``validate(plan)`` accepts it, when given); it is read, not changed."""
+    (``validate(plan)`` accepts it, when given); it is read, not changed.
+
+    A read-only look at a database in WAL mode makes SQLite create its
+    ``-wal`` and ``-shm`` files beside it; those this look created (absent
+    before, the ``-wal`` still empty) are removed again, so a refused file is
+    left exactly as it was found."""
+    sidecars = [Path(f"{path}-wal"), Path(f"{path}-shm")]
+    before = {p for p in sidecars if os.path.lexists(p)}
+    try:
+        _read_check(path, validate)
+    finally:
+        wal = sidecars[0]
+        if wal not in before and not (wal.is_file() and wal.stat().st_size > 0):
+            for p in sidecars:
+                if p not in before and p.is_file() and not p.is_symlink():
+                    with contextlib.suppress(OSError):
+                        p.unlink()
+
+
+def _read_check(path, validate):
+    """:func:`_check_existing`'s reading (through a read-only connection)."""
     try:
         db = sqlite3.connect(f"file:{quote(str(Path(path).resolve()))}?mode=ro", uri=True, timeout=30)
         try:
