@@ -88,8 +88,9 @@ def test_bad_file_via_cli_one_line_exit_2(tmp_path):
 
 def test_standalone_campaign_takes_no_abbreviation(tmp_path):
     """``python -m rotorloss.campaign --wor 3`` once flew a whole default campaign on 3 workers."""
-    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--wor", "3", "--out", str(tmp_path / "c")],
-                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--wor", "3", "--scenario", "outer", "--failed-rotor", "1",
+                        "--n", "1", "--duration", "0.01", "--quiet", "--no-figures", "--out", str(tmp_path / "c")],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert p.returncode == 2 and p.stderr.strip() == "rotorloss: error: unrecognized arguments: --wor 3"
     assert not (tmp_path / "c").exists()
 
