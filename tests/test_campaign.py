@@ -553,3 +553,90 @@ def test_a_campaign_database_damaged_inside_or_with_a_bad_plan_is_refused_unchan
                 call()
         assert (d / "campaign.sqlite").read_bytes() == before
         assert sorted(p.name for p in d.iterdir()) == names   # the look left no -wal or -shm beside it
+
+
+def _files(d):
+    """Every file's bytes; the -shm (SQLite's shared index, which any reader
+    of a WAL database may rewrite, never data) by its presence only."""
+    return {p.name: b"" if p.name.endswith("-shm") else p.read_bytes()
+            for p in sorted(Path(d).iterdir()) if p.is_file()}
+
+
+def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
+    """A --resume whose options differ is refused before anything is written,
+    and a replay only reads: the database is neither converted to WAL nor
+    checkpointed, and no -wal or -shm appears, in rollback-journal mode, in
+    WAL mode, and for a campaign killed mid-flight (flights in its -wal)."""
+    import shutil
+    good = tmp_path / "good"
+    run_campaign(small_plan(n=2), good, workers=1, progress=False, figures=False)
+    journal = tmp_path / "journal"                 # another program switched it to rollback mode
+    shutil.copytree(good, journal)
+    with sqlite3.connect(journal / "campaign.sqlite") as c:
+        c.execute("PRAGMA journal_mode=DELETE")
+    killed = tmp_path / "killed"                   # a writer still holding it: -wal with flights, -shm
+    shutil.copytree(good, killed)
+    c = sqlite3.connect(killed / "campaign.sqlite")
+    c.execute("PRAGMA wal_autocheckpoint=0")
+    c.execute("DELETE FROM flights WHERE flight = 3")
+    c.commit()
+    frozen = tmp_path / "frozen"
+    frozen.mkdir()
+    for p in killed.iterdir():
+        if p.is_file():
+            shutil.copy2(p, frozen / p.name)
+    c.close()
+    assert {"campaign.sqlite-wal", "campaign.sqlite-shm"} <= set(_files(frozen))
+    for d in (good, journal, frozen):
+        before = _files(d)
+        with pytest.raises(ValueError, match="the options differ from the stored campaign in seed"):
+            run_campaign(None, d, resume=True, progress=False, figures=False, overrides={"seed": 8})
+        assert _files(d) == before, d.name
+        replay(d, 0)
+        assert _files(d) == before, d.name
+    # the killed campaign's -wal was read, not skipped: flight 3 is missing and resumed
+    run_campaign(None, frozen, resume=True, progress=False, figures=False)
+    assert csv_text(frozen) == csv_text(good)
+
+
+def test_the_look_at_a_linked_database_leaves_nothing_beside_its_target(tmp_path):
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    c = sqlite3.connect(other / "theirs.sqlite")
+    c.execute("PRAGMA journal_mode=WAL")
+    c.execute("CREATE TABLE mine (x)")
+    c.commit()
+    c.close()
+    d = tmp_path / "c"
+    d.mkdir()
+    (d / "campaign.sqlite").symlink_to(other / "theirs.sqlite")
+    before = _files(other)
+    with pytest.raises(ValueError, match="holds no campaign plan"):
+        run_campaign(None, d, resume=True, progress=False, figures=False)
+    assert _files(other) == before and sorted(p.name for p in d.iterdir()) == ["campaign.sqlite"]
+
+
+def test_a_design_vehicle_without_its_scheduled_designs_is_refused_before_any_flight(tmp_path):
+    """kr = 0.9 N m s is a vehicle, but its design at 0.85 times the hover spin
+    (kr / 0.85 > 1 N m s) is not: the campaign is refused in one line before
+    it writes anything, not flown into rows of errors."""
+    v = tmp_path / "kr.toml"
+    v.write_text('extends = "paper"\nkr = 0.9\n')
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--vehicle", str(v), "--scenario", "outer",
+                        "--failed-rotor", "1", "--n", "1", "--duration", "0.01", "--quiet", "--no-figures",
+                        "--out", str(tmp_path / "c")], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert "kr = 0.9 N m s leaves no fault-tolerant design at 0.85 times its hover spin" in p.stderr
+    assert not (tmp_path / "c").exists()
+
+
+def test_a_campaign_with_a_thrust_floor_warns_once_in_one_line(tmp_path):
+    v = tmp_path / "floor.toml"
+    v.write_text('extends = "paper"\nf_min = 0.01\n')
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--vehicle", str(v), "--scenario", "outer",
+                        "--failed-rotor", "1", "--n", "2", "--duration", "0.01", "--workers", "2", "--quiet",
+                        "--no-figures", "--out", str(tmp_path / "c")], capture_output=True, text=True,
+                       cwd=ROOT, timeout=180)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.splitlines() == [p.stderr.strip()], p.stderr     # one line: no worker's own
+    assert p.stderr.startswith("rotorloss: warning: f_min = 0.01 N > 0: ")

@@ -9,6 +9,7 @@ or environment variables need a process of their own.
 import inspect
 import itertools
 import json
+import math
 import os
 import re
 import signal
@@ -158,9 +159,24 @@ REFUSED = [
     (SIM + ["--duration", "0.0051", "--rate", "600"], "e.g. 0.005 or 0.006666666666666667 s"),
     (SIM + ["--scenario", "failure", "--duration", "2.0004", "--fail-at", "2.0003"], "2.0004 s is 2000.4"),
     (["campaign", "--duration", "10.0005"], "must be a whole number of them, e.g. 10 or 10.001 s"),
+    # the campaign's numbers and names as simulate's: ASCII, never an empty "default"
+    (["campaign", "--n", "\uff11"], "--n must be a whole number"),
+    (["campaign", "--seed", "1_0"], "--seed must be a whole number"),
+    (["campaign", "--n", "2.0"], "--n must be a whole number"),
+    (["campaign", "--duration", "1_0"], "--duration must be a number"),
+    (["campaign", "--vehicle", ""], "--vehicle must not be empty"),
+    (["campaign", "--dispersions", " "], "--dispersions must not be empty"),
+    (SIM + ["--replay", "somewhere", "--flight", "1_0"], "--flight must be a whole number"),
     # an unknown option is named, even when a required one is missing too
     (["info", "--failed"], "unrecognized arguments: --failed"),
     (["info", "--failed-rotor", "2", "surplus"], "unrecognized arguments: surplus"),
+    (["--bogus", "info"], "unrecognized arguments: --bogus"),        # before the subcommand too
+    # an option given twice is refused in every command, not won by the last one
+    (["info", "--failed-rotor", "1", "--failed-rotor", "2"], "--failed-rotor is given twice"),
+    (["design", "--failed-rotor", "1", "--rate", "500", "--rate", "1000"], "--rate is given twice"),
+    (["export", "--precision", "double", "--precision", "float"], "--precision is given twice"),
+    (["campaign", "--failed-rotor", "1", "--failed-rotor", "2"], "--failed-rotor is given twice"),
+    (["--bogus", "campaign"], "unrecognized arguments: --bogus"),
     (["campaign", "--wor", "3"], "unrecognized arguments: --wor 3"),   # no abbreviations anywhere
     (["export", "--rate", "-5"], "--rate must be within [1, 100000] Hz"),      # the other commands, wired in too
     (["campaign", "--n", "0"], "--n must be >= 1"),
@@ -554,7 +570,9 @@ _OPTION_VALUES = {
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(rotor=_mostly(st.sampled_from(["1", "2", "3", "4"])),
        scenario=st.sampled_from(["inner", "outer", "failure"]),
-       duration=_mostly(_fmt(st.floats(0.03, 0.1)), _numbers.filter(lambda s: not _is_long_flight(s))),
+       # whole periods of every --rate drawn (1, 2, 0.5, 2.5 ms: 10 ms steps), or anything
+       duration=_mostly(st.integers(3, 10).map(lambda n: repr(n / 100)),
+                        _numbers.filter(lambda s: not _is_long_flight(s))),
        extra=st.lists(st.sampled_from(sorted(_OPTION_VALUES)).flatmap(
            lambda k: st.tuples(st.just(k), _OPTION_VALUES[k])), max_size=3, unique_by=lambda kv: kv[0]))
 def test_property_simulate_arguments(tmp_path, capsys, rotor, scenario, duration, extra):
@@ -603,13 +621,13 @@ def test_property_vehicle_files(tmp_path, capsys, entries, junk, command):
         assert_complete(code, out)
 
 
-@pytest.mark.parametrize("kr", [0.9, 1.2e-4])
-def test_vehicle_beyond_the_schedule_is_refused_in_its_own_terms(tmp_path, capsys, kr):
+@pytest.mark.parametrize("kr,m", [(0.9, 0.5), (1.2e-4, 0.5), (3e-4, 1.0)])
+def test_vehicle_beyond_the_schedule_is_refused_in_its_own_terms(tmp_path, capsys, kr, m):
     """A kr whose scheduled fault-tolerant designs (kr / rho) are no vehicle is
     refused naming the kr the user wrote and the range that fits, not a
     design vehicle's kr the user never wrote."""
     f = tmp_path / "v.toml"
-    f.write_text(f'extends = "paper"\nkr = {kr!r}\n')
+    f.write_text(f'extends = "paper"\nkr = {kr!r}\nm = {m!r}\n')
     out = tmp_path / "never"
     code, _, err = run(SIM + QUICK + ["--vehicle", str(f), "--out", str(out)], capsys)
     assert_refused(code, err, out, f"kr = {kr:g} N m s leaves no fault-tolerant design")
@@ -620,14 +638,20 @@ def test_vehicle_beyond_the_schedule_is_refused_in_its_own_terms(tmp_path, capsy
     from rotorloss.vehicle import Vehicle, VehicleError
     sched = OuterLoopDesign().schedule
 
-    def fits(k):
+    # docs/guarantees.md: the paper's vehicle takes 1.884e-4 <= kr <= 0.85 N m s; by hand, the
+    # spin bound at the top ratio, m g d 1.6 / 100 rad/s, and the range's top times the bottom one
+    assert lo == pytest.approx(m * 9.81 * 0.0024 * 1.6 / 100.0, rel=1e-3) and hi == pytest.approx(0.85)
+    design = Vehicle.paper(m=m)
+
+    def fits_on(k):
         try:
-            scheduled_vehicles(Vehicle.paper(kr=k), sched)
+            scheduled_vehicles(design.replace(kr=k), sched)
             return True
         except VehicleError:
             return False
-    assert fits(lo * (1 + 1e-3)) and fits(hi * (1 - 1e-3)), (lo, hi)
-    assert not fits(lo * (1 - 1e-3)) and not fits(hi * (1 + 1e-3)), (lo, hi)
+    # the ends as the message writes them fit (rounded inward); just past them does not
+    assert fits_on(lo) and fits_on(hi), (lo, hi)
+    assert not fits_on(lo * (1 - 1e-3)) and not fits_on(hi * (1 + 1e-3)), (lo, hi)
 
 
 def test_thrust_floor_above_zero_is_flown_with_one_warning(tmp_path, capsys):
@@ -643,19 +667,34 @@ def test_thrust_floor_above_zero_is_flown_with_one_warning(tmp_path, capsys):
     out0 = tmp_path / "no-floor"
     code, _, err = run(SIM + QUICK + ["--out", str(out0)], capsys)
     assert_complete(code, out0) and err == ""
+    # a floor on the flown vehicle alone (the controller's model has none) is said too, naming it
+    f = tmp_path / "floor.toml"
+    f.write_text('extends = "paper"\nf_min = 0.02\n')
+    out1 = tmp_path / "true-floor"
+    code, _, err = run(SIM + QUICK + ["--true-vehicle", str(f), "--out", str(out1)], capsys)
+    assert_complete(code, out1)
+    assert err.strip().splitlines() == [err.strip()] and "f_min = 0.02 N (the true vehicle) > 0" in err, err
+    # and a refusal stays one line: no warning ahead of it
+    out2 = tmp_path / "never"
+    code, _, err = run(SIM + ["--f-min", "0.01", "--duration", "0.0505", "--out", str(out2)], capsys)
+    assert_refused(code, err, out2, "controller periods")
 
 
 @pytest.mark.parametrize("argv,message", [
-    (SIM + ["--rate", "5"], "controller rate 5 Hz is slower than 10x the crossover (10 rad/s needs >= 15.9 Hz)"),
+    (SIM + ["--rate", "5"], "controller rate 5 Hz is slower than 10x the crossover (10 rad/s needs >= 16 Hz)"),
     (SIM + ["--scenario", "inner", "--loop", "full", "--crossover", "40", "--rate", "60"], "(40 rad/s needs >= 63.7 Hz)"),
-    (["design", "--failed-rotor", "1", "--rate", "30"], "(30 rad/s needs >= 47.7 Hz)"),
-    (["design", "--failed-rotor", "1", "--loop", "parked", "--rate", "15"], "(10 rad/s needs >= 15.9 Hz)"),
-    (["export", "--rate", "15"], "(10 rad/s needs >= 15.9 Hz)"),
+    (["design", "--failed-rotor", "1", "--rate", "30"], "(30 rad/s needs >= 47.8 Hz)"),
+    (["design", "--failed-rotor", "1", "--loop", "parked", "--rate", "15.9"], "(10 rad/s needs >= 16 Hz)"),
+    (["export", "--rate", "15"], "(10 rad/s needs >= 16 Hz)"),
+    # the outer loop's own rule: the weight's estimate (weight_time 0.25 s) needs >= 2 Hz
+    (SIM + ["--scenario", "inner", "--loop", "full", "--crossover", "1", "--rate", "1.6", "--duration", "5"],
+     "too slow for the weight's estimate: its weight_time (0.25 s) must be at least half a sample"),
 ])
 def test_rate_below_ten_crossovers_is_refused_before_any_design(tmp_path, capsys, monkeypatch, argv, message):
     """The rate rule (2 pi rate >= 10 crossover; 10 rad/s for the parked-rotor
-    loop, 2 pi 15.9 = 99.9) is checked before the seconds of design work: no
-    design function is reached."""
+    loop: 2 pi 15.9 = 99.9 < 100, 2 pi 16 = 100.5) is checked before the
+    seconds of design work: no design function is reached.  The rate the
+    message names is rounded up, so that it passes."""
     import rotorloss.design
     import rotorloss.inner_design
 
@@ -667,3 +706,17 @@ def test_rate_below_ten_crossovers_is_refused_before_any_design(tmp_path, capsys
     out = tmp_path / "never"
     code, _, err = run(argv + ["--out", str(out)], capsys)
     assert_refused(code, err, out, message)
+
+
+@pytest.mark.parametrize("crossover", [10.0, 30.0, 40.0, 1000.0])
+def test_the_rate_the_rule_names_passes_it(crossover):
+    """The refusal names a rate (rounded up to 0.1 Hz) that passes the rule;
+    0.1 Hz less does not (2 pi rate >= 10 crossover)."""
+    from rotorloss.defaults import check_rate
+    with pytest.raises(ValueError) as e:
+        check_rate(1.0, crossover)
+    need = float(re.search(r"needs >= ([0-9.]+) Hz", str(e.value)).group(1))
+    check_rate(need, crossover)
+    assert 2 * math.pi * need >= 10 * crossover > 2 * math.pi * (need - 0.1)
+    with pytest.raises(ValueError):
+        check_rate(need - 0.1, crossover)

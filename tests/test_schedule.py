@@ -367,9 +367,10 @@ def test_a_design_beyond_the_ks_pool_is_refused_naming_the_capacity():
     cap = len(I.ks)
     assert cap == 255
     dense = lambda n: sparse_block(np.ones((n, n)), np.ones((n, 1)), np.ones((1, n)), np.ones((1, 1)), 1, 1)
-    blocks = [dense(14)] + [dense(1)] * 2      # 15 x 15 + 2 x 4 = 233 entries: fits
+    blocks = [dense(14)] + [dense(1)] * 7 + [dense(0)] * 2   # 15 x 15 + 7 x 4 + 2 x 1 = 255: just fits
+    assert sum(len(b[2]) for b in blocks) == 255
     _put_rows(I, "ks", blocks)
-    assert list(I.ks_row[:len(blocks[0][0])]) == blocks[0][0]
+    assert list(I.ks_row[:len(blocks[0][0])]) == blocks[0][0] and I.ks[254].val == 1.0
     with pytest.raises(ValueError, match=r"^ks has 256 non-zero entries, more than the controller's capacity "
                                          r"\(RL_KS_NNZ_MAX = 255\)$"):
         _put_rows(I, "ks", [dense(15)])        # 16 x 16: one entry too many

@@ -25,7 +25,7 @@ import warnings
 
 from .cliargs import (STATE_KEYS, Parser, UsageError, check_initial_altitude, join_negative_values, nonneg_arg,
                       rotor_or_all_arg,
-                      number_arg, parse_initial, parse_target, positive_arg, rotor_arg, text_arg)
+                      number_arg, parse_initial, parse_target, positive_arg, rotor_arg, text_arg, whole_arg)
 from .limits import LimitError, flight_budget
 from .vehicle import Vehicle, VehicleError
 
@@ -39,6 +39,14 @@ class Terminated(KeyboardInterrupt):
 
 
 class _Parser(Parser):
+    """Every command's parser: one-line errors, and each option it is given
+    recorded in ``args.given`` (so that one given twice is refused, and
+    `simulate --replay` can refuse the flight options)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        _record_given_options(self)
+
     def error(self, message):  # one line, exit 2 (argparse prints usage too)
         raise UsageError(message)
 
@@ -180,12 +188,11 @@ def _scheduled_parked_designs(vehicle, rotor):
 
 
 def cmd_design(args):
-    from .defaults import DEFAULT_CROSSOVER
+    from .defaults import DEFAULT_CROSSOVER, PARKED_PREWARP, check_rate
     parked = args.loop == "parked"
     if parked and args.crossover is not None:
         raise UsageError("--crossover belongs to --loop full (the parked-rotor loop has its own design)")
     crossover = DEFAULT_CROSSOVER if args.crossover is None else args.crossover
-    from .defaults import PARKED_PREWARP, check_rate
     check_rate(args.rate, PARKED_PREWARP if parked else crossover)   # before the design work
     out = _out_dir(args, f"out/design-rotor{args.failed_rotor}" + ("-parked" if parked else ""))
     vehicle = vehicle_from_args(args)
@@ -207,6 +214,10 @@ def cmd_design(args):
     with outputs.staged_directory(out, force=args.force) as tmp:
         outputs.write_json(outputs.finite_or_none({**rep, **record}), tmp / "design.json")
         outputs.plot_singular_values(design, tmp / "singular_values")
+    from .design import thrust_floor_warning
+    floor = thrust_floor_warning(design=vehicle)
+    if floor:
+        _say(f"warning: {floor}")
     (_print_parked_report if parked else _print_report)(rep)
     print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")
     return EXIT_OK
@@ -235,8 +246,11 @@ def _check_simulate(args):
         raise UsageError(f"--fail-at {fail_at:g} s" + (f" + --detect-delay {delay:g} s" if delay else "")
                          + f" is not before the end of the flight (--duration {args.duration:g} s)")
     from .defaults import DEFAULT_CROSSOVER, PARKED_PREWARP, check_rate
-    check_rate(args.rate, PARKED_PREWARP if args.loop == "parked" else
-               DEFAULT_CROSSOVER if args.crossover is None else args.crossover)   # before the design work
+    if args.loop == "full" and args.crossover is None:
+        args.crossover = DEFAULT_CROSSOVER
+    check_rate(args.rate, PARKED_PREWARP if args.loop == "parked" else args.crossover)   # before the design work
+    from .outer_design import OuterLoopDesign
+    OuterLoopDesign().check_rate(args.rate)
     if args.step is None:
         from .defaults import default_step
         args.step = default_step(args.rate)
@@ -288,6 +302,11 @@ def cmd_simulate(args):
             outputs.write_json(combined, tmp / "summary.json")
             if not args.no_plots:
                 outputs.plot_comparison([r for _c, r, _s in flights], tmp / "comparison")
+    from .design import thrust_floor_warning
+    floor = thrust_floor_warning(design=vehicle, true=true_vehicle if args.true_vehicle else None) \
+        if scen != "healthy" else None
+    if floor:
+        _say(f"warning: {floor}")
     for case, result, summary in flights:
         _print_flight(summary, case, scen, fail_at, delay)
     if len(rotors) > 1:
@@ -303,7 +322,6 @@ def cmd_simulate(args):
 def _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overrides, fail_at, delay):
     """Fly one scenario for each rotor (in threads: the C world releases the GIL)."""
     from concurrent.futures import ThreadPoolExecutor
-    from .defaults import DEFAULT_CROSSOVER
     from . import scenarios as sc
     from .failure_case import FailureCase
     from .simulator import ConfigError, Simulator
@@ -316,8 +334,7 @@ def _fly_rotors(args, rotors, vehicle, true_vehicle, world_values, target, overr
         kw = {"true_vehicle": true_vehicle, "precision": args.precision, "world": world_values}
         try:
             if scen == "inner":
-                crossover = (DEFAULT_CROSSOVER if args.crossover is None else args.crossover) \
-                    if args.loop == "full" else None
+                crossover = args.crossover if args.loop == "full" else None
                 sim = Simulator(case, crossover=crossover, inner=args.loop, rate_hz=args.rate,
                                 dt=args.step, **kw)
             else:
@@ -475,17 +492,16 @@ def _out_args(p):
 
 def build_parser():
     from .defaults import DEFAULT_CROSSOVER, DEFAULT_RATE
-    p = _Parser(prog="rotorloss", allow_abbrev=False,
+    p = _Parser(prog="rotorloss",
                 description="Quadrotor flight control after the loss of one rotor "
                             "(Lanzon, Freddi & Longhi, JGCD 2014).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    info = sub.add_parser("info", help="the failure case: equilibrium, A_r, B_r, C_r", allow_abbrev=False)
+    info = sub.add_parser("info", help="the failure case: equilibrium, A_r, B_r, C_r")
     info.add_argument("--failed-rotor", type=rotor_arg, required=True, metavar="J")
     _vehicle_args(info, actuators=False)
     info.set_defaults(func=cmd_info)
 
-    design = sub.add_parser("design", help="inner-loop H-infinity loop-shaping design (Fig. 4)",
-                            allow_abbrev=False)
+    design = sub.add_parser("design", help="inner-loop H-infinity loop-shaping design (Fig. 4)")
     design.add_argument("--failed-rotor", type=rotor_arg, required=True, metavar="J")
     design.add_argument("--crossover", type=positive_arg("--crossover", "crossover", "rad/s"),
                         metavar="W", help=f"rad/s, --loop full only (default {DEFAULT_CROSSOVER:g})")
@@ -498,8 +514,7 @@ def build_parser():
     _vehicle_args(design)
     design.set_defaults(func=cmd_design)
 
-    sim = sub.add_parser("simulate", help="fly a scenario on the verification model", allow_abbrev=False)
-    _record_given_options(sim)   # args.given: what --replay refuses (cmd_replay)
+    sim = sub.add_parser("simulate", help="fly a scenario on the verification model")
     sim.add_argument("--failed-rotor", type=rotor_or_all_arg, metavar="J|all",
                      help="the rotor that fails, or all: the four cases side by side "
                           "(healthy: the controller build's label)")
@@ -515,7 +530,7 @@ def build_parser():
                           "default: ideal")
     sim.add_argument("--replay", metavar="DIR", type=text_arg("--replay"),
                      help="fly flight --flight K of the campaign in DIR again, with its full log")
-    sim.add_argument("--flight", type=int, metavar="K", help="campaign flight index (with --replay)")
+    sim.add_argument("--flight", type=whole_arg("--flight", 0), metavar="K", help="campaign flight index (with --replay)")
     sim.add_argument("--target", metavar="X,Y,Z", help="hover target (m); outer and failure scenarios")
     sim.add_argument("--initial", metavar="STATE",
                      help="initial state: JSON list/object or key=value pairs, e.g. 'x=1,z=3,r=2'")

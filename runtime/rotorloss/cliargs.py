@@ -30,11 +30,15 @@ class Parser(argparse.ArgumentParser):
     argparse checks the required options before it looks at what is left
     over, so ``info --failed`` (an unknown option, no ``--failed-rotor``)
     would say that ``--failed-rotor`` is required and never mention the
-    mistyped option.  Here the command line is first parsed with nothing
-    required; anything left over is refused by name, then the real parse
-    runs (and reports what is missing).  Options are never abbreviated
-    (``--wor 3`` is not ``--workers 3``).  ``error`` is left to subclasses.
+    mistyped option.  Here the outermost parse first runs with nothing
+    required anywhere in the tree of subcommands; anything left over is
+    refused by name, then the real parse runs (and reports what is missing).
+    The subcommands' own parses, inside the outer one, are plain.  Options are
+    never abbreviated (``--wor 3`` is not ``--workers 3``).  ``error`` is left
+    to subclasses.
     """
+
+    _depth = 0   # parses of a Parser under way (a subcommand's runs inside its parent's)
 
     def __init__(self, *args, allow_abbrev=False, **kwargs):
         super().__init__(*args, allow_abbrev=allow_abbrev, **kwargs)
@@ -42,18 +46,38 @@ class Parser(argparse.ArgumentParser):
     def parse_known_args(self, args=None, namespace=None):
         import sys
         args = list(sys.argv[1:] if args is None else args)
-        required = [a for a in self._actions if a.required]
-        if required:
+        head = args[:args.index("--")] if "--" in args else args
+        if Parser._depth or "-h" in head or "--help" in head:   # (help shows the real usage, and exits)
+            return super().parse_known_args(args, namespace)
+        Parser._depth += 1
+        try:
+            required = [a for a in _actions_of_tree(self) if a.required]
             for a in required:
                 a.required = False
             try:
-                _, extras = super().parse_known_args(args, None)
+                _, extras = super().parse_known_args(list(args), None)
             finally:
                 for a in required:
                     a.required = True
             if extras:
                 self.error(f"unrecognized arguments: {' '.join(extras)}")
-        return super().parse_known_args(args, namespace)
+            return super().parse_known_args(args, namespace)
+        finally:
+            Parser._depth -= 1
+
+
+def _actions_of_tree(parser, seen=None):
+    """Every action of ``parser`` and of its subcommands' parsers, once."""
+    seen = set() if seen is None else seen
+    if id(parser) in seen:
+        return []
+    seen.add(id(parser))
+    out = list(parser._actions)
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sub in a.choices.values():
+                out += _actions_of_tree(sub, seen)
+    return out
 
 
 def join_negative_values(argv, value_options):
@@ -125,6 +149,25 @@ def number_arg(name, key=None, unit="", sign=None):
             return check_range(name, v, key, unit) if key else v
         except (UsageError, LimitError) as e:
             raise argparse.ArgumentTypeError(str(e)) from None
+    return parse
+
+
+_WHOLE = re.compile(r"\+?\d+", re.ASCII)
+
+
+def whole_arg(name, minimum, maximum=None):
+    """argparse type: a whole number written in ASCII digits (not ``1_0``, not
+    ``１``, not ``1.0``) within [minimum, maximum]."""
+    def parse(text):
+        t = text.strip()
+        if len(text) > MAX_VALUE_CHARS or not _WHOLE.fullmatch(t):
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {_show(text)}")
+        v = int(t)
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {minimum}, got {v}")
+        if maximum is not None and v > maximum:
+            raise argparse.ArgumentTypeError(f"{name} must be <= {maximum}, got {v}")
+        return v
     return parse
 
 

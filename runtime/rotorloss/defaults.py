@@ -22,5 +22,6 @@ def check_rate(rate_hz, crossover):
     crossover (rad/s), the rule of its discretization (Tustin, prewarped
     there): cheap, so the command line says it before any design work."""
     if 2 * math.pi * rate_hz < 10 * crossover:
+        need = math.ceil(10 * crossover / (2 * math.pi) * 10) / 10   # rounded up: the rate named passes
         raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
-                         f"({crossover:g} rad/s needs >= {10 * crossover / (2 * math.pi):.1f} Hz)")
+                         f"({crossover:g} rad/s needs >= {need:g} Hz)")

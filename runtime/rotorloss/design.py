@@ -127,8 +127,6 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
                          "has its own weights)")
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
-    if vehicle.f_min > 0:
-        warn_thrust_floor(vehicle)
     outer = outer or OuterLoopDesign()
     nominal = nominal or NominalDesign()
     detector = detector or DetectorDesign()
@@ -198,17 +196,26 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
                   outer=outer, nominal=nominal, detector=detector, struct=D, r_bar=tuple(r_bars))
 
 
-def warn_thrust_floor(vehicle: Vehicle):
-    """Say (a RuntimeWarning) that a thrust floor f_min > 0 is outside what the
-    fault-tolerant law is designed for: it parks the rotor opposite the
-    failed one at 0 N (its spinning hover needs that rotor at exactly 0), so
-    the floor leaves a torque l f_min it cannot cancel (docs/robustness.md,
-    "A thrust floor": the paper's vehicle ends 0.11 m off target at 0.002 N
-    and is lost at 0.05 N)."""
-    import warnings
-    warnings.warn(f"f_min = {vehicle.f_min:g} N > 0: the fault-tolerant law parks the rotor opposite the failed "
-                  f"one at 0 N, and its floor leaves a torque l f_min = {vehicle.l * vehicle.f_min:.3g} N m it "
-                  "cannot cancel: expect an offset or a loss (docs/robustness.md, \"A thrust floor\")", RuntimeWarning, stacklevel=3)
+def thrust_floor_warning(**vehicles):
+    """The warning for a thrust floor f_min > 0 among ``vehicles`` (role ->
+    Vehicle, e.g. design=..., plant=...), or None: the fault-tolerant law
+    parks the rotor opposite the failed one at 0 N (its spinning hover needs
+    that rotor at exactly 0), so a floor leaves a torque l f_min it cannot
+    cancel (docs/robustness.md, "A thrust floor": the paper's vehicle ends
+    0.11 m off target at 0.002 N and is lost at 0.05 N).  The command line
+    says it once, after its checks, for the scenarios with a failed rotor."""
+    present = {role: v for role, v in vehicles.items() if v is not None}
+    floors = {}
+    for role, v in present.items():
+        if v.f_min > 0:
+            floors.setdefault((v.f_min, v.l), []).append(role)
+    if not floors:
+        return None
+    (f_min, l), roles = max(floors.items())
+    whose = f" (the {' and '.join(roles)} vehicle{'s' if len(roles) > 1 else ''})" if len(present) > 1 else ""
+    return (f"f_min = {f_min:g} N{whose} > 0: the fault-tolerant law parks the rotor "
+            f"opposite the failed one at 0 N, and the floor leaves a torque l f_min = {l * f_min:.3g} N m it "
+            "cannot cancel: expect an offset or a loss (docs/robustness.md, \"A thrust floor\")")
 
 
 def scheduled_vehicle(vehicle: Vehicle, rho):
@@ -220,6 +227,16 @@ def scheduled_vehicle(vehicle: Vehicle, rho):
     a hover spin above MAX_SPIN_RATE) is refused in the terms of the
     vehicle the user gave (:func:`scheduled_vehicles` says which k_r fits)."""
     return scheduled_vehicles(vehicle, (rho,))[0]
+
+
+def _rounded(x, up):
+    """``x`` to 4 significant digits, rounded inward (up for a lower bound):
+    the range a message names must itself fit."""
+    text = f"{x:.4g}"
+    if (float(text) < x) if up else (float(text) > x):
+        step = 10.0 ** (math.floor(math.log10(abs(x))) - 3)
+        text = f"{float(text) + (step if up else -step):.4g}"
+    return text
 
 
 def scheduled_vehicles(vehicle: Vehicle, sched):
@@ -235,13 +252,14 @@ def scheduled_vehicles(vehicle: Vehicle, sched):
             top, bottom = max(sched), min(sched)
             kr_lo = max(lo * top, vehicle.m * vehicle.g * vehicle.d * top / MAX_SPIN_RATE)
             kr_hi = hi * bottom
-            fits = (f"a kr within [{kr_lo:.4g}, {kr_hi:.4g}] N m s fits them all" if kr_lo <= kr_hi
-                    else "no kr fits them all")
+            span = f"the designs span {bottom:g} to {top:g} times it; " if top != bottom else ""
+            fits = (f"a kr within [{_rounded(kr_lo, up=True)}, {_rounded(kr_hi, up=False)}] N m s fits "
+                    f"{'them all' if span else 'it'}"
+                    if kr_lo <= kr_hi else f"no kr fits {'them all' if span else 'it'}")
             raise VehicleError(
-                f"vehicle {vehicle.name!r}: kr = {vehicle.kr:g} N m s leaves no fault-tolerant design at "
-                f"{rho:g} times its hover spin (the inner loop is scheduled at {bottom:g} to {top:g} times it, "
-                f"each design on kr / rho; {fits}): with kr / {rho:g} = {vehicle.kr / rho:.4g} N m s, {e}"
-            ) from None
+                f"the design vehicle's kr = {vehicle.kr:g} N m s leaves no fault-tolerant design at {rho:g} "
+                f"times its hover spin, which is designed on kr / {rho:g} = {vehicle.kr / rho:.4g} N m s: "
+                f"{e} ({span}{fits})") from None
     return out
 
 

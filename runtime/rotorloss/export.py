@@ -18,6 +18,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -147,7 +148,12 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
         raise ExportError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
     if design is None:
         from .defaults import PARKED_PREWARP, check_rate
-        check_rate(rate_hz, PARKED_PREWARP)   # the bundle flies the parked-rotor loop; before the design work
+        from .outer_design import OuterLoopDesign
+        try:   # the bundle flies the parked-rotor loop; before the design work
+            check_rate(rate_hz, PARKED_PREWARP)
+            OuterLoopDesign().check_rate(rate_hz)
+        except ValueError as e:
+            raise ExportError(str(e)) from None
     out = _check_out(out_dir)
     laws = law_dir(precision)
     if design is None:
@@ -227,7 +233,7 @@ def _rate(text):
 def register(subparsers):
     """Add ``export`` to the CLI's subparsers."""
     p = subparsers.add_parser("export", help="write the onboard controller as a C99 firmware bundle",
-                              description=__doc__.splitlines()[0], allow_abbrev=False)
+                              description=__doc__.splitlines()[0])
     p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
     p.add_argument("--rate", type=_rate, default=1000.0, metavar="HZ",
                    help="controller rate in Hz (default 1000)")
@@ -244,6 +250,10 @@ def run(args):
     _check_out(args.out)  # before the design work: bad input fails fast
     vehicle = Vehicle.from_toml(args.vehicle) if args.vehicle else Vehicle.paper()
     out = export_bundle(args.out, vehicle=vehicle, rate_hz=args.rate, precision=args.precision)
+    from .design import thrust_floor_warning
+    floor = thrust_floor_warning(design=vehicle)
+    if floor:
+        print(f"rotorloss: warning: {floor}", file=sys.stderr)
     caps = ", ".join(f"{k}={v}" for k, v in sorted(json.loads((out / MANIFEST).read_text())
                                                     ["capacities"].items()))
     print(f"wrote {out}: {args.precision} controller at {args.rate:g} Hz ({caps}); "

@@ -121,10 +121,10 @@ def whole_periods(duration, rate_hz, option="--duration"):
     if samples < 1:
         raise LimitError(f"{option} {shown(duration)} s is shorter than one controller period ({period:g} s)")
     if abs(periods - samples) > 1e-6 + 1e-12 * periods:
-        below, above = math.floor(periods), math.ceil(periods)
-        raise LimitError(f"{option} {shown(duration)} s is {periods:.6g} controller periods of {period:g} s; "
-                         f"it must be a whole number of them, e.g. {shown(below / rate_hz)} or "
-                         f"{shown(above / rate_hz)} s")
+        near = sorted({max(1, math.floor(periods)), math.ceil(periods)})
+        raise LimitError(f"{option} {shown(duration)} s is {periods:.12g} controller periods of {period:g} s; "
+                         f"it must be a whole number of them, e.g. "
+                         + " or ".join(shown(n / rate_hz) for n in near) + " s")
     return samples
 
 

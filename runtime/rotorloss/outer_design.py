@@ -172,6 +172,15 @@ class OuterLoopDesign:
                 "descent_accel": self.descent_accel,
                 "int_zone_xy": self.int_zone_xy, "ref_washout": self.ref_washout}
 
+    def check_rate(self, rate_hz):
+        """Refuse a controller rate too slow for the weight's estimate: its time
+        constant ``weight_time`` must be at least half a sample (cheap: the
+        command line checks it before any design work)."""
+        if 2.0 * self.weight_time * rate_hz < 1.0:
+            raise ValueError(f"controller rate {rate_hz:g} Hz is too slow for the weight's estimate: its "
+                             f"weight_time ({self.weight_time:g} s) must be at least half a sample "
+                             f"({0.5 / rate_hz:g} s at {rate_hz:g} Hz; >= {0.5 / self.weight_time:g} Hz)")
+
     def ceiling(self, f_max, rate_hz, outer_every, f_min=0.0):
         """The learned ceiling's C configuration (validated; one-line ValueError):
         the rl_design.ceil_* fields for a vehicle of ``f_min``..``f_max`` flown
@@ -199,9 +208,7 @@ class OuterLoopDesign:
         for name, top in (("ceiling_window", 10.0), ("weight_time", 60.0)):
             if getattr(self, name) > top:
                 raise ValueError(f"{name} must be at most {top:g} s, got {getattr(self, name)!r}")
-        if 2.0 * self.weight_time * rate_hz < 1.0:
-            raise ValueError(f"weight_time ({self.weight_time:g} s) must be at least half a sample "
-                             f"({0.5 / rate_hz:g} s at {rate_hz:g} Hz)")
+        self.check_rate(rate_hz)
         Ts = 1.0 / rate_hz
         block = outer_every * max(1, int(round(self.ceiling_window * rate_hz / outer_every)))
         return {"ceil_enable": 1, "ceil_block": block, "ceil_start": outer_every // 2,

@@ -6,11 +6,10 @@ its own: ``python -m rotorloss.campaign ...``.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 
-from ..cliargs import Parser
-from .dispersions import DispersionError, load, parse_grid
+from ..cliargs import positive_arg, text_arg, whole_arg
+from .dispersions import load, parse_grid
 from ..outer_design import CONTROLLERS
 from .plan import ROTORS, SCENARIOS, CampaignError, Plan, vehicle_mapping
 
@@ -19,32 +18,6 @@ DEFAULTS = {"scenario": "failure", "failed_rotor": "all", "n": 1000, "dispersion
 
 
 MAX_WORKERS = 256   # local worker processes: more would only exhaust the machine
-
-
-def _int(name, minimum, maximum=None):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"{name} must be >= {minimum}, got {v}")
-        if maximum is not None and v > maximum:
-            raise argparse.ArgumentTypeError(f"{name} must be <= {maximum}, got {v}")
-        return v
-    return parse
-
-
-def _positive(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (v > 0 and v < float("inf")):
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
-        return v
-    return parse
 
 
 def register(subparsers):
@@ -58,22 +31,23 @@ def register(subparsers):
                    help=f"{'|'.join(SCENARIOS)}, or several comma-separated (default {DEFAULTS['scenario']})")
     p.add_argument("--failed-rotor", dest="failed_rotor", metavar="all|J",
                    help="all, one rotor 1..4, or several comma-separated (default all)")
-    p.add_argument("--n", type=_int("--n", 1), metavar="N",
+    p.add_argument("--n", type=whole_arg("--n", 1), metavar="N",
                    help="flights per failed rotor and scenario (with --grid: per grid point; "
                         f"default {DEFAULTS['n']}, with --grid 1)")
-    p.add_argument("--dispersions", metavar="FILE|PRESET",
+    p.add_argument("--dispersions", metavar="FILE|PRESET", type=text_arg("--dispersions"),
                    help="dispersion TOML file or preset: tolerance10, tolerance20, ideal "
                         f"(default {DEFAULTS['dispersions']})")
     p.add_argument("--grid", action="append", metavar="KEY=LO:HI:N",
                    help="fly a map over KEY instead of drawing it (repeatable)")
-    p.add_argument("--seed", type=_int("--seed", 0), metavar="S", help=f"default {DEFAULTS['seed']}")
-    p.add_argument("--duration", type=_positive("--duration"), metavar="S",
+    p.add_argument("--seed", type=whole_arg("--seed", 0), metavar="S", help=f"default {DEFAULTS['seed']}")
+    p.add_argument("--duration", type=positive_arg("--duration"), metavar="S",
                    help=f"seconds per flight (default {DEFAULTS['duration']:g})")
-    p.add_argument("--vehicle", metavar="FILE", help="design vehicle TOML (default: the paper's)")
-    p.add_argument("--workers", type=_int("--workers", 1, MAX_WORKERS), metavar="N",
+    p.add_argument("--vehicle", metavar="FILE", type=text_arg("--vehicle"),
+                   help="design vehicle TOML (default: the paper's)")
+    p.add_argument("--workers", type=whole_arg("--workers", 1, MAX_WORKERS), metavar="N",
                    help=f"local worker processes (default: all cores; at most {MAX_WORKERS})")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="fly on a dask.distributed cluster")
-    p.add_argument("--time-limit", dest="time_limit", type=_positive("--time-limit"), default=300.0,
+    p.add_argument("--time-limit", dest="time_limit", type=positive_arg("--time-limit"), default=300.0,
                    metavar="S", help="wall time after which a flight is recorded as an error (default 300)")
     p.add_argument("--detector", action="store_true",
                    help="failure scenario: the onboard detector decides the hand-over (the drawn "
@@ -170,6 +144,12 @@ def run(args):
     summary = run_campaign(plan, args.out, workers=args.workers, scheduler=args.scheduler,
                            resume=args.resume, time_limit=args.time_limit, progress=not args.quiet,
                            figures=not args.no_figures, overrides=overrides)
+    if plan is not None and any(s != "healthy" for s in plan.scenarios):
+        from ..design import thrust_floor_warning   # (the true vehicles keep the design's f_min)
+        from ..vehicle import Vehicle
+        floor = thrust_floor_warning(design=Vehicle(**plan.design))
+        if floor:
+            print(f"rotorloss: warning: {floor}", file=sys.stderr)
     _print(summary, args.out)
     return 0
 
@@ -190,26 +170,15 @@ def _print(summary, out):
                 f"{e['quantity']} ({e['mutual_information_bits']:.3f} bit)" for e in top))
 
 
-class _Parser(Parser):
-    def error(self, message):
-        raise CampaignError(message)
-
-
 def main(argv=None):
-    """``python -m rotorloss.campaign``: the campaign command on its own."""
-    from ..vehicle import VehicleError
-    parser = _Parser(prog="rotorloss")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    register(sub)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] != "campaign":
-        argv = ["campaign", *argv]
-    try:
-        args = parser.parse_args(argv)
-        return args.func(args)
-    except (CampaignError, DispersionError, VehicleError, ValueError, OSError) as e:
-        print(f"rotorloss: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("rotorloss: interrupted; finished flights are stored (--resume to finish)", file=sys.stderr)
-        return 130
+    """``python -m rotorloss.campaign ...``: ``rotorloss campaign ...`` itself,
+    through the same command line (its parser, one-line errors, exit codes
+    and signal handling); a leading ``campaign`` is optional."""
+    from .. import cli
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] != "campaign":
+        args = ["campaign", *args]
+    if argv is None:   # as the program: the CLI's own handling of SIGINT/SIGTERM
+        sys.argv = [sys.argv[0], *args]
+        return cli.main()
+    return cli.main(args)

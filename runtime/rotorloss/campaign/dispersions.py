@@ -168,6 +168,9 @@ def parse_entry(source, table, key, value):
         lo, hi = (float(a) for a in arg)
         if lo > hi:
             raise DispersionError(f"{where}: uniform [lo, hi] needs lo <= hi, got [{lo:g}, {hi:g}]")
+        if key in INTEGER_KEYS and not all(abs(x) <= 2 ** 53 and float(x).is_integer() for x in (lo, hi)):
+            raise DispersionError(f"{where}: {key} is a whole number: uniform [lo, hi] needs whole bounds, "
+                                  f"got [{lo:g}, {hi:g}]")
         _check_range(source, table, key, lo, hi)
         return Dispersion(table, key, "uniform", (lo, hi))
     if table != "vehicle":

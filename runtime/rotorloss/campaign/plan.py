@@ -87,8 +87,22 @@ class Plan:
             whole_periods(self.duration, DEFAULT_RATE)   # the campaign's controller rate
         except LimitError as e:
             raise CampaignError(str(e)) from None
-        Vehicle(**self.design)  # a design vehicle that can be flown
+        self._check_design_vehicle()
         self._check_feasible()
+
+    def _check_design_vehicle(self):
+        """A design vehicle that can be flown and designed on: a vehicle, and
+        one that leaves every scheduled fault-tolerant design of the
+        controller a vehicle (before any flight, not as each flight's error)."""
+        from ..design import scheduled_vehicles
+        from ..outer_design import controller_designs
+        from ..vehicle import VehicleError
+        design = Vehicle(**self.design)
+        outer, _ = controller_designs(self.controller)
+        try:
+            scheduled_vehicles(design, outer.schedule)
+        except VehicleError as e:
+            raise CampaignError(f"--vehicle: {e}") from None
 
     def _check_feasible(self):
         """Refuse what no flight of this plan could fly (before any flight)."""

@@ -59,53 +59,55 @@ def open_campaign(plan, out, resume=False, overrides=None):
     if resume:
         if not (out / DB_NAME).exists():
             raise CampaignError(f"--resume: {out} holds no campaign ({DB_NAME} not found)")
-        store = Store(out, lock=True, validate=Plan.from_json)
-    else:
-        _check_new_out(out)
-        out.mkdir(parents=True, exist_ok=True)
-        store = Store(out, create=True, lock=True)
-    stored = store.plan_json()
-    if resume:
-        if stored is None:
-            store.close()
-            raise CampaignError(f"--resume: {out / DB_NAME} holds no campaign plan")
-        candidate = plan
-        if candidate is None and overrides:
-            from dataclasses import replace
-            fields = dict(overrides)
-            base = Plan.from_json(stored)
-            if fields.pop("detector", False):  # --detector: the detector's constant added
-                from .dispersions import Dispersion
-                fields["dispersions"] = {**fields.get("dispersions", base.dispersions),
-                                         "detector": Dispersion("scenario", "detector", "constant", (1,))}
-            elif "dispersions" in fields and "detector" in base.dispersions:
-                # --dispersions without --detector: the stored campaign's detector is not compared
-                fields["dispersions"] = {**fields["dispersions"], "detector": base.dispersions["detector"]}
-            candidate = replace(base, **fields)
-        if candidate is not None:
-            skip = {"world": None, "controller_designs": None}  # (checked below, with their own message)
-            diff = _differences({**candidate.to_json(), **skip}, {**stored, **skip})
-            if diff:
-                store.close()
-                raise CampaignError(f"--resume: the options differ from the stored campaign in "
-                                    f"{', '.join(diff)}")
-        plan = Plan.from_json(stored)
-        diff = _differences(plan.to_json()["controller_designs"], stored.get("controller_designs"))
-        if diff:
-            store.close()
-            what = (", ".join(diff) if stored.get("controller_designs") is not None
-                    else "not recorded by the build that began it")
-            raise CampaignError(f"--resume: the campaign was flown with another '{plan.controller}' "
-                                f"controller than this build's ({what}); finish it with the build "
-                                "that began it")
-        other = _other_world(stored)
-        if other:
-            store.close()
-            raise CampaignError(f"--resume: the campaign was flown in {other}; finish it with the "
-                                "build that began it")
-    else:
-        store.save_plan(plan.to_json())
+        with Store(out, readonly=True, validate=Plan.from_json) as look:   # compared before any write
+            stored = look.plan_json()
+        plan = _resumed_plan(out, stored, plan, overrides)
+        return Store(out, lock=True, validate=Plan.from_json), plan
+    _check_new_out(out)
+    out.mkdir(parents=True, exist_ok=True)
+    store = Store(out, create=True, lock=True)
+    store.save_plan(plan.to_json())
     return store, plan
+
+
+def _resumed_plan(out, stored, plan, overrides):
+    """The stored plan of a campaign to resume, or a CampaignError when the
+    given ``plan`` or ``overrides`` differ from it, or when this build flies
+    another controller or world than the one that began it."""
+    if stored is None:
+        raise CampaignError(f"--resume: {out / DB_NAME} holds no campaign plan")
+    candidate = plan
+    if candidate is None and overrides:
+        from dataclasses import replace
+        fields = dict(overrides)
+        base = Plan.from_json(stored)
+        if fields.pop("detector", False):  # --detector: the detector's constant added
+            from .dispersions import Dispersion
+            fields["dispersions"] = {**fields.get("dispersions", base.dispersions),
+                                     "detector": Dispersion("scenario", "detector", "constant", (1,))}
+        elif "dispersions" in fields and "detector" in base.dispersions:
+            # --dispersions without --detector: the stored campaign's detector is not compared
+            fields["dispersions"] = {**fields["dispersions"], "detector": base.dispersions["detector"]}
+        candidate = replace(base, **fields)
+    if candidate is not None:
+        skip = {"world": None, "controller_designs": None}  # (checked below, with their own message)
+        diff = _differences({**candidate.to_json(), **skip}, {**stored, **skip})
+        if diff:
+            raise CampaignError(f"--resume: the options differ from the stored campaign in "
+                                f"{', '.join(diff)}")
+    plan = Plan.from_json(stored)
+    diff = _differences(plan.to_json()["controller_designs"], stored.get("controller_designs"))
+    if diff:
+        what = (", ".join(diff) if stored.get("controller_designs") is not None
+                else "not recorded by the build that began it")
+        raise CampaignError(f"--resume: the campaign was flown with another '{plan.controller}' "
+                            f"controller than this build's ({what}); finish it with the build "
+                            "that began it")
+    other = _other_world(stored)
+    if other:
+        raise CampaignError(f"--resume: the campaign was flown in {other}; finish it with the "
+                            "build that began it")
+    return plan
 
 
 def _check_flyable(specs):
@@ -215,7 +217,7 @@ def replay(directory, k):
     path = Path(directory) / DB_NAME
     if not path.exists():
         raise CampaignError(f"--replay: {directory} holds no campaign ({DB_NAME} not found)")
-    with Store(directory, validate=Plan.from_json) as store:
+    with Store(directory, readonly=True, validate=Plan.from_json) as store:   # a replay writes nothing
         stored = store.plan_json()
         plan = Plan.from_json(stored)
         if not (isinstance(k, int) and 0 <= k < plan.n_flights):

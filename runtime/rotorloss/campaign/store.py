@@ -7,7 +7,6 @@ exactly the flights that are missing, and ``replay`` needs nothing else.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import sqlite3
@@ -41,27 +40,32 @@ def _check_existing(path, validate=None):
     """An existing file must be a sound campaign database holding a plan
     (``validate(plan)`` accepts it, when given); it is read, not changed.
 
-    A read-only look at a database in WAL mode makes SQLite create its
-    ``-wal`` and ``-shm`` files beside it; those this look created (absent
-    before, the ``-wal`` still empty) are removed again, so a refused file is
-    left exactly as it was found."""
-    sidecars = [Path(f"{path}-wal"), Path(f"{path}-shm")]
-    before = {p for p in sidecars if os.path.lexists(p)}
-    try:
-        _read_check(path, validate)
-    finally:
-        wal = sidecars[0]
-        if wal not in before and not (wal.is_file() and wal.stat().st_size > 0):
-            for p in sidecars:
-                if p not in before and p.is_file() and not p.is_symlink():
-                    with contextlib.suppress(OSError):
-                        p.unlink()
+    A read-only connection to a database in WAL mode makes SQLite create its
+    ``-wal`` and ``-shm`` files beside it. When neither is there (the file is
+    whole: no writer has it open and nothing waits to be checkpointed) the
+    look opens it as immutable, which creates neither, so a refused file is
+    left exactly as it was found. When they are there they are read as they
+    are (a campaign killed with ``kill -9`` keeps flights in its ``-wal``);
+    nothing is ever deleted, so no other process's files can go missing."""
+    _read_check(path, validate)
+
+
+def _readonly_uri(path):
+    """The URI of a read-only connection to ``path`` (the file a link names:
+    SQLite keeps the sidecars beside it): immutable when the file is whole,
+    no ``-shm`` and no ``-journal`` beside it and no ``-wal`` or an empty one,
+    so that SQLite creates none."""
+    real = Path(path).resolve()
+    wal = Path(f"{real}-wal")
+    whole = (not any(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal"))
+             and (not os.path.lexists(wal) or (wal.is_file() and wal.stat().st_size == 0)))
+    return f"file:{quote(str(real))}?mode=ro" + ("&immutable=1" if whole else "")
 
 
 def _read_check(path, validate):
     """:func:`_check_existing`'s reading (through a read-only connection)."""
     try:
-        db = sqlite3.connect(f"file:{quote(str(Path(path).resolve()))}?mode=ro", uri=True, timeout=30)
+        db = sqlite3.connect(_readonly_uri(path), uri=True, timeout=30)
         try:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             row = (db.execute("SELECT value FROM meta WHERE key = 'plan'").fetchone()
@@ -70,7 +74,7 @@ def _read_check(path, validate):
                 raise StoreError(f"{path} is not a campaign database (it holds no campaign plan)")
             check = db.execute("PRAGMA quick_check").fetchone()[0]
             if check != "ok":
-                raise StoreError(f"{path} is damaged (SQLite's check: {check})")
+                raise StoreError(f"{path} is damaged (SQLite's check: {' '.join(str(check).split())[:200]})")
             for flight, spec, result in db.execute("SELECT flight, spec, result FROM flights"):
                 try:   # every stored row readable (SQLite checks the structure, not the text)
                     json.loads(spec)
@@ -94,19 +98,27 @@ class Store:
     left unchanged when it is not one), or a new one (``create``).
 
     ``validate(plan_json)`` (e.g. ``Plan.from_json``) must accept an existing
-    campaign's plan before anything is written to its file.
+    campaign's plan before anything is written to its file.  ``readonly``
+    opens an existing campaign to be read and never written (a replay, or
+    the comparison a ``--resume`` makes before it may write).
     With ``lock`` the campaign is locked for this process (an exclusive
     ``flock`` on the database file, released on close): a second process
     that would fly the same campaign is refused instead of colliding with
     this one's flights."""
 
-    def __init__(self, directory, create=False, lock=False, validate=None):
+    def __init__(self, directory, create=False, lock=False, validate=None, readonly=False):
         self.path = Path(directory) / DB_NAME
         self._lock = None
         if not create:
             if not self.path.is_file():
                 raise StoreError(f"{Path(directory)} holds no campaign ({DB_NAME} not found)")
             _check_existing(self.path, validate)
+        if readonly:   # a look that writes nothing: no journal mode, no schema, no sidecars of its own
+            try:
+                self.db = sqlite3.connect(_readonly_uri(self.path), uri=True, timeout=30)
+            except sqlite3.Error as e:
+                raise StoreError(f"cannot open {self.path} ({e})") from None
+            return
         if lock:  # before SQLite opens the file: closing our descriptor later drops no lock of its
             self._take_lock()
         try:
