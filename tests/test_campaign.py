@@ -640,3 +640,78 @@ def test_a_campaign_with_a_thrust_floor_warns_once_in_one_line(tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stderr.splitlines() == [p.stderr.strip()], p.stderr     # one line: no worker's own
     assert p.stderr.startswith("rotorloss: warning: f_min = 0.01 N > 0: ")
+
+
+def test_ctrl_c_to_the_process_group_is_one_line(tmp_path):
+    """A terminal's Ctrl-C reaches every process of the group: the campaign's
+    process answers with one line (exit 130), its workers say nothing (they
+    ignore SIGINT), and the stored flights stay (--resume finishes them)."""
+    out = tmp_path / "c"
+    args = [PY, "-m", "rotorloss.campaign", "--scenario", "failure", "--failed-rotor", "1", "--n", "40",
+            "--duration", "6", "--workers", "2", "--quiet", "--no-figures", "--out", str(out)]
+
+    def own_group_with_default_sigint():
+        os.setpgid(0, 0)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)   # (a background job may start with it ignored)
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=own_group_with_default_sigint)
+    db = out / "campaign.sqlite"
+    deadline = time.monotonic() + 120
+    while len(_stored(db)) < 3 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["rotorloss: interrupted (SIGINT)"], err
+    assert 3 <= len(_stored(db)) < 40
+
+
+def _unprivileged():
+    """A command prefix that runs without root's power to write anywhere
+    (setpriv drops the capabilities), or [] for a user who has none."""
+    import shutil
+    if os.geteuid() != 0:
+        return []
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("root without setpriv: cannot make a directory unwritable to this process")
+    return [setpriv, "--bounding-set=-all", "--inh-caps=-all"]
+
+
+def test_a_resume_that_cannot_write_is_refused_before_any_flight(tmp_path):
+    """A campaign in a directory this process cannot write (here: mode 555):
+    its --resume is refused in one line before a flight is flown, the files
+    left as they were."""
+    out = tmp_path / "c"
+    run_campaign(small_plan(n=3), out, workers=1, progress=False, figures=False)
+    c = sqlite3.connect(out / "campaign.sqlite")
+    c.execute("DELETE FROM flights WHERE flight >= 2")   # flights left to fly
+    c.commit()
+    c.close()
+    before = _files(out)
+    out.chmod(0o555)
+    try:
+        p = subprocess.run([*_unprivileged(), PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures",
+                            "--workers", "1", "--out", str(out)], capture_output=True, text=True, cwd=ROOT,
+                           timeout=120)
+    finally:
+        out.chmod(0o755)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip().splitlines() == [p.stderr.strip()] and "cannot write in" in p.stderr, p.stderr
+    assert _files(out) == before
+
+
+def test_a_replay_never_writes_over_its_campaign(tmp_path, capsys):
+    """``simulate --replay D --flight K --out D --force`` (or --out a directory
+    that holds D) once replaced the campaign with the replay's two files."""
+    from rotorloss.cli import main
+    d = tmp_path / "holder" / "c"
+    run_campaign(small_plan(n=1), d, workers=1, progress=False, figures=False)
+    before = _files(d)
+    for out in (d, d.parent):
+        code = main(["simulate", "--replay", str(d), "--flight", "0", "--no-plots", "--out", str(out), "--force"])
+        err = capsys.readouterr().err
+        assert code == 2 and "is or holds the campaign it replays" in err, err
+        assert _files(d) == before
+    code = main(["simulate", "--replay", str(d), "--flight", "0", "--no-plots", "--out", str(tmp_path / "r")])
+    assert code in (0, 3) and (tmp_path / "r" / "trajectory.csv").is_file()

@@ -166,6 +166,10 @@ REFUSED = [
     (["campaign", "--duration", "1_0"], "--duration must be a number"),
     (["campaign", "--vehicle", ""], "--vehicle must not be empty"),
     (["campaign", "--dispersions", " "], "--dispersions must not be empty"),
+    (["campaign", "--failed-rotor", "\uff11"], "--failed-rotor must be 1, 2, 3, 4 or all"),
+    (["campaign", "--grid", "tau_motor=0:0.01:2_0"], "expected LO:HI:N"),
+    (["campaign", "--grid", "tau_motor=0:1_0e-3:2"], "expected LO:HI:N"),
+    (["campaign", "--seed", "-1"], "--seed must be >= 0, got -1"),
     (SIM + ["--replay", "somewhere", "--flight", "1_0"], "--flight must be a whole number"),
     # an unknown option is named, even when a required one is missing too
     (["info", "--failed"], "unrecognized arguments: --failed"),

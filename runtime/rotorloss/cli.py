@@ -413,6 +413,10 @@ def cmd_replay(args):
     from . import scenarios as sc
     from .campaign import replay
     out = _out_dir(args, f"out/replay-{Path(args.replay).name}-{args.flight}")
+    campaign_dir = Path(args.replay).resolve()
+    if out.resolve() == campaign_dir or out.resolve() in campaign_dir.parents:
+        raise UsageError(f"--out {out} is or holds the campaign it replays ({args.replay}); "
+                         "choose another --out")
     spec, result = replay(args.replay, args.flight)
     summary = sc.summarize_scenario(spec["scenario"], result)
     summary["scenario"] = spec["scenario"]

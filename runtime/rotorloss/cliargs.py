@@ -152,7 +152,7 @@ def number_arg(name, key=None, unit="", sign=None):
     return parse
 
 
-_WHOLE = re.compile(r"\+?\d+", re.ASCII)
+_WHOLE = re.compile(r"[+-]?\d+", re.ASCII)   # (a sign, so that "-1" meets the range check)
 
 
 def whole_arg(name, minimum, maximum=None):
@@ -162,6 +162,9 @@ def whole_arg(name, minimum, maximum=None):
         t = text.strip()
         if len(text) > MAX_VALUE_CHARS or not _WHOLE.fullmatch(t):
             raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {_show(text)}")
+        if len(t) > 40:   # (int() of thousands of digits is refused by Python itself)
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number of at most 40 digits, "
+                                             f"got {len(t)} characters")
         v = int(t)
         if v < minimum:
             raise argparse.ArgumentTypeError(f"{name} must be >= {minimum}, got {v}")

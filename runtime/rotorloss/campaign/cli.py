@@ -70,7 +70,7 @@ def _list(text, known, what):
     out = []
     for part in text.split(","):
         part = part.strip()
-        value = int(part) if part.isdigit() else part
+        value = int(part) if part.isascii() and part.isdigit() else part   # (not "１", not "٢")
         if value not in known:
             raise CampaignError(f"{what} must be {', '.join(map(str, known))} or all, got {part!r}")
         if value not in out:
@@ -144,12 +144,6 @@ def run(args):
     summary = run_campaign(plan, args.out, workers=args.workers, scheduler=args.scheduler,
                            resume=args.resume, time_limit=args.time_limit, progress=not args.quiet,
                            figures=not args.no_figures, overrides=overrides)
-    if plan is not None and any(s != "healthy" for s in plan.scenarios):
-        from ..design import thrust_floor_warning   # (the true vehicles keep the design's f_min)
-        from ..vehicle import Vehicle
-        floor = thrust_floor_warning(design=Vehicle(**plan.design))
-        if floor:
-            print(f"rotorloss: warning: {floor}", file=sys.stderr)
     _print(summary, args.out)
     return 0
 

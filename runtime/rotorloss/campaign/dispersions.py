@@ -260,9 +260,10 @@ def parse_grid(text):
         raise DispersionError(f"--grid: unknown quantity {key!r} (known: {', '.join(ALL_KEYS)})")
     parts = rng.split(":")
     try:
-        lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-        if len(parts) != 3:
+        from ..cliargs import _WHOLE, _float   # numbers as the docs write them: ASCII, no "1_0"
+        if len(parts) != 3 or not _WHOLE.fullmatch(parts[2].strip()):
             raise ValueError
+        lo, hi, n = _float(parts[0]), _float(parts[1]), int(parts[2])
     except (ValueError, IndexError):
         raise DispersionError(f"--grid {key}: expected LO:HI:N (numbers, N a whole number), got {rng!r}") from None
     if n > MAX_GRID_VALUES:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import importlib
 import multiprocessing as mp
 import os
+import signal
+import threading
 import time
 from contextlib import contextmanager
 from multiprocessing.connection import wait
@@ -32,13 +34,22 @@ WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_
 @contextmanager
 def _worker_environment():
     """os.environ with WORKER_THREADS' defaults while a worker process is started
-    (a spawned process reads them before it imports numpy); restored after."""
+    (a spawned process reads them before it imports numpy); restored after.
+
+    SIGINT is ignored while it starts, and the worker inherits that (Python
+    keeps an ignored SIGINT ignored): a terminal's Ctrl-C reaches the whole
+    process group, and only the campaign's process is to answer it (one
+    line; it stops the workers), not every worker with a traceback."""
     added = [k for k in WORKER_THREADS if k not in os.environ]
     for k in added:
         os.environ[k] = WORKER_THREADS[k]
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         yield
     finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
         for k in added:
             os.environ.pop(k, None)
 
@@ -51,6 +62,7 @@ def _resolve(name):
 def _worker(conn, fn_name):
     """Worker process: receive specs, send back ``fn(spec)``, until None (or
     until the campaign's process is gone: the pipe breaks, the worker ends quietly)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # (inherited already; the campaign's process answers it)
     fly = _resolve(fn_name)
     try:
         conn.send(("ready", None, None))

@@ -1,6 +1,7 @@
 """Run a campaign into a directory, resume it, replay one of its flights."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from . import flight as fl
@@ -62,12 +63,43 @@ def open_campaign(plan, out, resume=False, overrides=None):
         with Store(out, readonly=True, validate=Plan.from_json) as look:   # compared before any write
             stored = look.plan_json()
         plan = _resumed_plan(out, stored, plan, overrides)
+        _check_writable(out)
         return Store(out, lock=True, validate=Plan.from_json), plan
     _check_new_out(out)
     out.mkdir(parents=True, exist_ok=True)
     store = Store(out, create=True, lock=True)
     store.save_plan(plan.to_json())
     return store, plan
+
+
+def _warn_thrust_floor(plan, specs):
+    """Say once, before the first flight, that the design vehicle has a thrust
+    floor (design.thrust_floor_warning; the true vehicles keep its f_min),
+    when any flight has a failed rotor."""
+    if specs and any(s != "healthy" for s in plan.scenarios):
+        import sys
+        from ..design import thrust_floor_warning
+        from ..vehicle import Vehicle
+        floor = thrust_floor_warning(design=Vehicle(**plan.design))
+        if floor:
+            print(f"rotorloss: warning: {floor}", file=sys.stderr, flush=True)
+
+
+def _check_writable(out):
+    """A campaign to resume stores its flights, and writes its outputs, in
+    ``out``: refused before any flight when that cannot be done (a
+    directory or database others own, or mounted read-only)."""
+    import tempfile
+    db = out / DB_NAME
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".rotorloss-probe-", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+        with open(db, "r+b"):
+            pass
+    except OSError as e:
+        raise CampaignError(f"--resume: cannot write in {out} ({e.strerror or e}): its flights and "
+                            "outputs are stored there") from None
 
 
 def _resumed_plan(out, stored, plan, overrides):
@@ -175,6 +207,7 @@ def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_lim
         if specs is None:
             specs = [plan.spec(k) for k in range(plan.n_flights) if k not in done]
             _check_flyable(specs)
+        _warn_thrust_floor(plan, specs)
         flown = (run_dask(specs, scheduler, time_limit) if scheduler
                  else run_local(specs, workers, time_limit))
         _progress_loop(store, flown, plan.n_flights, len(done), progress)

@@ -85,6 +85,11 @@ def _read_check(path, validate):
         finally:
             db.close()
     except sqlite3.Error as e:
+        real = Path(path).resolve()
+        if "immutable=1" not in _readonly_uri(path) and not os.path.lexists(f"{real}-shm") \
+                and not os.access(real.parent, os.W_OK):
+            raise StoreError(f"{path} cannot be read here: its -wal holds flights, and SQLite must create "
+                             f"its -shm beside it, in {real.parent}, which cannot be written ({e})") from None
         raise StoreError(f"{path} is not a campaign database ({e})") from None
     if validate is not None:
         try:
@@ -131,6 +136,9 @@ class Store:
             self.db.execute("PRAGMA synchronous=NORMAL")
             self.db.executescript(_SCHEMA)
             self.db.commit()
+        except sqlite3.Error as e:   # e.g. a read-only file or directory
+            self.close()
+            raise StoreError(f"cannot write to {self.path} ({e})") from None
         except BaseException:
             self.close()
             raise
