@@ -62,7 +62,6 @@ def _resolve(name):
 def _worker(conn, fn_name):
     """Worker process: receive specs, send back ``fn(spec)``, until None (or
     until the campaign's process is gone: the pipe breaks, the worker ends quietly)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # (inherited already; the campaign's process answers it)
     fly = _resolve(fn_name)
     try:
         conn.send(("ready", None, None))
