@@ -486,9 +486,14 @@ def test_resume_compares_only_the_options_given(tmp_path):
         assert p.returncode == 0, (opts, p.stderr)
     p = resume("--seed", "12")
     assert p.returncode == 2 and p.stderr.count("\n") == 1
-    assert p.stderr.rstrip().endswith("differ from the stored campaign in seed")
+    # named as the options a user types, with both values
+    assert p.stderr.rstrip().endswith("differ from the stored campaign in --seed (stored 11, given 12)")
     p = resume("--seed", "11", "--duration", "3")
-    assert p.returncode == 2 and p.stderr.rstrip().endswith("in duration")
+    assert p.returncode == 2 and p.stderr.rstrip().endswith("in --duration (stored 2.0, given 3.0)")
+    v = out.parent / "kr.toml"
+    v.write_text('extends = "paper"\nname = "paper"\nkr = 0.0061\n')
+    p = resume("--vehicle", str(v), "--detector")
+    assert p.returncode == 2 and p.stderr.rstrip().endswith("in --detector, --vehicle (kr)"), p.stderr
 
 
 def test_a_new_campaigns_directory_is_checked_before_its_flights(tmp_path):
@@ -589,7 +594,7 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
     assert {"campaign.sqlite-wal", "campaign.sqlite-shm"} <= set(_files(frozen))
     for d in (good, journal, frozen):
         before = _files(d)
-        with pytest.raises(ValueError, match="the options differ from the stored campaign in seed"):
+        with pytest.raises(ValueError, match=r"the options differ from the stored campaign in --seed \(stored"):
             run_campaign(None, d, resume=True, progress=False, figures=False, overrides={"seed": 8})
         assert _files(d) == before, d.name
         replay(d, 0)

@@ -20,6 +20,32 @@ def _differences(a, b, prefix=""):
     return [] if a == b else [prefix.rstrip(".")]
 
 
+# the options that set each field of a stored plan (what a --resume names)
+_OPTION_OF = {"scenarios": "--scenario", "rotors": "--failed-rotor", "n": "--n", "seed": "--seed",
+              "duration": "--duration", "dispersions": "--dispersions", "grid": "--grid",
+              "design": "--vehicle", "controller": "--controller"}
+
+
+def _named_differences(paths, given, stored):
+    """The differing plan fields as the options a user types: a number with
+    its two values (``--seed (stored 7, given 8)``), a table with its keys
+    (``--vehicle (kr, name)``); the detector's entry is ``--detector``."""
+    out, nested = [], {}
+    for path in paths:
+        top, _, rest = path.partition(".")
+        if top == "dispersions" and rest.split(".")[0] == "detector":
+            out.append("--detector")
+        elif rest:
+            nested.setdefault(top, []).append(rest.split(".")[0])
+        else:
+            option = _OPTION_OF.get(top, top)
+            a, b = stored.get(top), given.get(top)
+            out.append(f"{option} (stored {a}, given {b})" if not isinstance(a, (dict, list)) else option)
+    for top, keys in nested.items():
+        out.append(f"{_OPTION_OF.get(top, top)} ({', '.join(dict.fromkeys(keys))})")
+    return list(dict.fromkeys(out))
+
+
 def _other_world(stored):
     """'another world (...) than this build's (...)' when the stored plan's
     world is not this build's (a plan without one: the world before), else None."""
@@ -123,10 +149,11 @@ def _resumed_plan(out, stored, plan, overrides):
         candidate = replace(base, **fields)
     if candidate is not None:
         skip = {"world": None, "controller_designs": None}  # (checked below, with their own message)
-        diff = _differences({**candidate.to_json(), **skip}, {**stored, **skip})
+        given = candidate.to_json()
+        diff = _differences({**given, **skip}, {**stored, **skip})
         if diff:
             raise CampaignError(f"--resume: the options differ from the stored campaign in "
-                                f"{', '.join(diff)}")
+                                f"{', '.join(_named_differences(diff, given, stored))}")
     plan = Plan.from_json(stored)
     diff = _differences(plan.to_json()["controller_designs"], stored.get("controller_designs"))
     if diff:
