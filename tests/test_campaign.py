@@ -678,9 +678,10 @@ def _unprivileged():
     if os.geteuid() != 0:
         return []
     setpriv = shutil.which("setpriv")
-    if setpriv is None:
-        pytest.skip("root without setpriv: cannot make a directory unwritable to this process")
-    return [setpriv, "--bounding-set=-all", "--inh-caps=-all"]
+    prefix = [setpriv, "--bounding-set=-all", "--inh-caps=-all"] if setpriv else []
+    if not prefix or subprocess.run([*prefix, "true"], capture_output=True).returncode != 0:
+        pytest.skip("root without a working setpriv: cannot make a directory unwritable to this process")
+    return prefix
 
 
 def test_a_resume_that_cannot_write_is_refused_before_any_flight(tmp_path):
