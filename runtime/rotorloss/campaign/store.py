@@ -47,25 +47,9 @@ def _check_existing(path, validate=None):
     left exactly as it was found. When they are there they are read as they
     are (a campaign killed with ``kill -9`` keeps flights in its ``-wal``);
     nothing is ever deleted, so no other process's files can go missing."""
-    _read_check(path, validate)
-
-
-def _readonly_uri(path):
-    """The URI of a read-only connection to ``path`` (the file a link names:
-    SQLite keeps the sidecars beside it): immutable when the file is whole,
-    no ``-shm`` and no ``-journal`` beside it and no ``-wal`` or an empty one,
-    so that SQLite creates none."""
-    real = Path(path).resolve()
-    wal = Path(f"{real}-wal")
-    whole = (not any(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal"))
-             and (not os.path.lexists(wal) or (wal.is_file() and wal.stat().st_size == 0)))
-    return f"file:{quote(str(real))}?mode=ro" + ("&immutable=1" if whole else "")
-
-
-def _read_check(path, validate):
-    """:func:`_check_existing`'s reading (through a read-only connection)."""
+    uri = _readonly_uri(path)
     try:
-        db = sqlite3.connect(_readonly_uri(path), uri=True, timeout=30)
+        db = sqlite3.connect(uri, uri=True, timeout=30)
         try:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             row = (db.execute("SELECT value FROM meta WHERE key = 'plan'").fetchone()
@@ -86,7 +70,7 @@ def _read_check(path, validate):
             db.close()
     except sqlite3.Error as e:
         real = Path(path).resolve()
-        if "immutable=1" not in _readonly_uri(path) and not os.path.lexists(f"{real}-shm") \
+        if "immutable=1" not in uri and not os.path.lexists(f"{real}-shm") \
                 and not os.access(real.parent, os.W_OK):
             raise StoreError(f"{path} cannot be read here: its -wal holds flights, and SQLite must create "
                              f"its -shm beside it, in {real.parent}, which cannot be written ({e})") from None
@@ -96,6 +80,18 @@ def _read_check(path, validate):
             validate(json.loads(row[0]))
         except Exception as e:  # any way the stored plan is not one this build can read
             raise StoreError(f"{path} holds no usable campaign plan ({type(e).__name__}: {e})") from None
+
+
+def _readonly_uri(path):
+    """The URI of a read-only connection to ``path`` (the file a link names:
+    SQLite keeps the sidecars beside it): immutable when the file is whole,
+    no ``-shm`` and no ``-journal`` beside it and no ``-wal`` or an empty one,
+    so that SQLite creates none."""
+    real = Path(path).resolve()
+    wal = Path(f"{real}-wal")
+    whole = (not any(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal"))
+             and (not os.path.lexists(wal) or (wal.is_file() and wal.stat().st_size == 0)))
+    return f"file:{quote(str(real))}?mode=ro" + ("&immutable=1" if whole else "")
 
 
 class Store:
