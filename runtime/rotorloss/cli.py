@@ -214,10 +214,8 @@ def cmd_design(args):
     with outputs.staged_directory(out, force=args.force) as tmp:
         outputs.write_json(outputs.finite_or_none({**rep, **record}), tmp / "design.json")
         outputs.plot_singular_values(design, tmp / "singular_values")
-    from .design import thrust_floor_warning
-    floor = thrust_floor_warning(design=vehicle)
-    if floor:
-        _say(f"warning: {floor}")
+    from .design import say_thrust_floor
+    say_thrust_floor(design=vehicle)
     (_print_parked_report if parked else _print_report)(rep)
     print(f"wrote {out}/design.json, {out}/singular_values.png (.svg)")
     return EXIT_OK
@@ -302,11 +300,9 @@ def cmd_simulate(args):
             outputs.write_json(combined, tmp / "summary.json")
             if not args.no_plots:
                 outputs.plot_comparison([r for _c, r, _s in flights], tmp / "comparison")
-    from .design import thrust_floor_warning
-    floor = thrust_floor_warning(design=vehicle, true=true_vehicle if args.true_vehicle else None) \
-        if scen != "healthy" else None
-    if floor:
-        _say(f"warning: {floor}")
+    if scen != "healthy":
+        from .design import say_thrust_floor
+        say_thrust_floor(design=vehicle, true=true_vehicle if args.true_vehicle else None)
     for case, result, summary in flights:
         _print_flight(summary, case, scen, fail_at, delay)
     if len(rotors) > 1:

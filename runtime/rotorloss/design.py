@@ -218,6 +218,17 @@ def thrust_floor_warning(**vehicles):
             "cannot cancel: expect an offset or a loss (docs/robustness.md, \"A thrust floor\")")
 
 
+def say_thrust_floor(**vehicles):
+    """Print :func:`thrust_floor_warning`'s line (``rotorloss: warning: ...``)
+    to stderr when there is one: the one way every command says it."""
+    import contextlib
+    import sys
+    floor = thrust_floor_warning(**vehicles)
+    if floor:
+        with contextlib.suppress(OSError, ValueError):   # (a closed stderr says nothing)
+            print(f"rotorloss: warning: {floor}", file=sys.stderr, flush=True)
+
+
 def scheduled_vehicle(vehicle: Vehicle, rho):
     """The design vehicle of the scheduled design at hover-spin ratio ``rho``:
     k_r / rho, so that it hovers at rho r_bar on the same thrust m g (the

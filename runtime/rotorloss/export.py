@@ -18,7 +18,6 @@ import json
 import math
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
@@ -250,10 +249,8 @@ def run(args):
     _check_out(args.out)  # before the design work: bad input fails fast
     vehicle = Vehicle.from_toml(args.vehicle) if args.vehicle else Vehicle.paper()
     out = export_bundle(args.out, vehicle=vehicle, rate_hz=args.rate, precision=args.precision)
-    from .design import thrust_floor_warning
-    floor = thrust_floor_warning(design=vehicle)
-    if floor:
-        print(f"rotorloss: warning: {floor}", file=sys.stderr)
+    from .design import say_thrust_floor
+    say_thrust_floor(design=vehicle)
     caps = ", ".join(f"{k}={v}" for k, v in sorted(json.loads((out / MANIFEST).read_text())
                                                     ["capacities"].items()))
     print(f"wrote {out}: {args.precision} controller at {args.rate:g} Hz ({caps}); "

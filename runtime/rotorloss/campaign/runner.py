@@ -100,15 +100,12 @@ def open_campaign(plan, out, resume=False, overrides=None):
 
 def _warn_thrust_floor(plan, specs):
     """Say once, before the first flight, that the design vehicle has a thrust
-    floor (design.thrust_floor_warning; the true vehicles keep its f_min),
+    floor (design.say_thrust_floor; the true vehicles keep its f_min),
     when any flight has a failed rotor."""
     if specs and any(s != "healthy" for s in plan.scenarios):
-        import sys
-        from ..design import thrust_floor_warning
+        from ..design import say_thrust_floor
         from ..vehicle import Vehicle
-        floor = thrust_floor_warning(design=Vehicle(**plan.design))
-        if floor:
-            print(f"rotorloss: warning: {floor}", file=sys.stderr, flush=True)
+        say_thrust_floor(design=Vehicle(**plan.design))
 
 
 def _check_writable(out):
