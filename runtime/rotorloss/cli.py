@@ -243,12 +243,10 @@ def _check_simulate(args):
     if scen == "failure" and fail_at + (delay or 0.0) >= args.duration:
         raise UsageError(f"--fail-at {fail_at:g} s" + (f" + --detect-delay {delay:g} s" if delay else "")
                          + f" is not before the end of the flight (--duration {args.duration:g} s)")
-    from .defaults import DEFAULT_CROSSOVER, PARKED_PREWARP, check_rate
+    from .defaults import DEFAULT_CROSSOVER, PARKED_PREWARP, check_flight_rate
     if args.loop == "full" and args.crossover is None:
         args.crossover = DEFAULT_CROSSOVER
-    check_rate(args.rate, PARKED_PREWARP if args.loop == "parked" else args.crossover)   # before the design work
-    from .outer_design import OuterLoopDesign
-    OuterLoopDesign().check_rate(args.rate)
+    check_flight_rate(args.rate, PARKED_PREWARP if args.loop == "parked" else args.crossover)
     if args.step is None:
         from .defaults import default_step
         args.step = default_step(args.rate)

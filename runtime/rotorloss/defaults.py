@@ -25,3 +25,13 @@ def check_rate(rate_hz, crossover):
         need = math.ceil(10 * crossover / (2 * math.pi) * 10) / 10   # rounded up: the rate named passes
         raise ValueError(f"controller rate {rate_hz:g} Hz is slower than 10x the crossover "
                          f"({crossover:g} rad/s needs >= {need:g} Hz)")
+
+
+def check_flight_rate(rate_hz, crossover=PARKED_PREWARP):
+    """The rate rules of a flown controller, before any design work: the
+    inner loop's (:func:`check_rate`; the parked-rotor loop's prewarp unless
+    another crossover is flown) and the outer loop's weight estimate
+    (``OuterLoopDesign.check_rate``)."""
+    check_rate(rate_hz, crossover)
+    from .outer_design import OuterLoopDesign
+    OuterLoopDesign().check_rate(rate_hz)

@@ -146,11 +146,9 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise ExportError(f"controller rate must be a positive number of Hz, got {rate_hz!r}")
     if design is None:
-        from .defaults import PARKED_PREWARP, check_rate
-        from .outer_design import OuterLoopDesign
+        from .defaults import check_flight_rate
         try:   # the bundle flies the parked-rotor loop; before the design work
-            check_rate(rate_hz, PARKED_PREWARP)
-            OuterLoopDesign().check_rate(rate_hz)
+            check_flight_rate(rate_hz)
         except ValueError as e:
             raise ExportError(str(e)) from None
     out = _check_out(out_dir)
