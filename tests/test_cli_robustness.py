@@ -183,6 +183,8 @@ REFUSED = [
     (["--bogus", "campaign"], "unrecognized arguments: --bogus"),
     (["campaign", "--wor", "3"], "unrecognized arguments: --wor 3"),   # no abbreviations anywhere
     (["export", "--rate", "-5"], "--rate must be within [1, 100000] Hz"),      # the other commands, wired in too
+    (["export", "--rate", "1_000"], "--rate must be a number, got '1_000'"),    # export's numbers as everyone's
+    (["export", "--vehicle", ""], "--vehicle must not be empty"),
     (["campaign", "--n", "0"], "--n must be >= 1"),
     ([], "required"),
 ]

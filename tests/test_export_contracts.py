@@ -4,14 +4,14 @@ Expected values come from what users are told: the command's help ("default
 1000" Hz, "default float"), README's `rotorloss export ... --rate 1000`, and the
 rule that a refusal names its real reason (docs/guarantees.md: one line, exit 2).
 """
-import argparse
 import json
 import math
 
 import pytest
 
 from rotorloss.cli import build_parser
-from rotorloss.export import MANIFEST, ExportError, _rate, export_bundle
+from rotorloss.cliargs import UsageError
+from rotorloss.export import MANIFEST, ExportError, export_bundle
 
 
 def test_cli_defaults_are_the_documented_ones():
@@ -22,10 +22,12 @@ def test_cli_defaults_are_the_documented_ones():
 def test_rate_option_takes_simulates_documented_range():
     """The option takes simulate's range, 1-100,000 Hz (a bundle simulate could
     not fly is refused); the 10x crossover rule inside it is the design's."""
-    assert _rate("1") == 1.0 and _rate("1e5") == 1e5 and _rate("250.5") == 250.5
-    for bad in ("0.999", "100001", "1e6", "0", "-1", "nan", "inf", "fast"):
-        with pytest.raises(argparse.ArgumentTypeError, match="--rate must be"):
-            _rate(bad)
+    def rate(text):   # the option as the command line parses it
+        return build_parser().parse_args(["export", f"--rate={text}", "--out", "bundle"]).rate
+    assert rate("1") == 1.0 and rate("1e5") == 1e5 and rate("250.5") == 250.5
+    for bad in ("0.999", "100001", "1e6", "0", "-1", "nan", "inf", "fast", "1_000"):
+        with pytest.raises(UsageError, match="--rate must be"):
+            rate(bad)
 
 
 @pytest.mark.parametrize("rate", [math.nan, math.inf, 0.0, -1000.0, "1000", None])

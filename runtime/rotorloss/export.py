@@ -11,7 +11,6 @@ RL_NW2_MAX = ``Design.capacities``), which saves RAM and flash.
 """
 from __future__ import annotations
 
-import argparse
 import ctypes
 import hashlib
 import json
@@ -215,24 +214,14 @@ def export_bundle(out_dir, vehicle=None, rate_hz=1000.0, precision="double", des
     return out
 
 
-def _rate(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--rate must be a number of Hz, got {text!r}") from None
-    from .limits import RANGES
-    lo, hi = RANGES["rate"]
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise argparse.ArgumentTypeError(f"--rate must be within [{lo:g}, {hi:g}] Hz, got {text}")
-    return v
-
-
 def register(subparsers):
     """Add ``export`` to the CLI's subparsers."""
     p = subparsers.add_parser("export", help="write the onboard controller as a C99 firmware bundle",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file (default: the paper's)")
-    p.add_argument("--rate", type=_rate, default=1000.0, metavar="HZ",
+    from .cliargs import number_arg, text_arg   # the command line's own number and name checks
+    p.add_argument("--vehicle", metavar="FILE", type=text_arg("--vehicle"),
+                   help="vehicle TOML file (default: the paper's)")
+    p.add_argument("--rate", type=number_arg("--rate", "rate", "Hz"), default=1000.0, metavar="HZ",
                    help="controller rate in Hz (default 1000)")
     p.add_argument("--precision", choices=PRECISIONS, default="float",
                    help="rl_real of the bundle (default float: single-precision FPU)")
