@@ -166,7 +166,7 @@ def summarize_scenario(scenario, result: SimulationResult):
     return summarize(result) if scenario == "inner" else summarize_flight(result)
 
 
-_FAIL_TOL = 1e-12   # the world's tolerance on the failure's sample time (csrc/world.c)
+FAIL_TOLERANCE = 1e-12   # the world's tolerance on the failure's sample time (csrc/world.c)
 
 
 def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
@@ -194,7 +194,7 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
     # the world fails the rotor at the first sample t with t + 1e-12 >= t_fail
     # (csrc/world.c): a flight that ended (crashed, lost control, or was
     # shorter) before that never had the failure, and has no after-failure numbers
-    failed = scheduled and bool(len(t)) and t[-1] + _FAIL_TOL >= fail["t_fail"]
+    failed = scheduled and bool(len(t)) and t[-1] + FAIL_TOLERANCE >= fail["t_fail"]
     declared = int(world.get("declared_rotor", 0)) or None
     base.update({
         "failure_time_s": (fail["t_fail"] if failed else None) if fail else 0.0,
@@ -211,7 +211,7 @@ def summarize_flight(result: SimulationResult, window=10.0, band=0.05):
         })
     if failed:
         t_fail = fail["t_fail"]
-        after = t + _FAIL_TOL >= t_fail
+        after = t + FAIL_TOLERANCE >= t_fail
         z_fail = float(np.interp(t_fail, t, result["z"]))
         tilt = np.maximum(np.abs(result["phi"]), np.abs(result["theta"]))
         # recovered: the spinning hover's inner loop has caught the vehicle, i.e. the

@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import math
 
+from ..cliargs import STATE_KEYS
 from ..limits import RANGES, STATE_RANGES, STATE_UNITS
 from .plan import CampaignError
-
-_STATE_NAMES = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
-
 
 def _where(spec):
     return f"flight {spec['flight']} ({spec['scenario']}, rotor {spec['rotor']}, draw {spec['draw']})"
@@ -38,7 +36,7 @@ def _check_scenario(spec):
 
 
 def _check_state(spec, x0):
-    for name, v in zip(_STATE_NAMES, x0):
+    for name, v in zip(STATE_KEYS, x0):
         lo, hi = STATE_RANGES[name]
         if not (math.isfinite(v) and lo <= v <= hi):
             unit = STATE_UNITS[name]

@@ -236,9 +236,10 @@ def _world_metrics(spec, s):
         reported["detection_time_s"] = None if s["declared_at"] < 0 else float(s["declared_at"])
     if spec["scenario"] == "failure":
         t_fail = spec["scenario_values"]["t_fail"]
-        # the world fails the rotor at the first sample t with t + 1e-12 >= t_fail: a flight
-        # that ended before it (lost or crashed) has no failure, and nothing after one
-        happened = float(s["t_end"]) + 1e-12 >= t_fail
+        # the world fails the rotor at the first sample t with t + FAIL_TOLERANCE >= t_fail:
+        # a flight that ended before it (lost or crashed) has no failure, and nothing after one
+        from ..scenarios import FAIL_TOLERANCE
+        happened = float(s["t_end"]) + FAIL_TOLERANCE >= t_fail
         m["max_tilt_after_failure_rad"] = float(s["max_tilt_after_fail"]) if happened else None
         m["drop_below_failure_altitude_m"] = (max(0.0, float(s["z_at_fail"]) - float(s["min_z"]))
                                               if happened else None)
