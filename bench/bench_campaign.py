@@ -2,8 +2,11 @@
 
 Prints, side by side in one run: one flight through the full-log path (the
 per-sample log shipped to Python and reduced there), one through the
-metrics-only path (the world's on-the-fly summary), both in this process
-(medians of 7), and a whole campaign of N flights on W local workers (wall
+metrics-only path (the world's on-the-fly summary), and RL_LANES flights
+side by side in the world's lanes (``flight.fly_batch``), all in this
+process (medians of 7); then a whole campaign of N flights on W local
+workers, first with the flights in lanes (the campaign's default) and then
+one flight at a time (``lanes=1``), interleaved ``--repeats`` times (wall
 time from start to the stored last flight, worker start-up included, and
 the workers' CPU time, which other jobs on the machine disturb less; then
 the outputs: CSV, summary, figures).
@@ -40,6 +43,12 @@ def _machinery(specs, workers, out):
     return time.perf_counter() - t0
 
 
+def _rows(flights):
+    """A campaign's stored rows without their timings (for the same-rows check)."""
+    drop = lambda r: {k: v for k, v in r.items() if k != "elapsed_s"}
+    return [(f["flight"], f["status"], f["error"], repr(drop(f["result"]))) for f in flights]
+
+
 def _median_time(fn, repeats=7):
     times = []
     for _ in range(repeats):
@@ -55,11 +64,13 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--preset", default="tolerance10")
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--repeats", type=int, default=1, help="campaign pairs (lanes, one at a time), interleaved")
     ap.add_argument("--profile-flight", type=int, metavar="K", help="fly flight K once and exit")
     args = ap.parse_args(argv)
 
     from rotorloss.campaign import dispersions as dsp
-    from rotorloss.campaign.flight import fly, outcome, simulate
+    from rotorloss.campaign.flight import fly, fly_batch, outcome, simulate
+    from rotorloss.campaign.pool import _world_lanes
     from rotorloss.campaign.outputs import write_outputs
     from rotorloss.campaign.plan import Plan
     from rotorloss.campaign.runner import _progress_loop, open_campaign
@@ -78,27 +89,39 @@ def main(argv=None):
     # a flight that flies the whole minute (lost-control flights end early and are cheaper)
     spec = next(plan.spec(k) for k in range(plan.n_flights)
                 if fly(plan.spec(k))["metrics"]["duration_flown_s"] >= args.duration - 1e-9)
+    lanes = _world_lanes()
     full = _median_time(lambda: outcome(spec, simulate(spec, log=True)))
     fast = _median_time(lambda: fly(spec))
+    side = _median_time(lambda: fly_batch([spec] * lanes)) / lanes
 
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "bench"
+    def campaign(tmp, name, lanes):
+        """One campaign -> (wall s, workers' CPU s, planning s, its store's flights)."""
+        out = Path(tmp) / name
         c0 = os.times()
         t0 = time.perf_counter()
-        store, plan = open_campaign(plan, out)
-        specs = [plan.spec(k) for k in range(plan.n_flights)]
+        store, p = open_campaign(plan, out)
+        specs = [p.spec(k) for k in range(p.n_flights)]
         t_plan = time.perf_counter() - t0
-        _progress_loop(store, run_local(specs, args.workers), plan.n_flights, 0, progress=False)
+        _progress_loop(store, run_local(specs, args.workers, lanes=lanes), p.n_flights, 0, progress=False)
         t_fly = time.perf_counter() - t0
         c1 = os.times()   # the workers have been joined: their CPU time is in children_*
-        cpu_workers = (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system)
+        cpu = (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system)
         flights = store.flights()
         store.close()
+        return t_fly, cpu, t_plan, flights
+
+    runs = {"lanes": [], "single": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(max(1, args.repeats)):
+            runs["lanes"].append(campaign(tmp, f"lanes{r}", None))
+            runs["single"].append(campaign(tmp, f"single{r}", 1))
+        t_fly, cpu_workers, t_plan, flights = runs["lanes"][-1]
+        same = all(_rows(run[3]) == _rows(flights) for kind in runs.values() for run in kind)
         t1 = time.perf_counter()
-        summary = write_outputs(out, plan, flights, figures=True)
+        summary = write_outputs(Path(tmp) / f"lanes{len(runs['lanes']) - 1}", plan, flights, figures=True)
         t_out = time.perf_counter() - t1
         (Path(tmp) / "noop").mkdir()
-        t_noop = _machinery(specs, args.workers, Path(tmp) / "noop")
+        t_noop = _machinery([plan.spec(k) for k in range(plan.n_flights)], args.workers, Path(tmp) / "noop")
     flown = sum(f["spec"] and f["result"].get("metrics", {}).get("duration_flown_s", 0) for f in flights)
     rate = {j: e["rate"] for j, e in summary["success"]["failure"].items()}
 
@@ -107,10 +130,16 @@ def main(argv=None):
     print(f"{'path':<44}{'time':>12}{'flights/s':>12}")
     print(f"{'one flight, full log (this process)':<44}{1e3 * full:>10.2f}ms{1 / full:>12.1f}")
     print(f"{'one flight, metrics only (this process)':<44}{1e3 * fast:>10.2f}ms{1 / fast:>12.1f}")
-    print(f"{f'campaign {plan.n_flights} flights, {args.workers} workers':<44}{t_fly:>11.2f}s"
-          f"{plan.n_flights / t_fly:>12.1f}")
-    print(f"  CPU time of the workers {cpu_workers:.2f} s (start-up included): "
-          f"{1e3 * cpu_workers / max(flown, 1e-9):.3f} ms per flown second ({cpu_workers / t_fly:.2f} cores busy)")
+    print(f"{f'{lanes} flights in lanes, per flight (this process)':<44}{1e3 * side:>10.2f}ms{1 / side:>12.1f}"
+          f"   ratio to one flight {side / fast:.2f}")
+    for kind, label in (("lanes", f"in lanes of {lanes}"), ("single", "one flight at a time")):
+        for t, cpu, _, _ in runs[kind]:
+            print(f"{f'campaign {plan.n_flights} flights, {args.workers} workers, {label}':<56}{t:>8.2f}s"
+                  f"{plan.n_flights / t:>10.1f}/s   workers' CPU {1e3 * cpu / max(flown, 1e-9):.3f} ms per "
+                  f"flown second ({cpu / t:.2f} cores busy)")
+    med = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
+    print(f"  median wall, lanes / one at a time: {med['lanes']:.2f} / {med['single']:.2f} s, ratio "
+          f"{med['lanes'] / med['single']:.2f}; every campaign's stored rows the same: {same}")
     print(f"{f'machinery only (no-op flights), {args.workers} workers':<44}{t_noop:>11.2f}s"
           f"{plan.n_flights / t_noop:>12.1f}")
     print(f"  of which planning {t_plan:.2f} s; then outputs (CSV, summary, figures) {t_out:.2f} s")

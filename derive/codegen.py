@@ -9,6 +9,9 @@ Writes, per C unit (``rotor1`` .. ``rotor4``, ``plant``, ``nominal``,
   derive/templates/api.h.j2;
 * ``<unit>.casadi``: the serialized expression graphs, one per line, which
   the runtime's interpreter fallback evaluates when no C compiler exists;
+* ``<unit>_lanes.h`` for the units of ``LANE_UNITS`` (the plant): the same
+  function for several flights at once, one per vector lane (derive/lanes.py,
+  template lanes.h.j2);
 
 and ``manifest.json`` listing every function; and the onboard laws
 (derive/onboard.py) once per precision in ``onboard/<double|float>/``:
@@ -31,6 +34,7 @@ import jinja2
 from . import model
 from .casadi_bridge import SympyToCasadi
 from .floatc import to_single_precision
+from .lanes import LANE_CALLS, to_lanes
 
 DERIVE_DIR = Path(__file__).resolve().parent
 HASHED_PATTERNS = ("*.py", "templates/*.j2")
@@ -157,6 +161,26 @@ def _codegen_unit(unit, funs, out_dir, real="double"):
             (out_dir / f"{unit}{ext}").write_text(text)
 
 
+# units the world also evaluates for several flights at once (derive/lanes.py)
+LANE_UNITS = {"plant": "the verification-model plant"}
+
+
+def _render_lanes(env, unit, out_dir, spec):
+    """out_dir/<unit>_lanes.h: the unit's one function, one flight per lane."""
+    c_text = (out_dir / f"{unit}.c").read_text()
+    body = to_lanes(c_text)
+    calls = sorted({LANE_CALLS[c][len("rl_lanes_"):] for c in LANE_CALLS
+                    if any(f"{LANE_CALLS[c]}(" in line for line in body)})
+    sig = ",".join(f"{s.name}[{s.shape[0] * s.shape[1]}]" for s in spec.inputs)
+    out = ",".join(f"{s.name}[{s.shape[0] * s.shape[1]}]" for s in spec.outputs)
+    return env.get_template("lanes.h.j2").render(
+        header=f"{unit}_lanes.h", unit_doc=LANE_UNITS[unit], c_file=f"{unit}.c",
+        function=spec.name, lane_function=f"{unit}_lanes", body=body,
+        n_lines=sum(1 for line in body if "=" in line),
+        n_calls=sum(line.count("rl_lanes_") for line in body), calls=calls,
+        signature=f"({sig})->({out})", guard=f"ROTORLOSS_{unit.upper()}_LANES_H")
+
+
 def _function_entry(fun, spec, unit):
     return {
         "name": spec.name,
@@ -232,6 +256,10 @@ def generate(specs, out_dir: Path, progress=None, onboard=None):
         (out_dir / f"{unit}_api.h").write_text(_render_api(env, unit, funs, unit_specs))
         (out_dir / f"{unit}.casadi").write_text(
             "".join(f.serialize() + "\n" for f in funs))
+        if unit in LANE_UNITS:
+            if len(unit_specs) != 1:
+                raise ValueError(f"a lane unit has one function; {unit} has {len(unit_specs)}")
+            (out_dir / f"{unit}_lanes.h").write_text(_render_lanes(env, unit, out_dir, unit_specs[0]))
         manifest["units"][unit] = {"c_file": f"{unit}.c", "header": f"{unit}.h",
                                    "api_header": f"{unit}_api.h",
                                    "graphs": f"{unit}.casadi",

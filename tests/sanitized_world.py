@@ -12,8 +12,12 @@ HARNESS = CSRC_DIR.parent.parent.parent / "tests" / "c" / "fly_raw.c"
 
 def build_fly_raw(cc, exe):
     """Compile the harness with the world and the double controller under the
-    sanitizers to ``exe`` (skips when the sanitizer runtime is missing)."""
-    proc = subprocess.run([cc, "-std=c99", "-g", "-O1", "-fsanitize=address,undefined",
+    sanitizers to ``exe`` (skips when the sanitizer runtime is missing), with
+    the flight library's vector flags where the machine has them (the lanes'
+    vector code sanitized too)."""
+    from rotorloss.native import VECTOR_FLAGS, vector_build_supported
+    vector = list(VECTOR_FLAGS) if vector_build_supported(cc) else []
+    proc = subprocess.run([cc, "-std=c99", "-g", "-O1", *vector, "-fsanitize=address,undefined",
                            "-fno-sanitize-recover=all", f"-I{GEN / 'onboard' / 'double'}", f"-I{GEN}",
                            f"-I{CSRC_DIR}", str(HARNESS), str(CSRC_DIR / "rotorloss.c"),
                            str(CSRC_DIR / "world.c"), str(CSRC_DIR / "world_plant.c"), str(GEN / "plant.c"),
@@ -41,11 +45,18 @@ def world_config(sim, n_samples, **fields):
     return W
 
 
-def fly(exe, tmp_path, sim, W):
-    """Fly ``sim``'s design in world ``W`` -> (rows, status, declared rotor)."""
+def fly(exe, tmp_path, sim, W, lanes=None):
+    """Fly ``sim``'s design in world ``W`` -> (rows, status, declared rotor);
+    ``lanes`` N: also N copies side by side -> (..., how many equal their own flight)."""
     (tmp_path / "design.bin").write_bytes(bytes(sim.onboard.struct))
     (tmp_path / "world.bin").write_bytes(bytes(W))
-    proc = subprocess.run([str(exe), str(tmp_path / "design.bin"), str(tmp_path / "world.bin")],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([str(exe), str(tmp_path / "design.bin"), str(tmp_path / "world.bin"),
+                           *([str(lanes)] if lanes else [])],
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return tuple(int(v) for v in proc.stdout.split()[:3])
+    out = proc.stdout.split()
+    head = tuple(int(v) for v in out[:3])
+    if lanes:
+        assert out[3] == "lanes", proc.stdout
+        return head + (int(out[4]),)
+    return head

@@ -33,10 +33,16 @@ def _cc():
     return cc
 
 
+@pytest.mark.parametrize("vector", [False, True], ids=["plain", "vector"])
 @pytest.mark.parametrize("precision", ["double", "float"])
 @pytest.mark.parametrize("source", ["rotorloss.c", "world.c", "world_plant.c"])
-def test_controller_and_world_compile_strictly(tmp_path, precision, source):
+def test_controller_and_world_compile_strictly(tmp_path, precision, source, vector):
+    """Strictly, and with the flight library's vector flags (the lanes' vector code)."""
+    from rotorloss.native import VECTOR_FLAGS, vector_build_supported
+    if vector and not vector_build_supported(_cc()):
+        pytest.skip("no AVX2 here: the flight library is built without the vector flags")
     flags = STRICT + (["-DRL_FLOAT", "-Wdouble-promotion"] if precision == "float" else [])
+    flags += list(VECTOR_FLAGS) if vector else []
     if source != "rotorloss.c" and precision == "float":
         flags.remove("-Wdouble-promotion")  # the world integrates in double by design
     subprocess.run([_cc(), *flags, f"-I{GEN / 'onboard' / precision}", f"-I{GEN}", f"-I{CSRC_DIR}",

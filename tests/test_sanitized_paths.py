@@ -1,5 +1,6 @@
 """The world and the controller under AddressSanitizer and UndefinedBehaviorSanitizer,
-on the paths the failure flight of tests/test_controller.py does not take.
+on the paths the failure flight of tests/test_controller.py does not take,
+and the lanes that fly several flights side by side.
 
 tests/c/fly_raw.c flies raw struct images written here: the inner-loop-only
 flight (rl_set_attitude_reference, failed from the start, the three-input
@@ -54,3 +55,17 @@ def test_healthy_flight_with_a_ramp(fly_raw, tmp_path):
                      check_ground=1, ramp_from=[0, 0, 2], ramp_rate=[0.5, 0, 0.5], ramp_until=1.5,
                      seed_thrusts=1)
     assert fly(fly_raw, tmp_path, sim, W) == (2001, 0, 0)
+
+
+def test_lanes_with_noise_latency_and_the_detector(fly_raw, tmp_path):
+    """Four copies of a noisy failure flight (each its own seed and length)
+    side by side: every summary byte for byte the copy's own flight's."""
+    case = FailureCase(3)
+    sim = sc.outer_simulator(case)
+    sim.onboard.struct.det_enable = 1
+    W = world_config(sim, 1500, fail_rotor=3, t_fail=0.5, report=0, has_target=1, target=[0, 0, 2],
+                     hold=[0, 0, 2], check_ground=1, seed_thrusts=1, noise_attitude=1e-3,
+                     noise_rate=2e-3, noise_position=1e-3, noise_velocity=1e-3, latency_samples=2,
+                     seed=9, tau_motor=0.015, dt=1e-3, steps_per_sample=1)
+    lanes = sim._flight.lanes
+    assert fly(fly_raw, tmp_path, sim, W, lanes=lanes) == (1501, 0, 3, lanes)

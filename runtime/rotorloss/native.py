@@ -3,7 +3,7 @@
 * generated/ is found next to the package (editable install / checkout) or
   at $ROTORLOSS_GENERATED_DIR.
 * The C sources are compiled once with the system C compiler (``$ROTORLOSS_CC``,
-  ``$CC``, ``cc``, ``gcc`` or ``clang``; ``-O2``) into a cache directory
+  ``$CC``, ``cc``, ``gcc`` or ``clang``; ``-O3``) into a cache directory
   ($ROTORLOSS_CACHE_DIR, default ~/.cache/rotorloss) keyed by a hash of the
   sources, flags and compiler, so an edit of generated/ rebuilds.
 * Calls go through ctypes into the array-in/array-out wrappers with
@@ -29,7 +29,8 @@ import numpy as np
 PACKAGE_DIR = Path(__file__).resolve().parent
 CSRC_DIR = PACKAGE_DIR / "csrc"
 # -fno-math-errno: sqrt becomes one instruction and sin/cos of one angle one sincos
-# call (the same IEEE results: errno is all it drops; never -ffast-math or -march)
+# call (the same IEEE results: errno is all it drops; never -ffast-math or -march;
+# the flight library adds VECTOR_FLAGS where the machine has AVX2, below)
 CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-fPIC", "-shared")
 _WARNED = set()
 
@@ -194,13 +195,43 @@ def build_library(gen_dir: Path, manifest: dict, compiler: str, extra_sources=()
 PRECISIONS = ("double", "float")
 
 
-def build_flight_library(gen_dir: Path, compiler: str, precision: str) -> Path:
+# the flight library's vector flags where the machine has AVX2: the world's
+# lanes (csrc/world_plant.c) step four flights' plants in one vector each; no
+# FMA and no contraction, so every operation rounds as in the plain build
+VECTOR_FLAGS = ("-mavx2", "-ffp-contract=off")
+
+
+@lru_cache(maxsize=None)
+def vector_build_supported(compiler: str) -> bool:
+    """True when this machine's CPU has AVX2 (Linux's /proc/cpuinfo says so)
+    and ``compiler`` accepts VECTOR_FLAGS."""
+    try:
+        flags = next((line.split(":", 1)[1].split() for line in
+                      Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")), [])
+    except OSError:
+        return False
+    if "avx2" not in flags:
+        return False
+    try:
+        proc = subprocess.run([compiler, *VECTOR_FLAGS, "-x", "c", "-E", os.devnull],
+                              capture_output=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return proc.returncode == 0
+
+
+def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=None) -> Path:
     """The onboard controller (csrc/rotorloss.c) in one precision, with the
-    world around it (csrc/world.c, the double plant), as one shared library."""
+    world around it (csrc/world.c, the double plant), as one shared library.
+    ``vector``: build with VECTOR_FLAGS (None: where the machine supports them)."""
     onboard = gen_dir / "onboard" / precision
     sources = [CSRC_DIR / "rotorloss.c", CSRC_DIR / "world.c", CSRC_DIR / "world_plant.c", gen_dir / "plant.c",
                onboard / "rl_laws.c"]
     flags = ["-DRL_FLOAT"] if precision == "float" else []
+    if vector is None:
+        vector = vector_build_supported(compiler)
+    if vector:
+        flags += VECTOR_FLAGS
     return _compile_cached(f"librotorloss-flight-{precision}", sources,
                            [onboard, gen_dir, CSRC_DIR], flags, compiler)
 
@@ -336,7 +367,7 @@ class FlightLibrary:
     rl_real), ``columns`` (the log's column names), ``precision``.
     """
 
-    def __init__(self, precision="double", gen_dir=None):
+    def __init__(self, precision="double", gen_dir=None, vector=None):
         from . import cstruct
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be 'double' or 'float', got {precision!r}")
@@ -346,10 +377,10 @@ class FlightLibrary:
         if compiler is None:
             raise GeneratedCodeError("the simulator needs a C compiler (none found; set ROTORLOSS_CC or CC)")
         self.library_path, self.lib = load_cached(
-            lambda: build_flight_library(self.gen_dir, compiler, precision))
+            lambda: build_flight_library(self.gen_dir, compiler, precision, vector))
         self.real = ctypes.c_float if precision == "float" else ctypes.c_double
         self.headers = [self.gen_dir / "onboard" / precision / "rl_laws_api.h",
-                        CSRC_DIR / "rotorloss.h", CSRC_DIR / "world.h"]
+                        CSRC_DIR / "rotorloss.h", CSRC_DIR / "world_plant.h", CSRC_DIR / "world.h"]
         self.structs = cstruct.load_layout(self.headers, self.real)
         cstruct.check_layout(self.lib, self.structs)
         for name in ("rl_log_column_names", "rl_precision"):
@@ -360,6 +391,13 @@ class FlightLibrary:
         run = self.lib.rl_world_run
         run.restype = ctypes.c_long
         run.argtypes = [ctypes.c_void_p] * 8
+        lanes = self.lib.rl_world_run_lanes
+        lanes.restype = ctypes.c_int
+        lanes.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 6
+        self.lanes = int(self.structs["#defines"]["RL_LANES"])
+        self.lib.rl_world_lanes_vector.restype = ctypes.c_int
+        #: True when the lanes run on vectors (an AVX2 build), False when they take turns
+        self.vector = bool(self.lib.rl_world_lanes_vector())
 
 
 @lru_cache(maxsize=None)

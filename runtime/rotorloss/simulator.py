@@ -248,7 +248,7 @@ class Simulator:
         return out
 
     def run(self, duration, x0=None, refs=(0.0, 0.0, None), outer=None, check_ground=True, f0=None,
-            failure=None, measurements=False, log=True):
+            failure=None, measurements=False, log=True, defer=False):
         """Fly for ``duration`` seconds from ``x0`` (default Table 3).
 
         refs : (phi_d, theta_d, r_d) of the inner-loop-only flight; r_d None means r_bar.
@@ -265,7 +265,11 @@ class Simulator:
             Optional ``fail_fraction``: thrust the failed rotor keeps.
         measurements : also return the measurements the controller received.
         log : False returns only the on-the-fly summary (campaigns).
+        defer : with ``log=False``, return a :class:`PendingFlight` instead of
+            flying: :func:`fly_lanes` flies several side by side (campaigns).
         """
+        if defer and (log or measurements):
+            raise ConfigError("a deferred flight is metrics only (log=False, no measurements)")
         duration = _finite("duration", duration)
         if not duration > 0:
             raise ConfigError(f"duration must be positive, got {duration!r}")
@@ -363,26 +367,30 @@ class Simulator:
         meas = np.empty((n_samples + 1, 12)) if measurements else None
         summ = self._flight.structs["rl_world_summary"]()
         self.onboard.struct.det_enable = int(detector)   # the detector flies unless an oracle reports
-        rows = self._call(W, x0, f0, log_arr, meas, summ)
-        if summ.status == 3:
-            raise ConfigError("the world rejected the configuration")
-        if summ.status == 4:
-            raise KeyboardInterrupt
-        from .cstruct import to_dict
-        sm = to_dict(summ)
-        status = STATUS[summ.status]
-        if log_arr is None:
-            log_arr = np.empty((0, ncol))
-        return SimulationResult(
-            log=log_arr[:rows].copy() if log else log_arr, status=status, rotor=case.rotor,
-            r_bar=case.r_bar, vehicle=tv, design_vehicle=self.vehicle, summary=sm,
-            measurements=None if meas is None else meas[:rows].copy(),
-            settings={"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
-                      "inner_loop": INNER_LOOP_NAMES[self.inner], "crossover": self.onboard.crossover,
-                      "outer": bool(outer), "precision": self.precision,
-                      "design_vehicle": self.vehicle.name, "true_vehicle": tv.name,
-                      "world": dict(self.world),
-                      "failure": dict(failure) if failure else None})
+        settings = {"duration": duration, "dt": self.dt, "rate_hz": self.rate_hz,
+                    "inner_loop": INNER_LOOP_NAMES[self.inner], "crossover": self.onboard.crossover,
+                    "outer": bool(outer), "precision": self.precision,
+                    "design_vehicle": self.vehicle.name, "true_vehicle": tv.name,
+                    "world": dict(self.world),
+                    "failure": dict(failure) if failure else None}
+
+        def finish(rows):
+            if summ.status == 3:
+                raise ConfigError("the world rejected the configuration")
+            if summ.status == 4:
+                raise KeyboardInterrupt
+            from .cstruct import to_dict
+            empty = np.empty((0, ncol))
+            return SimulationResult(
+                log=log_arr[:rows].copy() if log else empty, status=STATUS[summ.status],
+                rotor=case.rotor, r_bar=case.r_bar, vehicle=tv, design_vehicle=self.vehicle,
+                summary=to_dict(summ), measurements=None if meas is None else meas[:rows].copy(),
+                settings=settings)
+
+        if defer:
+            return PendingFlight(self, W, np.ascontiguousarray(x0, dtype=float),
+                                 np.ascontiguousarray(f0, dtype=float), summ, finish)
+        return finish(self._call(W, x0, f0, log_arr, meas, summ))
 
     def _discretized(self):
         if self._inner_loop is None:
@@ -401,27 +409,70 @@ class Simulator:
         return self._discretized()[2]
 
     def _call(self, W, x0, f0, log_arr, meas, summ):
-        """rl_world_run in a worker thread, so that Ctrl-C (and SIGTERM turned
-        into an exception) stops the C loop within a sample: it polls a flag."""
-        stop = ctypes.c_int(0)
+        """rl_world_run, stoppable (_stoppable)."""
         x0 = np.ascontiguousarray(x0, dtype=float)
         f0 = np.ascontiguousarray(f0, dtype=float)
-        out = {}
+        return _stoppable(lambda stop: self._flight.lib.rl_world_run(
+            ctypes.addressof(W), ctypes.addressof(self.onboard.struct), x0.ctypes.data,
+            f0.ctypes.data, None if log_arr is None else log_arr.ctypes.data,
+            None if meas is None else meas.ctypes.data, stop, ctypes.addressof(summ)))
 
-        def target():
-            out["rows"] = self._flight.lib.rl_world_run(
-                ctypes.addressof(W), ctypes.addressof(self.onboard.struct), x0.ctypes.data,
-                f0.ctypes.data, None if log_arr is None else log_arr.ctypes.data,
-                None if meas is None else meas.ctypes.data, ctypes.addressof(stop),
-                ctypes.addressof(summ))
 
-        th = threading.Thread(target=target, daemon=True)
-        th.start()
-        try:
-            while th.is_alive():
-                th.join(0.05)
-        except BaseException:
-            stop.value = 1
-            th.join()
-            raise
-        return out["rows"]
+def _stoppable(call):
+    """``call(stop)`` (stop: the address of a C int the world polls every
+    sample) in a worker thread, so that Ctrl-C (and SIGTERM turned into an
+    exception) stops the C loop within a sample; its return value."""
+    stop = ctypes.c_int(0)
+    out = {}
+
+    def target():
+        out["value"] = call(ctypes.addressof(stop))
+
+    th = threading.Thread(target=target, daemon=True)
+    th.start()
+    try:
+        while th.is_alive():
+            th.join(0.05)
+    except BaseException:
+        stop.value = 1
+        th.join()
+        raise
+    return out["value"]
+
+
+class PendingFlight:
+    """A metrics-only flight set up and not yet flown (``Simulator.run(...,
+    defer=True)``): its world configuration, design, start and summary."""
+
+    def __init__(self, sim, W, x0, f0, summ, finish):
+        self.sim, self.W, self.x0, self.f0, self.summ = sim, W, x0, f0, summ
+        self._finish = finish
+
+    def finish(self):
+        """The flown flight's SimulationResult (after :func:`fly_lanes`; it
+        raises as ``Simulator.run`` would for a refused or interrupted flight)."""
+        return self._finish(int(self.summ.rows))
+
+
+def fly_lanes(pending):
+    """Fly PendingFlights side by side, ``RL_LANES`` at a time
+    (``rl_world_run_lanes``: each flight's summary is the one its own
+    ``Simulator.run`` would give, bit for bit); then each one's
+    ``finish()`` gives its SimulationResult.  Flights of different flight
+    libraries (precisions) fly in separate groups."""
+    pending = list(pending)
+    groups = {}
+    for p in pending:
+        groups.setdefault(id(p.sim._flight), []).append(p)
+    for group in groups.values():
+        flight = group[0].sim._flight
+        for start in range(0, len(group), flight.lanes):
+            lane = group[start:start + flight.lanes]
+            ptrs = lambda values: (ctypes.c_void_p * len(lane))(*values)
+            W = ptrs(ctypes.addressof(p.W) for p in lane)
+            D = ptrs(ctypes.addressof(p.sim.onboard.struct) for p in lane)
+            X = ptrs(p.x0.ctypes.data for p in lane)
+            F = ptrs(p.f0.ctypes.data for p in lane)
+            S = ptrs(ctypes.addressof(p.summ) for p in lane)
+            if _stoppable(lambda stop: flight.lib.rl_world_run_lanes(len(lane), W, D, X, F, stop, S)):
+                raise ConfigError("the world refused the flights' lanes")

@@ -12,7 +12,9 @@ Success criteria (Sec. IV of the paper and the project's flight tests):
 * ``inner``: no loss of control, |phi|, |theta| < 1e-3 rad and
   |r - r_bar| < 1e-2 rad/s over the last 5 s.
 
-``fly`` is the one place that decides how a flight is flown.  Failure and
+``fly`` is the one place that decides how a flight is flown; ``fly_batch``
+flies several the same way, their plants side by side (the world's lanes,
+docs/world.md), each flight's numbers its own bit for bit.  Failure and
 outer flights take the metrics-only path when the simulator has one
 (``Simulator.run(log=False)``: the world computes its summary on the fly and
 no per-sample log reaches Python); their metrics are then the world's
@@ -65,6 +67,14 @@ def metrics_only_support():
     """Whether ``Simulator.run`` can skip the per-sample log (``log=False``)."""
     from ..simulator import Simulator
     return _has(Simulator.run, "log")
+
+
+@functools.lru_cache(maxsize=None)
+def lanes_support():
+    """Whether the simulator flies several metrics-only flights side by side
+    (``Simulator.run(defer=True)`` and ``simulator.fly_lanes``)."""
+    from .. import simulator
+    return _has(simulator.Simulator.run, "defer") and hasattr(simulator, "fly_lanes")
 
 
 def is_ideal(spec):
@@ -193,14 +203,17 @@ def _manoeuvre_start(spec, v_fail, c):
     return v_m, v_m * _way(c, T_m) + a * way_of_a, T_m
 
 
-def simulate(spec, log=True):
+def simulate(spec, log=True, defer=False):
     """Fly ``spec`` -> SimulationResult (``log=False``: the world's summary only,
-    when the simulator offers it and the scenario's metrics need no log)."""
+    when the simulator offers it and the scenario's metrics need no log;
+    ``defer``: its PendingFlight, for ``simulator.fly_lanes``)."""
     from .. import scenarios as sc
     case, sim = _case_and_sim(spec)
     x0 = initial_state(spec, case)
     scen, duration = spec["scenario_values"], spec["duration"]
     run_kw = {} if log or not metrics_only_support() else {"log": False}
+    if defer:
+        run_kw["defer"] = True
     if spec["scenario"] == "failure" and not world_support() and scen.get("coast"):
         run_kw["nominal_design"] = _CoastingNominal()
     delay = None if scen.get("detector") else scen.get("detect_delay")
@@ -276,6 +289,44 @@ def fly(spec):
     row = outcome(spec, simulate(spec, log=False))
     row["elapsed_s"] = time.perf_counter() - t0
     return row
+
+
+def lanes_flown(spec):
+    """Whether :func:`fly_batch` flies ``spec`` in the lanes (metrics-only
+    flights of a simulator that has them; an inner flight needs its log)."""
+    return spec["scenario"] != "inner" and metrics_only_support() and lanes_support()
+
+
+def fly_batch(specs):
+    """Fly several campaign flights -> one ``("ok", row)`` or ``("error",
+    exception)`` per spec, in order.  Each row is ``fly(spec)``'s (the
+    plants of up to RL_LANES flights integrated side by side, each flight's
+    numbers its own bit for bit); ``elapsed_s`` is the flight's own set-up
+    and outcome plus its share of the lanes' time.  One flight's error
+    leaves the others flying."""
+    from ..simulator import fly_lanes
+    out, pending = [None] * len(specs), []
+    for i, spec in enumerate(specs):
+        t0 = time.perf_counter()
+        try:
+            if not lanes_flown(spec):
+                out[i] = ("ok", fly(spec))
+                continue
+            pending.append((i, simulate(spec, log=False, defer=True), time.perf_counter() - t0))
+        except Exception as e:
+            out[i] = ("error", e)
+    t0 = time.perf_counter()
+    fly_lanes([p for _, p, _ in pending])
+    share = (time.perf_counter() - t0) / max(1, len(pending))
+    for i, p, setup in pending:
+        t1 = time.perf_counter()
+        try:
+            row = outcome(specs[i], p.finish())
+            row["elapsed_s"] = setup + share + time.perf_counter() - t1
+            out[i] = ("ok", row)
+        except Exception as e:
+            out[i] = ("error", e)
+    return out
 
 
 def flatten_metrics(summary):

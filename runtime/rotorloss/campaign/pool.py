@@ -5,10 +5,14 @@ Both yield ``(spec, row, error, elapsed)`` as flights finish, in any order
 A flight that raises, runs past ``time_limit`` or kills its worker process
 comes back as an error; the other flights go on.
 
-The local pool is a few ``multiprocessing`` worker processes fed one flight
-at a time over a pipe (not ``concurrent.futures``: its pool can neither stop
-a hung flight nor say which flight broke a dead worker).  A hung or dead
-worker is ended (it is ours) and replaced.  Each worker starts with one
+The local pool is a few ``multiprocessing`` worker processes fed over a pipe
+(not ``concurrent.futures``: its pool can neither stop a hung flight nor say
+which flight broke a dead worker).  Flights go to a worker ``lanes`` at a
+time (default: the world's RL_LANES, 4), which it flies side by side
+(``flight.fly_batch``: each flight's numbers are its own, bit for bit).  A
+hung or dead worker is ended (it is ours) and replaced; the flights of a
+batch it was flying are flown again one by one, so that the flight that
+hangs or kills its worker is the one recorded, and the others are flown.  Each worker starts with one
 BLAS thread (``OPENBLAS_NUM_THREADS=1`` and its kin, unless already set): the
 workers are the parallelism, and a worker's idle BLAS threads spin after each
 design's linear algebra on the cores the other workers' flights need.
@@ -27,6 +31,7 @@ from multiprocessing.connection import wait
 from .flight import fly
 
 FLY = "rotorloss.campaign.flight:fly"
+FLY_BATCH = "rotorloss.campaign.flight:fly_batch"
 # thread-pool sizes of the BLAS and OpenMP runtimes a worker starts with (unless set)
 WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -59,28 +64,47 @@ def _resolve(name):
     return getattr(importlib.import_module(module), attr)
 
 
-def _worker(conn, fn_name):
-    """Worker process: receive specs, send back ``fn(spec)``, until None (or
-    until the campaign's process is gone: the pipe breaks, the worker ends quietly)."""
+def _worker(conn, fn_name, batch_name=None):
+    """Worker process: receive lists of specs, send back one ``(kind, flight,
+    payload)`` per spec (``fn(spec)`` each, or ``batch(specs)`` for several),
+    until None (or until the campaign's process is gone: the pipe breaks, the
+    worker ends quietly)."""
     fly = _resolve(fn_name)
+    batch = _resolve(batch_name) if batch_name else None
     try:
-        conn.send(("ready", None, None))
+        conn.send(("ready", None))
         while True:
-            spec = conn.recv()
-            if spec is None:
+            specs = conn.recv()
+            if specs is None:
                 return
+            if batch is not None and len(specs) > 1:
+                outs = batch(specs)
+            else:
+                outs = []
+                for spec in specs:
+                    try:
+                        outs.append(("ok", fly(spec)))
+                    except Exception as e:  # the flight's error, recorded; the worker lives on
+                        outs.append(("error", e))
+            results = [(kind, spec["flight"], payload if kind == "ok" else _message(payload))
+                       for spec, (kind, payload) in zip(specs, outs)]
             try:
-                result = ("ok", spec["flight"], fly(spec))
-            except Exception as e:  # the flight's error, recorded; the worker lives on
-                result = ("error", spec["flight"], _message(e))
-            try:
-                conn.send(result)
+                conn.send(("done", results))
             except (EOFError, OSError):
                 raise
-            except Exception as e:  # a result that cannot be sent (pickled)
-                conn.send(("error", spec["flight"], _message(e)))
+            except Exception:  # a result that cannot be sent (pickled): that flight's error
+                conn.send(("done", [_sendable(r) for r in results]))
     except (EOFError, OSError):  # BrokenPipeError, ConnectionResetError: the parent is gone
         return
+
+
+def _sendable(result):
+    import pickle
+    try:
+        pickle.dumps(result)
+        return result
+    except Exception as e:
+        return ("error", result[1], _message(e))
 
 
 def _message(e):
@@ -89,16 +113,20 @@ def _message(e):
 
 
 class _Slot:
-    def __init__(self, ctx, fn_name):
+    def __init__(self, ctx, fn_name, batch_name=None):
         parent, child = ctx.Pipe()
         self.conn = parent
-        self.proc = ctx.Process(target=_worker, args=(child, fn_name), daemon=True)
+        self.proc = ctx.Process(target=_worker, args=(child, fn_name, batch_name), daemon=True)
         with _worker_environment():
             self.proc.start()
         child.close()
         self.ready = False
-        self.spec = None
+        self.batch = None   # the specs the worker is flying
         self.started = None
+
+    def send(self, batch):
+        self.batch, self.started = batch, time.monotonic()
+        self.conn.send(batch)
 
     def stop(self, kill=False):
         if kill:
@@ -115,61 +143,96 @@ class _Slot:
         self.conn.close()
 
 
-def run_local(specs, workers=None, time_limit=300.0, fn=FLY):
-    """Fly ``specs`` on ``workers`` local processes (default: all cores);
-    ``fn``: "module:function" each worker calls per spec (default ``flight.fly``)."""
+def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None):
+    """Fly ``specs`` on ``workers`` local processes (default: all cores).
+
+    ``fn``: "module:function" each worker calls per spec (default
+    ``flight.fly``); ``batch_fn``: the one it calls with several specs (default
+    ``flight.fly_batch`` for the default ``fn``, else none), ``lanes`` specs
+    at a time (default: the world's RL_LANES with a ``batch_fn``, else 1).
+    ``time_limit`` is per flight: a batch of n has n times it."""
     specs = list(specs)
     if not specs:
         return
+    if batch_fn is None and fn == FLY:
+        batch_fn = FLY_BATCH
+    if lanes is None:
+        lanes = _world_lanes() if batch_fn else 1
+    lanes = max(1, int(lanes)) if batch_fn else 1
     ctx = mp.get_context("spawn")
-    workers = max(1, min(workers or mp.cpu_count(), len(specs)))
+    workers = max(1, min(workers or mp.cpu_count(), -(-len(specs) // lanes)))
     pending = list(reversed(specs))
-    slots = [_Slot(ctx, fn) for _ in range(workers)]
+    alone = []   # the flights of a batch that hung or died, flown again one by one
+    slots = [_Slot(ctx, fn, batch_fn) for _ in range(workers)]
     deaths = 0
+
+    def next_batch():
+        if alone:
+            return [alone.pop()]
+        batch = [pending.pop() for _ in range(min(lanes, len(pending)))]
+        return batch or None
+
+    def feed(s):
+        batch = next_batch()
+        if batch:
+            s.send(batch)
+
     try:
-        while pending or any(s.spec is not None for s in slots):
+        while pending or alone or any(s.batch is not None for s in slots):
             for s in slots:
-                if s.ready and s.spec is None and pending:
-                    s.spec, s.started = pending.pop(), time.monotonic()
-                    s.conn.send(s.spec)
-            busy = [s.started + time_limit for s in slots if s.spec is not None]
+                if s.ready and s.batch is None:
+                    feed(s)
+            busy = [s.started + time_limit * len(s.batch) for s in slots if s.batch is not None]
             timeout = max(0.0, min(busy) - time.monotonic()) if busy else None
             ready = wait([s.conn for s in slots], timeout=timeout)
             for i, s in enumerate(slots):
                 if s.conn in ready:
                     try:
-                        kind, _, payload = s.conn.recv()
+                        kind, payload = s.conn.recv()
                     except (EOFError, OSError):
                         s.proc.join(5)
                         code = s.proc.exitcode
                         how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-                        spec = s.spec
+                        batch, elapsed = s.batch, time.monotonic() - (s.started or 0.0)
                         s.stop(kill=True)
-                        if spec is None:
+                        if batch is None:
                             deaths += 1
                             if deaths > 3 * workers:
                                 raise RuntimeError(f"campaign worker processes die on start ({how})")
-                        slots[i] = _Slot(ctx, fn)
-                        if spec is not None:
-                            yield spec, None, f"worker process died ({how})", time.monotonic() - s.started
+                        slots[i] = _Slot(ctx, fn, batch_fn)
+                        if batch is not None and len(batch) > 1:
+                            alone.extend(reversed(batch))
+                        elif batch is not None:
+                            yield batch[0], None, f"worker process died ({how})", elapsed
                         continue
                     if kind == "ready":
                         s.ready = True
                         continue
-                    spec, elapsed = s.spec, time.monotonic() - s.started
-                    s.spec = None
-                    if pending:  # the next flight first: the worker flies while the result is stored
-                        s.spec, s.started = pending.pop(), time.monotonic()
-                        s.conn.send(s.spec)
-                    yield (spec, payload, None, elapsed) if kind == "ok" else (spec, None, payload, elapsed)
-                elif s.spec is not None and time.monotonic() - s.started > time_limit:
-                    spec, elapsed = s.spec, time.monotonic() - s.started
+                    batch, elapsed = s.batch, time.monotonic() - s.started
+                    s.batch = None
+                    feed(s)  # the next flights first: the worker flies while the results are stored
+                    for spec, (rkind, _, result) in zip(batch, payload):
+                        share = elapsed / len(batch)
+                        yield (spec, result, None, share) if rkind == "ok" else (spec, None, result, share)
+                elif s.batch is not None and time.monotonic() - s.started > time_limit * len(s.batch):
+                    batch, elapsed = s.batch, time.monotonic() - s.started
                     s.stop(kill=True)
-                    slots[i] = _Slot(ctx, fn)
-                    yield spec, None, f"timed out after {time_limit:g} s (worker stopped)", elapsed
+                    slots[i] = _Slot(ctx, fn, batch_fn)
+                    if len(batch) > 1:
+                        alone.extend(reversed(batch))
+                    else:
+                        yield batch[0], None, f"timed out after {time_limit:g} s (worker stopped)", elapsed
     finally:
         for s in slots:
-            s.stop(kill=s.spec is not None)
+            s.stop(kill=s.batch is not None)
+
+
+def _world_lanes():
+    """RL_LANES of the world's C (csrc/world_plant.h), read from the header
+    (no library build in the campaign's own process)."""
+    from ..cstruct import defines
+    from ..native import CSRC_DIR
+    return int(defines((CSRC_DIR / "world_plant.h").read_text())["RL_LANES"])
 
 
 def _fly_remote(spec):

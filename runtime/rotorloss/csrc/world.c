@@ -331,196 +331,326 @@ static int config_ok(const rl_world_config* w) {
 
 #define RL_LAT_MAX 65
 
-long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0,
-                  const double* f0, double* log, double* meas_log, volatile const int* stop,
-                  rl_world_summary* sm) {
+/* One flight of the world: everything rl_world_run keeps from sample to
+ * sample, so that the same code flies one flight (rl_world_run) or several
+ * side by side (rl_world_run_lanes), each with its own state. */
+typedef struct {
+  const rl_world_config* w;
+  rl_world_summary* sm;
+  double* log;
+  double* meas_log;
   rl_controller ctl;
   rl_rng rng;
-  double x[12], f[4], fd[4], cmd[4] = {0.0, 0.0, 0.0, 0.0}, hist[RL_LAT_MAX][12];
-  double t = 0.0, Ts, t_window;
   rl_motors motors;
+  double x[12], f[4], fd[4], cmd[4], hist[RL_LAT_MAX][12];
   double nz[12]; /* the coming sample's sensor noise: drawn ahead, while the plant integrates
                   * (the same draws in the same order as drawing at the sample) */
-  rl_real pos[3], meas[12], cmd_r[4], tmp[4];
-  long k, rows = 0;
-  int i, s, failed = 0, status = RL_WORLD_OK, mode = 0, flown = 0, reported = 0, next_wp = 0;
-  int slot = 0; /* the latency ring's slot of this sample, k mod (latency_samples + 1) */
-  int ramping = w->ramp_until > 0.0 && w->has_target;
-  int accel_fed = !(w->accel_at >= 0.0) || !w->has_target;
-  int ff_dirty = 0; /* the guidance's feedforward changed this sample */
-  rl_real ff_v[3] = {0, 0, 0}, ff_a[3] = {0, 0, 0};
+  double f_start[4], f_mid[4], d_mid[4], d_end[4]; /* the step's motors (exact in time) */
+  double t, Ts, t_window;
+  rl_real pos[3];
+  long k, rows;
+  int failed, status, mode, flown, reported, next_wp;
+  int slot;     /* the latency ring's slot of this sample, k mod (latency_samples + 1) */
+  int ramping;
+  int accel_fed;
+  int ff_dirty; /* the guidance's feedforward changed this sample */
+  rl_real ff_v[3], ff_a[3];
+} rl_flight;
 
+/* The flight's start, up to its first sample: 1 when it flies, 0 when it
+ * ended before (a bad configuration, or a start outside the flight envelope;
+ * the summary says which). */
+static int flight_start(rl_flight* fl, const rl_world_config* w, const rl_design* d, const double* x0,
+                        const double* f0, double* log, double* meas_log, rl_world_summary* sm) {
+  rl_real tmp[4];
+  int i;
+  memset(fl, 0, sizeof *fl);
+  fl->w = w;
+  fl->sm = sm;
+  fl->log = log;
+  fl->meas_log = meas_log;
+  fl->status = RL_WORLD_OK;
+  fl->ramping = w->ramp_until > 0.0 && w->has_target;
+  fl->accel_fed = !(w->accel_at >= 0.0) || !w->has_target;
   memset(sm, 0, sizeof *sm);
   sm->declared_at = -1.0;
   sm->sched_end = -1; /* never fault tolerant */
   sm->status = RL_WORLD_BAD_CONFIG;
   if (!config_ok(w)) return 0;
-  Ts = w->dt * w->steps_per_sample;
-  motors_init(&motors, w);
-  t_window = (double)w->n_samples * Ts - w->window;
-  rng_init(&rng, (unsigned long long)w->seed);
-  memcpy(x, x0, sizeof x);
-  memcpy(f, f0, sizeof f);
-  for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->hold[i];
-  if (rl_init_design(&ctl, d, pos, (rl_real)w->yaw) != 0) return 0;
+  fl->Ts = w->dt * w->steps_per_sample;
+  motors_init(&fl->motors, w);
+  fl->t_window = (double)w->n_samples * fl->Ts - w->window;
+  rng_init(&fl->rng, (unsigned long long)w->seed);
+  memcpy(fl->x, x0, sizeof fl->x);
+  memcpy(fl->f, f0, sizeof fl->f);
+  for (i = 0; i < 3; ++i) fl->pos[i] = (rl_real)w->hold[i];
+  if (rl_init_design(&fl->ctl, d, fl->pos, (rl_real)w->yaw) != 0) return 0;
   if (w->has_target) {
-    for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->target[i];
-    if (rl_set_target(&ctl, pos) != 0) return 0;
+    for (i = 0; i < 3; ++i) fl->pos[i] = (rl_real)w->target[i];
+    if (rl_set_target(&fl->ctl, fl->pos) != 0) return 0;
   }
   if (w->attitude_only) {
-    for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->att_ref[i];
-    if (rl_set_attitude_reference(&ctl, pos) != 0) return 0;
+    for (i = 0; i < 3; ++i) fl->pos[i] = (rl_real)w->att_ref[i];
+    if (rl_set_attitude_reference(&fl->ctl, fl->pos) != 0) return 0;
   }
-  if (w->fail_rotor && !(w->t_fail > 0.0)) failed = 1; /* failed from the start */
+  if (w->fail_rotor && !(w->t_fail > 0.0)) fl->failed = 1; /* failed from the start */
   if (w->seed_thrusts) {
-    delivered(w, failed, f, fd);
-    for (i = 0; i < 4; ++i) tmp[i] = (rl_real)fd[i];
-    rl_set_thrust_estimate(&ctl, tmp);
+    delivered(w, fl->failed, fl->f, fl->fd);
+    for (i = 0; i < 4; ++i) tmp[i] = (rl_real)fl->fd[i];
+    rl_set_thrust_estimate(&fl->ctl, tmp);
   }
   sm->status = RL_WORLD_OK;
   sm->max_error = 0.0;
-  sm->min_z = x[8];
-  at_failure(sm, x);
-  if (!flying(w, x, &status)) {
-    sm->status = status;
-    memcpy(sm->x_end, x, sizeof x);
+  sm->min_z = fl->x[8];
+  at_failure(sm, fl->x);
+  if (!flying(w, fl->x, &fl->status)) return 0;
+  draw_noise(w, &fl->rng, fl->nz);
+  return 1;
+}
+
+/* Sample k of the flight, up to the plant: the world's events, the sensors,
+ * the controller, the log and the summary, the next sample's noise.  1 when
+ * the plant is to fly on over the sample, 0 when the flight ends here. */
+static int flight_sample(rl_flight* fl, volatile const int* stop) {
+  const rl_world_config* w = fl->w;
+  rl_world_summary* sm = fl->sm;
+  const double t = fl->t;
+  const double* x = fl->x;
+  double tilt, err, speed, e2 = 0.0;
+  rl_real meas[12], cmd_r[4];
+  int i;
+  if (stop && *stop) {
+    fl->status = RL_WORLD_INTERRUPTED;
     return 0;
   }
+  if (w->fail_rotor && !fl->failed && t + 1e-12 >= w->t_fail) {
+    fl->failed = 1;
+    at_failure(sm, x);
+  }
+  if (!fl->accel_fed && t + 1e-12 >= w->accel_at) {
+    for (i = 0; i < 3; ++i) fl->ff_a[i] = (rl_real)w->accel[i];
+    fl->accel_fed = fl->ff_dirty = 1;
+  }
+  if (fl->ramping) {
+    if (t + 1e-12 < w->ramp_until) {
+      for (i = 0; i < 3; ++i) fl->pos[i] = (rl_real)(w->ramp_from[i] + w->ramp_rate[i] * t);
+      if (fl->k == 0) {
+        for (i = 0; i < 3; ++i) fl->ff_v[i] = (rl_real)w->ramp_rate[i];
+        fl->ff_dirty = 1;
+      }
+    } else {
+      for (i = 0; i < 3; ++i) fl->pos[i] = (rl_real)w->target[i];
+      for (i = 0; i < 3; ++i) fl->ff_v[i] = 0;
+      fl->ramping = 0;
+      fl->ff_dirty = 1;
+    }
+    rl_set_target(&fl->ctl, fl->pos);
+  }
+  if (fl->ff_dirty && fl->ctl.mode == RL_MODE_HEALTHY) {
+    /* the guidance's trajectory feedforward (after the hand-over the controller drops it) */
+    if (rl_set_feedforward(&fl->ctl, fl->ff_v, fl->ff_a) != 0) {
+      fl->status = RL_WORLD_BAD_CONFIG;
+      return 0;
+    }
+  }
+  fl->ff_dirty = 0;
+  while (fl->next_wp < w->n_waypoints && t + 1e-12 >= w->waypoint_t[fl->next_wp]) {
+    for (i = 0; i < 3; ++i) fl->pos[i] = (rl_real)w->waypoint[3 * fl->next_wp + i];
+    rl_set_target(&fl->ctl, fl->pos);
+    ++fl->next_wp;
+  }
+  if (w->fail_rotor && w->report && !fl->reported && t + 1e-12 >= w->t_report) {
+    rl_report_failure(&fl->ctl, w->fail_rotor);
+    fl->reported = 1;
+  }
+  /* -- sensors: noise, bias, latency -- */
+  {
+    double* m = fl->hist[fl->slot];
+    const double* seen;
+    const double* nz = fl->nz;
+    const int slot = fl->slot;
+    for (i = 0; i < 3; ++i) m[i] = x[i] + nz[i];
+    for (i = 0; i < 3; ++i) m[3 + i] = x[3 + i] + w->gyro_bias[i] + nz[3 + i];
+    for (i = 0; i < 3; ++i) m[6 + i] = x[6 + i] + nz[6 + i];
+    for (i = 0; i < 3; ++i) m[9 + i] = x[9 + i] + nz[9 + i];
+    /* the sample latency_samples ago: the ring's next slot (the first one until then) */
+    seen = fl->hist[fl->k < w->latency_samples ? 0 : (slot == w->latency_samples ? 0 : slot + 1)];
+    fl->slot = slot == w->latency_samples ? 0 : slot + 1;
+    for (i = 0; i < 12; ++i) meas[i] = (rl_real)seen[i];
+    if (fl->meas_log)
+      for (i = 0; i < 12; ++i) fl->meas_log[fl->rows * 12 + i] = (double)meas[i];
+  }
+  /* -- the controller -- */
+  fl->mode = rl_step(&fl->ctl, meas, cmd_r);
+  if (fl->mode < 0) ++sm->ctl_errors;
+  /* the mode this sample's command was computed in (a detection during the
+   * call takes effect from the next one; ctl.mode already says so) */
+  fl->flown = fl->mode >= 0 ? fl->mode : fl->ctl.mode;
+  for (i = 0; i < 4; ++i) fl->cmd[i] = (double)cmd_r[i];
+  if (fl->ctl.sched != sm->sched_end && fl->ctl.mode == RL_MODE_FAULT_TOLERANT) {
+    if (sm->declared_rotor) ++sm->sched_switches; /* (not the hand-over's reset) */
+    sm->sched_end = fl->ctl.sched;
+  }
+  if (fl->ctl.mode == RL_MODE_FAULT_TOLERANT && sm->declared_rotor == 0) {
+    sm->declared_rotor = fl->ctl.failed;
+    sm->declared_at = t;
+  }
+  /* -- log and summary (state at t, thrusts delivered from t) -- */
+  delivered(w, fl->failed, fl->f, fl->fd);
+  if (fl->log) {
+    double* row = fl->log + fl->rows * RL_LOG_COLUMNS;
+    rl_real ref[3];
+    row[0] = t;
+    memcpy(row + 1, x, sizeof fl->x);
+    memcpy(row + 13, fl->fd, sizeof fl->fd);
+    rl_references(&fl->ctl, ref); /* in the vehicle's angles */
+    row[17] = (double)ref[0];
+    row[18] = (double)ref[1];
+    row[19] = fl->flown == RL_MODE_FAULT_TOLERANT ? (double)ref[2] : 0.0;
+    memcpy(row + 20, fl->cmd, sizeof fl->cmd);
+    for (i = 0; i < 3; ++i) row[24 + i] = (double)fl->ctl.v[i];
+    row[27] = (double)fl->flown;
+    for (i = 0; i < 3; ++i) row[28 + i] = (double)fl->ctl.hold[i];
+  }
+  ++fl->rows;
+  tilt = fabs(x[0]) > fabs(x[1]) ? fabs(x[0]) : fabs(x[1]);
+  for (i = 0; i < 3; ++i) e2 += (x[6 + i] - (double)fl->ctl.hold[i]) * (x[6 + i] - (double)fl->ctl.hold[i]);
+  err = sqrt(e2);
+  speed = sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11]);
+  if (tilt > sm->max_tilt) sm->max_tilt = tilt;
+  if (fl->failed && tilt > sm->max_tilt_after_fail) sm->max_tilt_after_fail = tilt;
+  if (x[8] < sm->min_z) sm->min_z = x[8];
+  if (err > sm->max_error) sm->max_error = err;
+  if (t + 1e-12 >= fl->t_window) {
+    if (err > sm->max_error_last) sm->max_error_last = err;
+    if (speed > sm->max_speed_last) sm->max_speed_last = speed;
+  }
+  sm->final_error = err;
+  sm->t_end = t;
+  if (fl->k == w->n_samples) return 0;
+  draw_noise(w, &fl->rng, fl->nz); /* the next sample's noise (independent of the state) */
+  return 1;
+}
 
-  draw_noise(w, &rng, nz);
-  for (k = 0; k <= w->n_samples; ++k) {
-    double tilt, err, speed, e2 = 0.0;
-    if (stop && *stop) {
-      status = RL_WORLD_INTERRUPTED;
-      break;
-    }
-    if (w->fail_rotor && !failed && t + 1e-12 >= w->t_fail) {
-      failed = 1;
-      at_failure(sm, x);
-    }
-    if (!accel_fed && t + 1e-12 >= w->accel_at) {
-      for (i = 0; i < 3; ++i) ff_a[i] = (rl_real)w->accel[i];
-      accel_fed = ff_dirty = 1;
-    }
-    if (ramping) {
-      if (t + 1e-12 < w->ramp_until) {
-        for (i = 0; i < 3; ++i) pos[i] = (rl_real)(w->ramp_from[i] + w->ramp_rate[i] * t);
-        if (k == 0) {
-          for (i = 0; i < 3; ++i) ff_v[i] = (rl_real)w->ramp_rate[i];
-          ff_dirty = 1;
-        }
-      } else {
-        for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->target[i];
-        for (i = 0; i < 3; ++i) ff_v[i] = 0;
-        ramping = 0;
-        ff_dirty = 1;
-      }
-      rl_set_target(&ctl, pos);
-    }
-    if (ff_dirty && ctl.mode == RL_MODE_HEALTHY) {
-      /* the guidance's trajectory feedforward (after the hand-over the controller drops it) */
-      if (rl_set_feedforward(&ctl, ff_v, ff_a) != 0) {
-        status = RL_WORLD_BAD_CONFIG;
-        break;
-      }
-    }
-    ff_dirty = 0;
-    while (next_wp < w->n_waypoints && t + 1e-12 >= w->waypoint_t[next_wp]) {
-      for (i = 0; i < 3; ++i) pos[i] = (rl_real)w->waypoint[3 * next_wp + i];
-      rl_set_target(&ctl, pos);
-      ++next_wp;
-    }
-    if (w->fail_rotor && w->report && !reported && t + 1e-12 >= w->t_report) {
-      rl_report_failure(&ctl, w->fail_rotor);
-      reported = 1;
-    }
-    /* -- sensors: noise, bias, latency -- */
-    {
-      double* m = hist[slot];
-      const double* seen;
-      for (i = 0; i < 3; ++i) m[i] = x[i] + nz[i];
-      for (i = 0; i < 3; ++i) m[3 + i] = x[3 + i] + w->gyro_bias[i] + nz[3 + i];
-      for (i = 0; i < 3; ++i) m[6 + i] = x[6 + i] + nz[6 + i];
-      for (i = 0; i < 3; ++i) m[9 + i] = x[9 + i] + nz[9 + i];
-      /* the sample latency_samples ago: the ring's next slot (the first one until then) */
-      seen = hist[k < w->latency_samples ? 0 : (slot == w->latency_samples ? 0 : slot + 1)];
-      slot = slot == w->latency_samples ? 0 : slot + 1;
-      for (i = 0; i < 12; ++i) meas[i] = (rl_real)seen[i];
-      if (meas_log)
-        for (i = 0; i < 12; ++i) meas_log[rows * 12 + i] = (double)meas[i];
-    }
-    /* -- the controller -- */
-    mode = rl_step(&ctl, meas, cmd_r);
-    if (mode < 0) ++sm->ctl_errors;
-    /* the mode this sample's command was computed in (a detection during the
-     * call takes effect from the next one; ctl.mode already says so) */
-    flown = mode >= 0 ? mode : ctl.mode;
-    for (i = 0; i < 4; ++i) cmd[i] = (double)cmd_r[i];
-    if (ctl.sched != sm->sched_end && ctl.mode == RL_MODE_FAULT_TOLERANT) {
-      if (sm->declared_rotor) ++sm->sched_switches; /* (not the hand-over's reset) */
-      sm->sched_end = ctl.sched;
-    }
-    if (ctl.mode == RL_MODE_FAULT_TOLERANT && sm->declared_rotor == 0) {
-      sm->declared_rotor = ctl.failed;
-      sm->declared_at = t;
-    }
-    /* -- log and summary (state at t, thrusts delivered from t) -- */
-    delivered(w, failed, f, fd);
-    if (log) {
-      double* row = log + rows * RL_LOG_COLUMNS;
-      row[0] = t;
-      memcpy(row + 1, x, sizeof x);
-      memcpy(row + 13, fd, sizeof fd);
-      rl_real ref[3];
-      rl_references(&ctl, ref); /* in the vehicle's angles */
-      row[17] = (double)ref[0];
-      row[18] = (double)ref[1];
-      row[19] = flown == RL_MODE_FAULT_TOLERANT ? (double)ref[2] : 0.0;
-      memcpy(row + 20, cmd, sizeof cmd);
-      for (i = 0; i < 3; ++i) row[24 + i] = (double)ctl.v[i];
-      row[27] = (double)flown;
-      for (i = 0; i < 3; ++i) row[28 + i] = (double)ctl.hold[i];
-    }
-    ++rows;
-    tilt = fabs(x[0]) > fabs(x[1]) ? fabs(x[0]) : fabs(x[1]);
-    for (i = 0; i < 3; ++i) e2 += (x[6 + i] - (double)ctl.hold[i]) * (x[6 + i] - (double)ctl.hold[i]);
-    err = sqrt(e2);
-    speed = sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11]);
-    if (tilt > sm->max_tilt) sm->max_tilt = tilt;
-    if (failed && tilt > sm->max_tilt_after_fail) sm->max_tilt_after_fail = tilt;
-    if (x[8] < sm->min_z) sm->min_z = x[8];
-    if (err > sm->max_error) sm->max_error = err;
-    if (t + 1e-12 >= t_window) {
-      if (err > sm->max_error_last) sm->max_error_last = err;
-      if (speed > sm->max_speed_last) sm->max_speed_last = speed;
-    }
-    sm->final_error = err;
-    sm->t_end = t;
-    if (k == w->n_samples) break;
-    draw_noise(w, &rng, nz); /* the next sample's noise (independent of the state) */
+/* The motors over the flight's next RK4 step (exact in time): the thrusts
+ * delivered at its start (fd), middle (d_mid) and end (d_end). */
+static void flight_motors(rl_flight* fl) {
+  motors_step(&fl->motors, fl->cmd, fl->f, fl->f_start, fl->f_mid, fl->w->dt);
+  delivered(fl->w, fl->failed, fl->f_start, fl->fd);
+  delivered(fl->w, fl->failed, fl->f_mid, fl->d_mid);
+  delivered(fl->w, fl->failed, fl->f, fl->d_end);
+}
+
+/* One RK4 step of the flight alone (either motor model). */
+static void flight_step(rl_flight* fl) {
+  const rl_world_config* w = fl->w;
+  if (w->staircase_motors) {
+    motors_staircase(&fl->motors, 1.0 - fl->motors.decay_end, fl->cmd, fl->f, w->dt);
+    delivered(w, fl->failed, fl->f, fl->fd);
+    rl_world_plant_rk4(w->params, fl->x, fl->fd, w->dt);
+  } else {
+    flight_motors(fl);
+    rl_world_plant_rk4_u(w->params, fl->x, fl->fd, fl->d_mid, fl->d_end, w->dt);
+  }
+}
+
+/* after the sample's plant: the next sample's time */
+static void flight_next(rl_flight* fl) {
+  ++fl->k;
+  fl->t = (double)fl->k * fl->Ts;
+}
+
+static long flight_end(rl_flight* fl) {
+  fl->sm->rows = fl->rows;
+  fl->sm->status = fl->status;
+  memcpy(fl->sm->x_end, fl->x, sizeof fl->x);
+  return fl->rows;
+}
+
+/* a flight that flight_start did not start: a refused configuration keeps its
+ * summary (RL_WORLD_BAD_CONFIG, nothing flown); a start outside the envelope ends */
+static long flight_unstarted(rl_flight* fl) {
+  return fl->sm->status == RL_WORLD_BAD_CONFIG ? 0 : flight_end(fl);
+}
+
+long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0,
+                  const double* f0, double* log, double* meas_log, volatile const int* stop,
+                  rl_world_summary* sm) {
+  rl_flight fl;
+  int s;
+  if (!flight_start(&fl, w, d, x0, f0, log, meas_log, sm)) return flight_unstarted(&fl);
+  while (flight_sample(&fl, stop)) {
     /* -- the plant over one sample -- */
     for (s = 0; s < w->steps_per_sample; ++s) {
-      if (w->staircase_motors) {
-        motors_staircase(&motors, 1.0 - motors.decay_end, cmd, f, w->dt);
-        delivered(w, failed, f, fd);
-        rl_world_plant_rk4(w->params, x, fd, w->dt);
-      } else {
-        double f_start[4], f_mid[4], d_mid[4], d_end[4];
-        motors_step(&motors, cmd, f, f_start, f_mid, w->dt);
-        delivered(w, failed, f_start, fd);
-        delivered(w, failed, f_mid, d_mid);
-        delivered(w, failed, f, d_end);
-        rl_world_plant_rk4_u(w->params, x, fd, d_mid, d_end, w->dt);
-      }
-      if (!flying(w, x, &status)) break;
+      flight_step(&fl);
+      if (!flying(w, fl.x, &fl.status)) break;
     }
-    if (status != RL_WORLD_OK) break;
-    t = (double)(k + 1) * Ts;
+    if (fl.status != RL_WORLD_OK) break;
+    flight_next(&fl);
   }
-  sm->rows = rows;
-  sm->status = status;
-  memcpy(sm->x_end, x, sizeof x);
-  return rows;
+  return flight_end(&fl);
+}
+
+/* flights the lanes can fly side by side: the same step and steps per sample,
+ * the motors exact in time (the staircase flies alone) */
+static int lanes_compatible(int n, const rl_world_config* const* w) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!config_ok(w[i]) || w[i]->staircase_motors || w[i]->dt != w[0]->dt ||
+        w[i]->steps_per_sample != w[0]->steps_per_sample)
+      return 0;
+  return 1;
+}
+
+int rl_world_run_lanes(int n, const rl_world_config* const* w, const rl_design* const* d,
+                       const double* const* x0, const double* const* f0, volatile const int* stop,
+                       rl_world_summary* const* sm) {
+  rl_flight fl[RL_LANES];
+  int live[RL_LANES], i, s;
+  if (n < 1 || n > RL_LANES || !w || !d || !x0 || !f0 || !sm) return 1;
+  for (i = 0; i < n; ++i)
+    if (!w[i] || !d[i] || !x0[i] || !f0[i] || !sm[i]) return 1;
+  if (!lanes_compatible(n, w)) {
+    for (i = 0; i < n; ++i) rl_world_run(w[i], d[i], x0[i], f0[i], NULL, NULL, stop, sm[i]);
+    return 0;
+  }
+  for (i = 0; i < n; ++i)
+    if (!(live[i] = flight_start(&fl[i], w[i], d[i], x0[i], f0[i], NULL, NULL, sm[i])))
+      flight_unstarted(&fl[i]);
+  for (;;) {
+    int lane[RL_LANES], m = 0;
+    for (i = 0; i < n; ++i)
+      if (live[i] && !(live[i] = flight_sample(&fl[i], stop))) flight_end(&fl[i]);
+    for (s = 0; s < w[0]->steps_per_sample; ++s) {
+      const double* params[RL_LANES];
+      const double* fa[RL_LANES];
+      const double* fm[RL_LANES];
+      const double* fe[RL_LANES];
+      double* x[RL_LANES];
+      m = 0;
+      for (i = 0; i < n; ++i)
+        if (live[i]) {
+          flight_motors(&fl[i]);
+          params[m] = w[i]->params;
+          x[m] = fl[i].x;
+          fa[m] = fl[i].fd;
+          fm[m] = fl[i].d_mid;
+          fe[m] = fl[i].d_end;
+          lane[m++] = i;
+        }
+      if (m == 0) break;
+      rl_world_plant_rk4_lanes(m, params, x, fa, fm, fe, w[0]->dt);
+      for (i = 0; i < m; ++i)
+        if (!flying(w[lane[i]], fl[lane[i]].x, &fl[lane[i]].status)) {
+          live[lane[i]] = 0;
+          flight_end(&fl[lane[i]]);
+        }
+    }
+    if (m == 0) break;
+    for (i = 0; i < n; ++i)
+      if (live[i]) flight_next(&fl[i]);
+  }
+  return 0;
 }
 
 long rl_layout_sizeof(int which) {

@@ -20,6 +20,7 @@
 #define ROTORLOSS_WORLD_H
 
 #include "rotorloss.h"
+#include "world_plant.h"
 
 /* the per-sample log: one source for the column names (Python reads this) */
 #define RL_LOG_COLUMN_NAMES                                                                      \
@@ -114,6 +115,17 @@ typedef struct {
 long rl_world_run(const rl_world_config* w, const rl_design* d, const double* x0,
                   const double* f0, double* log, double* meas_log, volatile const int* stop,
                   rl_world_summary* summary);
+
+/* rl_world_run for n (1..RL_LANES, world_plant.h) flights side by side, metrics
+ * only: flight i is w[i], d[i], x0[i], f0[i] and its summary sm[i], each the
+ * same bit for bit as its own rl_world_run's (the lanes step the plants
+ * together; every other part of a flight is its own).  Flights of different
+ * steps or steps per sample, or with the staircase motors, fly one after the
+ * other.  Returns 0, or 1 (nothing flown) for n outside 1..RL_LANES or a NULL
+ * pointer. */
+int rl_world_run_lanes(int n, const rl_world_config* const* w, const rl_design* const* d,
+                       const double* const* x0, const double* const* f0, volatile const int* stop,
+                       rl_world_summary* const* sm);
 
 /* RK4 with constant thrusts f: `steps` steps of h from x (in place). */
 int rl_world_rk4(const double params[10], double x[12], const double f[4], double h, long steps);

@@ -161,3 +161,175 @@ RL_FLATTEN void rl_world_plant_rk4_u(const double params[10], double x[12], cons
 void rl_world_plant_rk4(const double params[10], double x[12], const double f[4], double h) {
   rl_world_plant_rk4_u(params, x, f, f, f, h);
 }
+
+/* -- the same step for RL_LANES flights at once --
+ *
+ * With AVX2 (the flight library is built with -mavx2 where the machine has
+ * it, native.py), each quantity of the step is a vector of RL_LANES doubles,
+ * one flight per lane, and the plant is generated/plant_lanes.h: the
+ * generated plant's statements on vectors (derive/lanes.py).  Every lane
+ * performs the scalar step's IEEE operations in its order (no contraction:
+ * ISO C's default, and no FMA is enabled), with the scalar step's sin, cos
+ * and fmax lane by lane below, so each lane's result is the scalar step's
+ * bit for bit (tests/test_world_lanes.py).  The step of four flights costs
+ * about what one scalar step costs (bench/bench_campaign.py).  Without AVX2
+ * (two lanes of SSE2 gain nothing measurable), the scalar step per flight. */
+#if defined(__GNUC__) && defined(__AVX2__)
+typedef double rl_lanes __attribute__((vector_size(RL_LANES * sizeof(double))));
+typedef long long rl_lane_bits __attribute__((vector_size(RL_LANES * sizeof(double))));
+
+#define RL_LANES_SPLAT(c) ((rl_lanes){(c), (c), (c), (c)})
+#define RL_LANE_BITS(c) ((rl_lane_bits){(c), (c), (c), (c)})
+
+static rl_lane_bits lanes_bits(rl_lanes x) {
+  rl_lane_bits b;
+  memcpy(&b, &x, sizeof b);
+  return b;
+}
+
+static rl_lanes lanes_real(rl_lane_bits b) {
+  rl_lanes x;
+  memcpy(&x, &b, sizeof x);
+  return x;
+}
+
+/* m ? a : b lane by lane (m: a comparison's all-ones or zero lanes) */
+static rl_lanes lanes_select(rl_lane_bits m, rl_lanes a, rl_lanes b) {
+  return lanes_real((m & lanes_bits(a)) | (~m & lanes_bits(b)));
+}
+
+static rl_lanes lanes_fabs(rl_lanes x) {
+  return lanes_real(lanes_bits(x) & RL_LANE_BITS(0x7fffffffffffffffLL));
+}
+
+/* trig_sin_kernel and trig_cos_kernel, the same operations on lanes */
+static rl_lanes lanes_sin_kernel(rl_lanes r) {
+  const rl_lanes z = r * r, v = z * r;
+  const rl_lanes p = 8.33333333332248946124e-03 +
+                     z * (-1.98412698298579493134e-04 +
+                          z * (2.75573137070700676789e-06 +
+                               z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+  return r + v * (-1.66666666666666324348e-01 + z * p);
+}
+
+static rl_lanes lanes_cos_kernel(rl_lanes r) {
+  const rl_lanes z = r * r, hz = 0.5 * z, w = 1.0 - hz;
+  const rl_lanes p = z * (4.16666666666666019037e-02 +
+                          z * (-1.38888888888741095749e-03 +
+                               z * (2.48015872894767294178e-05 +
+                                    z * (-2.75573143513906633035e-07 +
+                                         z * (2.08757232129817482790e-09 +
+                                              z * -1.13596475577881948265e-11)))));
+  return w + (((1.0 - w) - hz) + z * p);
+}
+
+/* plant_sin and plant_cos of every lane: trig_reduce, the kernels, the
+ * quadrant's sign (the sign bit flipped, as the scalar negation does), and
+ * libm's own for the lanes beyond RL_TRIG_LIMIT (and NaN, infinities) */
+static void lanes_sin_cos(rl_lanes x, rl_lanes* s, rl_lanes* c) {
+  const rl_lane_bits near = lanes_fabs(x) < RL_TRIG_LIMIT;
+  const rl_lanes xr = lanes_select(near, x, RL_LANES_SPLAT(0.0));
+  const rl_lanes k = (xr * RL_TRIG_2_OVER_PI + RL_TRIG_SHIFTER) - RL_TRIG_SHIFTER;
+  const rl_lane_bits q = __builtin_convertvector(k, rl_lane_bits) & 3;
+  const rl_lanes r = (xr - k * RL_TRIG_P1) - k * RL_TRIG_P2;
+  const rl_lanes ks = lanes_sin_kernel(r), kc = lanes_cos_kernel(r);
+  const rl_lane_bits odd = (q & 1) != 0;
+  rl_lanes a = lanes_real(lanes_bits(lanes_select(odd, kc, ks)) ^ ((q & 2) << 62));
+  rl_lanes b = lanes_real(lanes_bits(lanes_select(odd, ks, kc)) ^ (((q + 1) & 2) << 62));
+  int i;
+  for (i = 0; i < RL_LANES; ++i)
+    if (!near[i]) {
+      a[i] = sin(x[i]);
+      b[i] = cos(x[i]);
+    }
+  *s = a;
+  *c = b;
+}
+
+static rl_lanes rl_lanes_sin(rl_lanes x) {
+  rl_lanes s, c;
+  lanes_sin_cos(x, &s, &c);
+  return s;
+}
+
+static rl_lanes rl_lanes_cos(rl_lanes x) {
+  rl_lanes s, c;
+  lanes_sin_cos(x, &s, &c);
+  return c;
+}
+
+/* plant_fmax lane by lane: x > y ? x : y, and the number of a number and a NaN */
+static rl_lanes rl_lanes_fmax(rl_lanes x, rl_lanes y) {
+  const rl_lanes r = lanes_select(x > y, x, y);
+  return lanes_select(x != x, y, lanes_select(y != y, x, r));
+}
+
+static rl_lanes rl_lanes_sqrt(rl_lanes x) {
+  rl_lanes r;
+  int i;
+  for (i = 0; i < RL_LANES; ++i) r[i] = sqrt(x[i]);
+  return r;
+}
+
+#include "plant_lanes.h"
+
+static void lanes_eval(const rl_lanes* x, const rl_lanes* f, const rl_lanes* p, rl_lanes* xdot) {
+  const rl_lanes* arg[3];
+  rl_lanes* res[1];
+  arg[0] = x;
+  arg[1] = f;
+  arg[2] = p;
+  res[0] = xdot;
+  plant_lanes(arg, res);
+}
+
+/* rl_world_plant_rk4_u's step, its operations in its order, on lanes */
+static RL_FLATTEN void lanes_rk4(const rl_lanes p[10], rl_lanes x[12], const rl_lanes fa[4],
+                                 const rl_lanes fm[4], const rl_lanes fe[4], double h) {
+  rl_lanes k1[12], k2[12], k3[12], k4[12], xt[12], x0[12];
+  int i;
+  memcpy(x0, x, sizeof x0);
+  lanes_eval(x0, fa, p, k1);
+  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k1[i];
+  lanes_eval(xt, fm, p, k2);
+  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k2[i];
+  lanes_eval(xt, fm, p, k3);
+  for (i = 0; i < 12; ++i) xt[i] = x0[i] + h * k3[i];
+  lanes_eval(xt, fe, p, k4);
+  for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+/* flight l's n values of src[l] into lane l of dst (lanes n.. repeat flight 0) */
+static void lanes_gather(rl_lanes* dst, const double* const src[], int lanes, int n) {
+  int j, l;
+  for (j = 0; j < n; ++j)
+    for (l = 0; l < RL_LANES; ++l) dst[j][l] = src[l < lanes ? l : 0][j];
+}
+
+void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
+                              const double* const f0[], const double* const f_mid[],
+                              const double* const f_end[], double h) {
+  rl_lanes p[10], xl[12], fa[4], fm[4], fe[4];
+  int j, l;
+  if (lanes < 1 || lanes > RL_LANES) return;
+  lanes_gather(p, params, lanes, 10);
+  lanes_gather(xl, (const double* const*)x, lanes, 12);
+  lanes_gather(fa, f0, lanes, 4);
+  lanes_gather(fm, f_mid, lanes, 4);
+  lanes_gather(fe, f_end, lanes, 4);
+  lanes_rk4(p, xl, fa, fm, fe, h);
+  for (l = 0; l < lanes; ++l)
+    for (j = 0; j < 12; ++j) x[l][j] = xl[j][l];
+}
+
+int rl_world_lanes_vector(void) { return 1; }
+#else
+void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
+                              const double* const f0[], const double* const f_mid[],
+                              const double* const f_end[], double h) {
+  int l;
+  for (l = 0; l < lanes && l < RL_LANES; ++l) rl_world_plant_rk4_u(params[l], x[l], f0[l], f_mid[l], f_end[l], h);
+}
+
+int rl_world_lanes_vector(void) { return 0; }
+#endif

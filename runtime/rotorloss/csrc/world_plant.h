@@ -12,6 +12,20 @@ void rl_world_plant_rk4(const double params[10], double x[12], const double f[4]
 void rl_world_plant_rk4_u(const double params[10], double x[12], const double f0[4],
                           const double f_mid[4], const double f_end[4], double h);
 
+/* Flights whose plants one call steps side by side (world_plant.c). */
+#define RL_LANES 4
+
+/* rl_world_plant_rk4_u for `lanes` (1..RL_LANES) flights at once: flight l's
+ * params[l], x[l] (in place), f0[l], f_mid[l], f_end[l]; the same h.  Each
+ * flight's step equals its own rl_world_plant_rk4_u bit for bit. */
+void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
+                              const double* const f0[], const double* const f_mid[],
+                              const double* const f_end[], double h);
+
+/* 1 when rl_world_plant_rk4_lanes runs on vectors (an AVX2 build), 0 when
+ * it steps each flight in turn. */
+int rl_world_lanes_vector(void);
+
 /* sin x and cos x as the plant evaluates them (world_plant.c): for tests. */
 void rl_world_sin_cos(double x, double* s, double* c);
 

@@ -1,0 +1,342 @@
+"""The world's lanes fly what single flights fly, bit for bit.
+
+* derive/lanes.py translates only the statement forms it knows, and refuses
+  any other line of generated code;
+* the lanes' RK4 step (csrc/world_plant.c, generated/plant_lanes.h) equals
+  the scalar step rl_world_plant_rk4_u lane by lane, to the bit, at random
+  states and at the trig's and fmax's edges (angles beyond 2^19 rad, NaN and
+  infinities, thrusts below zero and -0), in the vector build and in the
+  plain one;
+* rl_world_run_lanes's summaries equal rl_world_run's byte for byte for
+  campaign flights of every scenario the lanes fly, for flights that end
+  early, at the start or on a refused configuration, and for lanes that
+  cannot fly together (they fly one after the other);
+* ``flight.fly_batch`` gives ``flight.fly``'s rows, and one flight's error
+  leaves the others flying;
+* the pool flies batches, and a flight that raises, hangs or kills its
+  worker inside a batch is the one recorded: the others are flown alone.
+"""
+import ctypes
+import math
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from derive.lanes import LaneError, to_lanes
+from rotorloss.campaign import dispersions as dsp
+from rotorloss.campaign.flight import fly, fly_batch, simulate
+from rotorloss.campaign.plan import Plan
+from rotorloss.campaign.pool import run_local
+from rotorloss.native import FlightLibrary, flight_library
+from rotorloss.simulator import ConfigError, fly_lanes
+
+H = 1e-3
+PARAMS = np.array([0.5, 9.81, 0.0062, 0.0122, 0.28, 0.0023, 0.0055, 0.0065, 1.4e-5, 3.1e-5])
+
+
+# -- the translation ----------------------------------------------------------------
+
+_FUNCTION = """static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2;
+  a0=arg[0]? arg[0][3] : 0;
+  a1=2.;
+  a2=(a1*a0);
+  a2=(2.*a2);
+  a2=(-a2);
+  a1=sqrt(a0);
+  a1=casadi_fmax(a1,a2);
+  if (res[0]!=0) res[0][0]=a1;
+  return 0;
+}
+"""
+
+
+def test_lanes_translate_the_known_forms():
+    assert to_lanes(_FUNCTION) == [
+        "  rl_lanes a0, a1, a2;", "  a0=arg[0][3];", "  a1=RL_LANES_SPLAT(2.);", "  a2=(a1*a0);",
+        "  a2=(2.*a2);", "  a2=(-a2);", "  a1=rl_lanes_sqrt(a0);", "  a1=rl_lanes_fmax(a1,a2);",
+        "  if (res[0]!=0) res[0][0]=a1;"]
+
+
+@pytest.mark.parametrize("line", [
+    "a1=tan(a0);",                      # a call with no lane version
+    "a1=casadi_sq(a0);",
+    "if (a0>a1) a2=a0;",                # control flow
+    "for (i=0; i<3; ++i) a1=(a1+a0);",
+    "a1=(a0<a2);",                      # a comparison's 0/1 is no lane value
+    "a1=arg[0][3];",                    # an argument not as CasADi writes it
+    "w[0]=a1;",                         # the work vector
+    "a1=(a0*a2*a0);",
+])
+def test_lanes_refuse_any_other_line(line):
+    text = _FUNCTION.replace("  a2=(-a2);\n", f"  {line}\n")
+    with pytest.raises(LaneError, match="no lane translation"):
+        to_lanes(text)
+
+
+def test_lanes_need_the_function():
+    with pytest.raises(LaneError, match="no function"):
+        to_lanes(_FUNCTION, "casadi_f1")
+
+
+# -- the step -----------------------------------------------------------------------
+
+@pytest.fixture(scope="module", params=["auto", "plain"])
+def library(request):
+    """The flight library as the campaigns build it, and without the vector flags."""
+    return flight_library("double") if request.param == "auto" else FlightLibrary("double", vector=False)
+
+
+def _rk4_u(lib, params, x, f0, fm, fe):
+    fn = lib.rl_world_plant_rk4_u
+    fn.restype, fn.argtypes = None, [ctypes.c_void_p] * 5 + [ctypes.c_double]
+    x = np.array(x, dtype=float)
+    arrs = [np.ascontiguousarray(a, dtype=float) for a in (params, f0, fm, fe)]
+    fn(arrs[0].ctypes.data, x.ctypes.data, arrs[1].ctypes.data, arrs[2].ctypes.data, arrs[3].ctypes.data, H)
+    return x
+
+
+def _rk4_lanes(lib, params, xs, f0s, fms, fes):
+    fn = lib.rl_world_plant_rk4_lanes
+    fn.restype, fn.argtypes = None, [ctypes.c_int] + [ctypes.c_void_p] * 5 + [ctypes.c_double]
+    n = len(xs)
+    xs = [np.array(x, dtype=float) for x in xs]
+    keep = [[np.ascontiguousarray(a, dtype=float) for a in group] for group in (params, f0s, fms, fes)]
+    ptrs = lambda arrs: (ctypes.c_void_p * n)(*[a.ctypes.data for a in arrs])
+    fn(n, ptrs(keep[0]), ptrs(xs), ptrs(keep[1]), ptrs(keep[2]), ptrs(keep[3]), H)
+    return xs
+
+
+def _state(rng, k):
+    x = np.empty(12)
+    x[0:2] = rng.uniform(-1.2, 1.2, 2)
+    x[2] = rng.uniform(-40.0, 40.0)
+    x[3:6] = rng.uniform(-30.0, 30.0, 3)
+    x[6:12] = rng.uniform(-50.0, 50.0, 6)
+    edge = k % 9
+    if edge == 1:
+        x[2] = rng.choice([1.0, -1.0]) * rng.uniform(2.0 ** 19, 2.0 ** 30)   # libm's own trig
+    elif edge == 2:
+        x[0] = math.nan
+    elif edge == 3:
+        x[1] = -math.inf
+    elif edge == 4:
+        x[2] = 2.0 ** 19                                                  # the limit itself
+    elif edge == 5:
+        x[2] = math.pi / 4 * rng.integers(-8, 9)                          # quadrant edges
+    f = rng.uniform(-0.5, 6.0, 4)
+    if edge == 6:
+        f[rng.integers(4)] = -0.0
+    elif edge == 7:
+        f[rng.integers(4)] = math.nan
+    return x, f, PARAMS * rng.uniform(0.8, 1.2, 10)
+
+
+def _same_bits(a, b):
+    return np.array_equal(np.asarray(a).view(np.int64), np.asarray(b).view(np.int64))
+
+
+def test_the_lanes_step_is_the_scalar_step_bit_for_bit(library):
+    lanes = int(library.structs["#defines"]["RL_LANES"])
+    rng = np.random.default_rng(20261224)
+    for trial in range(300):
+        n = 1 + trial % lanes
+        draws = [_state(rng, trial * lanes + i) for i in range(n)]
+        fms = [f + rng.uniform(-0.3, 0.3, 4) for _, f, _ in draws]
+        fes = [f + rng.uniform(-0.6, 0.6, 4) for _, f, _ in draws]
+        got = _rk4_lanes(library.lib, [p for _, _, p in draws], [x for x, _, _ in draws],
+                         [f for _, f, _ in draws], fms, fes)
+        for i, (x, f, p) in enumerate(draws):
+            ref = _rk4_u(library.lib, p, x, f, fms[i], fes[i])
+            assert _same_bits(got[i], ref), (trial, i, got[i] - ref)
+
+
+def test_the_vector_build_is_where_the_machine_has_it():
+    from rotorloss.native import find_compiler, vector_build_supported
+    assert flight_library("double").vector == vector_build_supported(find_compiler())
+    assert FlightLibrary("double", vector=False).vector is False
+
+
+# -- whole flights ------------------------------------------------------------------
+
+def _specs(preset, scenarios, n, seed):
+    plan = Plan(scenarios=scenarios, rotors=[1, 2, 3, 4], n=n, seed=seed, duration=6.0,
+                dispersions=dsp.load(preset))
+    return [plan.spec(k) for k in range(plan.n_flights)]
+
+
+def test_lanes_fly_every_flight_as_it_flies_alone():
+    """tolerance20, the onboard detector, healthy flights (the detector's
+    false alarms), outer flights, and flights lost or crashed early (a
+    vehicle 1.45 times as heavy as drawn, a start spinning over);
+    groups of 1..RL_LANES.  Each summary byte for byte rl_world_run's."""
+    specs = (_specs("tolerance20", ["failure", "outer"], 3, 11)
+             + _specs("tolerance10", ["healthy"], 1, 5))
+    for s in specs[::3]:
+        s["scenario_values"]["detector"] = True
+    for s in specs[1::7]:
+        s["true_vehicle"] = dict(s["true_vehicle"], m=1.45 * s["true_vehicle"]["m"])
+    pending = [simulate(s, log=False, defer=True) for s in specs]
+    pending[5].x0[3] = 40.0   # a roll rate that tips it over within a few samples
+    lib = pending[0].sim._flight
+    alone = [bytes(_world_run(lib, p.W, p.sim.onboard.struct, p.x0, p.f0)[1]) for p in pending]
+    start = 0
+    for size in (1, 2, 3, 4, 4, 4, 4, 4, 4, 4):
+        fly_lanes(pending[start:start + size])
+        start += size
+    assert start >= len(specs)
+    assert [bytes(p.summ) for p in pending] == alone
+    statuses = [p.summ.status for p in pending]
+    assert 0 in statuses and set(statuses) & {1, 2}, statuses
+    assert min(p.summ.rows for p in pending) < 100, "a flight should end within the first samples"
+    assert len({p.summ.rows for p in pending}) > 2
+
+
+def _world_run_lanes(lib, Ws, D, x0s, f0s, stop=0):
+    S = [lib.structs["rl_world_summary"]() for _ in Ws]
+    n = len(Ws)
+    ptrs = lambda values: (ctypes.c_void_p * n)(*values)
+    stop_flag = ctypes.c_int(stop)
+    rc = lib.lib.rl_world_run_lanes(n, ptrs(ctypes.addressof(W) for W in Ws),
+                                    ptrs(ctypes.addressof(d) for d in D),
+                                    ptrs(x.ctypes.data for x in x0s), ptrs(f.ctypes.data for f in f0s),
+                                    ctypes.addressof(stop_flag), ptrs(ctypes.addressof(s) for s in S))
+    return rc, S
+
+
+def _world_run(lib, W, d, x0, f0):
+    S = lib.structs["rl_world_summary"]()
+    rows = lib.lib.rl_world_run(ctypes.addressof(W), ctypes.addressof(d), x0.ctypes.data, f0.ctypes.data,
+                                None, None, None, ctypes.addressof(S))
+    return rows, S
+
+
+def _pending(n, seed=3):
+    specs = _specs("tolerance10", ["failure"], 1, seed)[:n]
+    return [simulate(s, log=False, defer=True) for s in specs]
+
+
+@pytest.mark.parametrize("change", ["bad_config", "lost_at_start", "other_step", "staircase",
+                                    "shorter", "latency"])
+def test_lanes_with_odd_flights_among_them(change):
+    """A refused configuration, a start beyond the tilt limit, a flight of
+    another step or motor model (the lanes then take turns), one shorter
+    than the others, one with more latency: every summary as alone."""
+    ps = _pending(4)
+    lib = ps[0].sim._flight
+    W = ps[1].W
+    if change == "bad_config":
+        W.tau_motor = -1.0
+    elif change == "lost_at_start":
+        ps[1].x0[0] = 1.5
+    elif change == "other_step":
+        W.dt, W.steps_per_sample = W.dt / 2, 2 * W.steps_per_sample
+    elif change == "staircase":
+        W.staircase_motors = 1
+    elif change == "shorter":
+        W.n_samples = 1234
+    elif change == "latency":
+        W.latency_samples = 7
+    alone = [_world_run(lib, p.W, p.sim.onboard.struct, p.x0, p.f0)[1] for p in ps]
+    rc, got = _world_run_lanes(lib, [p.W for p in ps], [p.sim.onboard.struct for p in ps],
+                               [p.x0 for p in ps], [p.f0 for p in ps])
+    assert rc == 0
+    assert [bytes(s) for s in got] == [bytes(s) for s in alone]
+    expected = {"bad_config": 3, "lost_at_start": 1}.get(change)
+    if expected is not None:
+        assert got[1].status == expected and got[1].rows == 0
+        assert all(s.status == 0 for i, s in enumerate(got) if i != 1)
+
+
+def test_lanes_refuse_what_they_cannot_fly():
+    ps = _pending(1)
+    lib = ps[0].sim._flight
+    lanes = lib.lanes
+    args = ([ps[0].W] * (lanes + 1), [ps[0].sim.onboard.struct] * (lanes + 1),
+            [ps[0].x0] * (lanes + 1), [ps[0].f0] * (lanes + 1))
+    assert _world_run_lanes(lib, *args)[0] == 1                  # more than RL_LANES
+    fn = lib.lib.rl_world_run_lanes
+    assert fn(0, None, None, None, None, None, None) == 1         # none
+    assert fn(1, None, None, None, None, None, None) == 1         # NULL arrays
+
+
+def test_lanes_stop_when_asked():
+    ps = _pending(3)
+    lib = ps[0].sim._flight
+    rc, got = _world_run_lanes(lib, [p.W for p in ps], [p.sim.onboard.struct for p in ps],
+                               [p.x0 for p in ps], [p.f0 for p in ps], stop=1)
+    assert rc == 0 and [(s.status, s.rows) for s in got] == [(4, 0)] * 3
+
+
+def test_a_deferred_flight_is_metrics_only():
+    spec = _specs("tolerance10", ["failure"], 1, 3)[0]
+    with pytest.raises(ConfigError, match="metrics only"):
+        simulate(spec, log=True, defer=True)
+
+
+def _without_time(row):
+    return {k: v for k, v in row.items() if k != "elapsed_s"}
+
+
+def test_fly_batch_gives_fly_s_rows_and_keeps_errors_apart():
+    specs = _specs("tolerance20", ["failure", "outer"], 1, 7)[:5] + _specs("ideal", ["inner"], 1, 1)[:1]
+    broken = dict(specs[2], scenario_values={**specs[2]["scenario_values"], "t_fail": "soon"})
+    batch = fly_batch(specs[:2] + [broken] + specs[2:])
+    assert [k for k, _ in batch] == ["ok", "ok", "error", "ok", "ok", "ok", "ok"]
+    rows = [_without_time(r) for k, r in batch if k == "ok"]
+    assert rows == [_without_time(fly(s)) for s in specs]
+    assert all(r["elapsed_s"] > 0 for k, r in batch if k == "ok")
+
+
+# -- the pool -----------------------------------------------------------------------
+
+def faulty_batch(specs):
+    """The batch stand-in (imported by the worker processes): each spec's
+    ``faulty`` in turn, in one call, as fly_batch flies several."""
+    from tests.test_campaign import faulty
+    out = []
+    for s in specs:
+        try:
+            out.append(("ok", faulty(s)))
+        except Exception as e:
+            out.append(("error", e))
+    return out
+
+
+def test_pool_in_batches_records_the_flight_that_broke_it():
+    modes = ["ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
+    specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
+    got = {spec["flight"]: (row, err) for spec, row, err, _ in
+           run_local(specs, workers=2, time_limit=1.0, fn="tests.test_campaign:faulty",
+                     batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
+    assert sorted(got) == list(range(len(modes)))
+    for i, m in enumerate(modes):
+        row, err = got[i]
+        if m == "ok":
+            assert row["metrics"]["x"] == i and err is None, (i, err)
+        else:
+            assert row is None
+    assert "ZeroDivisionError: bad draw" in got[1][1]
+    assert "timed out after 1 s" in got[3][1]
+    assert "worker process died (signal 9)" in got[6][1]
+
+
+def test_the_vector_build_flies_the_plain_build_s_flights():
+    """The vector flags (-mavx2, no FMA, no contraction) change no bit of a
+    flight: the same summaries, byte for byte, from a library built without them."""
+    from rotorloss.native import find_compiler, vector_build_supported
+    if not vector_build_supported(find_compiler()):
+        pytest.skip("no AVX2 here: both builds are the plain one")
+    plain = FlightLibrary("double", vector=False)
+    specs = _specs("tolerance20", ["failure", "outer"], 1, 13)
+    specs[0]["scenario_values"]["detector"] = True
+    for p in [simulate(s, log=False, defer=True) for s in specs]:
+        auto = p.sim._flight
+        assert auto.vector
+        ref = bytes(_world_run(plain, p.W, p.sim.onboard.struct, p.x0, p.f0)[1])
+        assert bytes(_world_run(auto, p.W, p.sim.onboard.struct, p.x0, p.f0)[1]) == ref
+        rc, got = _world_run_lanes(auto, [p.W], [p.sim.onboard.struct], [p.x0], [p.f0])
+        assert rc == 0 and bytes(got[0]) == ref
