@@ -219,12 +219,13 @@ def _pending(n, seed=3):
     return [simulate(s, log=False, defer=True) for s in specs]
 
 
-@pytest.mark.parametrize("change", ["bad_config", "lost_at_start", "other_step", "staircase",
-                                    "shorter", "latency"])
+@pytest.mark.parametrize("change", ["bad_config", "lost_at_start", "other_step", "other_dt",
+                                    "staircase", "shorter", "latency"])
 def test_lanes_with_odd_flights_among_them(change):
     """A refused configuration, a start beyond the tilt limit, a flight of
-    another step or motor model (the lanes then take turns), one shorter
-    than the others, one with more latency: every summary as alone."""
+    another step (or number of steps per sample) or motor model (the lanes
+    then take turns), one shorter than the others, one with more latency:
+    every summary as alone."""
     ps = _pending(4)
     lib = ps[0].sim._flight
     W = ps[1].W
@@ -234,6 +235,8 @@ def test_lanes_with_odd_flights_among_them(change):
         ps[1].x0[0] = 1.5
     elif change == "other_step":
         W.dt, W.steps_per_sample = W.dt / 2, 2 * W.steps_per_sample
+    elif change == "other_dt":   # the same steps per sample, of another length
+        W.dt = 0.75 * W.dt
     elif change == "staircase":
         W.staircase_motors = 1
     elif change == "shorter":
