@@ -602,11 +602,30 @@ static int lanes_compatible(int n, const rl_world_config* const* w) {
   return 1;
 }
 
+/* lane l of the lanes' layout (world_plant.h) from or to n values */
+static void lane_put(double* lanes, int l, const double* v, int n) {
+  int j;
+  for (j = 0; j < n; ++j) lanes[j * RL_LANES + l] = v[j];
+}
+
+static void lane_get(const double* lanes, int l, double* v, int n) {
+  int j;
+  for (j = 0; j < n; ++j) v[j] = lanes[j * RL_LANES + l];
+}
+
+/* lane `to` a copy of lane `from` (a lane no flight uses integrates a flying one's step) */
+static void lane_copy(double* lanes, int from, int to, int n) {
+  int j;
+  for (j = 0; j < n; ++j) lanes[j * RL_LANES + to] = lanes[j * RL_LANES + from];
+}
+
 int rl_world_run_lanes(int n, const rl_world_config* const* w, const rl_design* const* d,
                        const double* const* x0, const double* const* f0, volatile const int* stop,
                        rl_world_summary* const* sm) {
   rl_flight fl[RL_LANES];
-  int live[RL_LANES], i, s;
+  /* flight i in lane i: its true vehicle, state and the step's thrusts */
+  double P[10 * RL_LANES], X[12 * RL_LANES], FA[4 * RL_LANES], FM[4 * RL_LANES], FE[4 * RL_LANES];
+  int live[RL_LANES], i, s, any;
   if (n < 1 || n > RL_LANES || !w || !d || !x0 || !f0 || !sm) return 1;
   for (i = 0; i < n; ++i)
     if (!w[i] || !d[i] || !x0[i] || !f0[i] || !sm[i]) return 1;
@@ -614,41 +633,52 @@ int rl_world_run_lanes(int n, const rl_world_config* const* w, const rl_design* 
     for (i = 0; i < n; ++i) rl_world_run(w[i], d[i], x0[i], f0[i], NULL, NULL, stop, sm[i]);
     return 0;
   }
-  for (i = 0; i < n; ++i)
+  for (i = 0; i < RL_LANES; ++i) live[i] = 0;
+  for (i = 0; i < n; ++i) {
     if (!(live[i] = flight_start(&fl[i], w[i], d[i], x0[i], f0[i], NULL, NULL, sm[i])))
       flight_unstarted(&fl[i]);
+    lane_put(P, i, w[i]->params, 10);
+    lane_put(X, i, fl[i].x, 12);
+  }
   for (;;) {
-    int lane[RL_LANES], m = 0;
+    int first = -1;
     for (i = 0; i < n; ++i)
       if (live[i] && !(live[i] = flight_sample(&fl[i], stop))) flight_end(&fl[i]);
     for (s = 0; s < w[0]->steps_per_sample; ++s) {
-      const double* params[RL_LANES];
-      const double* fa[RL_LANES];
-      const double* fm[RL_LANES];
-      const double* fe[RL_LANES];
-      double* x[RL_LANES];
-      m = 0;
-      for (i = 0; i < n; ++i)
+      for (i = 0, first = -1; i < n; ++i)
         if (live[i]) {
           flight_motors(&fl[i]);
-          params[m] = w[i]->params;
-          x[m] = fl[i].x;
-          fa[m] = fl[i].fd;
-          fm[m] = fl[i].d_mid;
-          fe[m] = fl[i].d_end;
-          lane[m++] = i;
+          lane_put(FA, i, fl[i].fd, 4);
+          lane_put(FM, i, fl[i].d_mid, 4);
+          lane_put(FE, i, fl[i].d_end, 4);
+          if (first < 0) first = i;
         }
-      if (m == 0) break;
-      rl_world_plant_rk4_lanes(m, params, x, fa, fm, fe, w[0]->dt);
-      for (i = 0; i < m; ++i)
-        if (!flying(w[lane[i]], fl[lane[i]].x, &fl[lane[i]].status)) {
-          live[lane[i]] = 0;
-          flight_end(&fl[lane[i]]);
+      if (first < 0) break;
+      for (i = 0; i < RL_LANES; ++i)
+        if (i >= n || !live[i]) { /* an idle lane flies a copy of a flying one (finite, cheap) */
+          lane_copy(P, first, i, 10);
+          lane_copy(X, first, i, 12);
+          lane_copy(FA, first, i, 4);
+          lane_copy(FM, first, i, 4);
+          lane_copy(FE, first, i, 4);
+        }
+      rl_world_plant_rk4_soa(P, X, FA, FM, FE, w[0]->dt);
+      for (i = 0; i < n; ++i)
+        if (live[i]) {
+          lane_get(X, i, fl[i].x, 12);
+          if (!flying(w[i], fl[i].x, &fl[i].status)) {
+            live[i] = 0;
+            flight_end(&fl[i]);
+          }
         }
     }
-    if (m == 0) break;
-    for (i = 0; i < n; ++i)
-      if (live[i]) flight_next(&fl[i]);
+    if (first < 0) break;
+    for (i = 0, any = 0; i < n; ++i)
+      if (live[i]) {
+        flight_next(&fl[i]);
+        any = 1;
+      }
+    if (!any) break;
   }
   return 0;
 }

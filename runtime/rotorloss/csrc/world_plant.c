@@ -175,6 +175,9 @@ void rl_world_plant_rk4(const double params[10], double x[12], const double f[4]
  * about what one scalar step costs (bench/bench_campaign.py).  Without AVX2
  * (two lanes of SSE2 gain nothing measurable), the scalar step per flight. */
 #if defined(__GNUC__) && defined(__AVX2__)
+#if RL_LANES != 4
+#error "the lanes' vector code below is written for four lanes of AVX2"
+#endif
 typedef double rl_lanes __attribute__((vector_size(RL_LANES * sizeof(double))));
 typedef long long rl_lane_bits __attribute__((vector_size(RL_LANES * sizeof(double))));
 
@@ -237,11 +240,12 @@ static void lanes_sin_cos(rl_lanes x, rl_lanes* s, rl_lanes* c) {
   rl_lanes a = lanes_real(lanes_bits(lanes_select(odd, kc, ks)) ^ ((q & 2) << 62));
   rl_lanes b = lanes_real(lanes_bits(lanes_select(odd, ks, kc)) ^ (((q + 1) & 2) << 62));
   int i;
-  for (i = 0; i < RL_LANES; ++i)
-    if (!near[i]) {
-      a[i] = sin(x[i]);
-      b[i] = cos(x[i]);
-    }
+  if (!(near[0] & near[1] & near[2] & near[3])) /* (rare: one test for all the lanes) */
+    for (i = 0; i < RL_LANES; ++i)
+      if (!near[i]) {
+        a[i] = sin(x[i]);
+        b[i] = cos(x[i]);
+      }
   *s = a;
   *c = b;
 }
@@ -299,37 +303,60 @@ static RL_FLATTEN void lanes_rk4(const rl_lanes p[10], rl_lanes x[12], const rl_
   for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
-/* flight l's n values of src[l] into lane l of dst (lanes n.. repeat flight 0) */
-static void lanes_gather(rl_lanes* dst, const double* const src[], int lanes, int n) {
-  int j, l;
-  for (j = 0; j < n; ++j)
-    for (l = 0; l < RL_LANES; ++l) dst[j][l] = src[l < lanes ? l : 0][j];
-}
-
-void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
-                              const double* const f0[], const double* const f_mid[],
-                              const double* const f_end[], double h) {
-  rl_lanes p[10], xl[12], fa[4], fm[4], fe[4];
-  int j, l;
-  if (lanes < 1 || lanes > RL_LANES) return;
-  lanes_gather(p, params, lanes, 10);
-  lanes_gather(xl, (const double* const*)x, lanes, 12);
-  lanes_gather(fa, f0, lanes, 4);
-  lanes_gather(fm, f_mid, lanes, 4);
-  lanes_gather(fe, f_end, lanes, 4);
-  lanes_rk4(p, xl, fa, fm, fe, h);
-  for (l = 0; l < lanes; ++l)
-    for (j = 0; j < 12; ++j) x[l][j] = xl[j][l];
+void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const double* FM,
+                            const double* FE, double h) {
+  rl_lanes p[10], x[12], fa[4], fm[4], fe[4];
+  memcpy(p, P, sizeof p);
+  memcpy(x, X, sizeof x);
+  memcpy(fa, F0, sizeof fa);
+  memcpy(fm, FM, sizeof fm);
+  memcpy(fe, FE, sizeof fe);
+  lanes_rk4(p, x, fa, fm, fe, h);
+  memcpy(X, x, sizeof x);
 }
 
 int rl_world_lanes_vector(void) { return 1; }
 #else
-void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
-                              const double* const f0[], const double* const f_mid[],
-                              const double* const f_end[], double h) {
-  int l;
-  for (l = 0; l < lanes && l < RL_LANES; ++l) rl_world_plant_rk4_u(params[l], x[l], f0[l], f_mid[l], f_end[l], h);
+/* each lane's own scalar step, lane by lane */
+void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const double* FM,
+                            const double* FE, double h) {
+  double p[10], x[12], fa[4], fm[4], fe[4];
+  int j, l;
+  for (l = 0; l < RL_LANES; ++l) {
+    for (j = 0; j < 10; ++j) p[j] = P[j * RL_LANES + l];
+    for (j = 0; j < 12; ++j) x[j] = X[j * RL_LANES + l];
+    for (j = 0; j < 4; ++j) {
+      fa[j] = F0[j * RL_LANES + l];
+      fm[j] = FM[j * RL_LANES + l];
+      fe[j] = FE[j * RL_LANES + l];
+    }
+    rl_world_plant_rk4_u(p, x, fa, fm, fe, h);
+    for (j = 0; j < 12; ++j) X[j * RL_LANES + l] = x[j];
+  }
 }
 
 int rl_world_lanes_vector(void) { return 0; }
 #endif
+
+/* value j of flight l at [j * RL_LANES + l]; the lanes from `lanes` on repeat flight 0 */
+static void to_lanes(double* dst, const double* const src[], int lanes, int n) {
+  int j, l;
+  for (j = 0; j < n; ++j)
+    for (l = 0; l < RL_LANES; ++l) dst[j * RL_LANES + l] = src[l < lanes ? l : 0][j];
+}
+
+void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
+                              const double* const f0[], const double* const f_mid[],
+                              const double* const f_end[], double h) {
+  double P[10 * RL_LANES], X[12 * RL_LANES], FA[4 * RL_LANES], FM[4 * RL_LANES], FE[4 * RL_LANES];
+  int j, l;
+  if (lanes < 1 || lanes > RL_LANES) return;
+  to_lanes(P, params, lanes, 10);
+  to_lanes(X, (const double* const*)x, lanes, 12);
+  to_lanes(FA, f0, lanes, 4);
+  to_lanes(FM, f_mid, lanes, 4);
+  to_lanes(FE, f_end, lanes, 4);
+  rl_world_plant_rk4_soa(P, X, FA, FM, FE, h);
+  for (l = 0; l < lanes; ++l)
+    for (j = 0; j < 12; ++j) x[l][j] = X[j * RL_LANES + l];
+}

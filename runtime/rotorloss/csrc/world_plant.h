@@ -22,6 +22,12 @@ void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* c
                               const double* const f0[], const double* const f_mid[],
                               const double* const f_end[], double h);
 
+/* The same step on the lanes' layout: value j of lane l at [j * RL_LANES + l]
+ * of P (10 values: params), X (12: the state, in place), F0, FM, FE (4: the
+ * thrusts at the step's start, middle and end); every lane is stepped. */
+void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const double* FM,
+                            const double* FE, double h);
+
 /* 1 when rl_world_plant_rk4_lanes runs on vectors (an AVX2 build), 0 when
  * it steps each flight in turn. */
 int rl_world_lanes_vector(void);
