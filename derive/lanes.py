@@ -6,7 +6,7 @@ function becomes a vector of ``RL_LANES`` doubles (GCC's and Clang's
 ``vector_size`` types), one lane per flight.  Every lane performs exactly
 the scalar function's IEEE operations in its order, so each lane's result
 is the scalar function's, bit for bit (no contraction: the world is
-compiled as ISO C, whose default is ``-ffp-contract=off``).
+compiled with ``-ffp-contract=off`` and without FMA).
 
 Only the forms CasADi writes for a straight-line function are accepted;
 anything else is refused, so a new construct in the generated code cannot

@@ -211,6 +211,8 @@ def faulty(spec):
         raise ZeroDivisionError("bad draw")
     if mode == "hang":
         time.sleep(600)
+    if mode == "slow":   # past a time limit of 1 s, not forever
+        time.sleep(1.5)
     if mode == "crash":
         os.kill(os.getpid(), signal.SIGKILL)
     return {"status": "ok", "success": True, "metrics": {"x": float(spec["flight"])}}

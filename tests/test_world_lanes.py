@@ -33,8 +33,7 @@ from rotorloss.campaign.pool import run_local
 from rotorloss.native import FlightLibrary, flight_library
 from rotorloss.simulator import ConfigError, fly_lanes
 
-H = 1e-3
-PARAMS = np.array([0.5, 9.81, 0.0062, 0.0122, 0.28, 0.0023, 0.0055, 0.0065, 1.4e-5, 3.1e-5])
+from test_world_speed import H, PARAMS
 
 
 # -- the translation ----------------------------------------------------------------
@@ -99,15 +98,17 @@ def _rk4_u(lib, params, x, f0, fm, fe):
     return x
 
 
-def _rk4_lanes(lib, params, xs, f0s, fms, fes):
-    fn = lib.rl_world_plant_rk4_lanes
-    fn.restype, fn.argtypes = None, [ctypes.c_int] + [ctypes.c_void_p] * 5 + [ctypes.c_double]
-    n = len(xs)
-    xs = [np.array(x, dtype=float) for x in xs]
-    keep = [[np.ascontiguousarray(a, dtype=float) for a in group] for group in (params, f0s, fms, fes)]
-    ptrs = lambda arrs: (ctypes.c_void_p * n)(*[a.ctypes.data for a in arrs])
-    fn(n, ptrs(keep[0]), ptrs(xs), ptrs(keep[1]), ptrs(keep[2]), ptrs(keep[3]), H)
-    return xs
+def _rk4_lanes(library, params, xs, f0s, fms, fes):
+    """rl_world_plant_rk4_soa on the lanes' layout (value j of lane l at
+    [j, l]); the lanes beyond the flights given fly copies of the first."""
+    fn = library.lib.rl_world_plant_rk4_soa
+    fn.restype, fn.argtypes = None, [ctypes.c_void_p] * 5 + [ctypes.c_double]
+    lanes = library.lanes
+    pick = lambda group: np.ascontiguousarray(
+        np.array([group[l if l < len(group) else 0] for l in range(lanes)], dtype=float).T)
+    P, X, FA, FM, FE = (pick(g) for g in (params, xs, f0s, fms, fes))
+    fn(P.ctypes.data, X.ctypes.data, FA.ctypes.data, FM.ctypes.data, FE.ctypes.data, H)
+    return [X[:, l].copy() for l in range(len(xs))]
 
 
 def _state(rng, k):
@@ -140,14 +141,14 @@ def _same_bits(a, b):
 
 
 def test_the_lanes_step_is_the_scalar_step_bit_for_bit(library):
-    lanes = int(library.structs["#defines"]["RL_LANES"])
+    lanes = library.lanes
     rng = np.random.default_rng(20261224)
     for trial in range(300):
         n = 1 + trial % lanes
         draws = [_state(rng, trial * lanes + i) for i in range(n)]
         fms = [f + rng.uniform(-0.3, 0.3, 4) for _, f, _ in draws]
         fes = [f + rng.uniform(-0.6, 0.6, 4) for _, f, _ in draws]
-        got = _rk4_lanes(library.lib, [p for _, _, p in draws], [x for x, _, _ in draws],
+        got = _rk4_lanes(library, [p for _, _, p in draws], [x for x, _, _ in draws],
                          [f for _, f, _ in draws], fms, fes)
         for i, (x, f, p) in enumerate(draws):
             ref = _rk4_u(library.lib, p, x, f, fms[i], fes[i])
@@ -182,7 +183,7 @@ def test_lanes_fly_every_flight_as_it_flies_alone():
     pending = [simulate(s, log=False, defer=True) for s in specs]
     pending[5].x0[3] = 40.0   # a roll rate that tips it over within a few samples
     lib = pending[0].sim._flight
-    alone = [bytes(_world_run(lib, p.W, p.sim.onboard.struct, p.x0, p.f0)[1]) for p in pending]
+    alone = [bytes(_world_run(lib, p.W, p.design, p.x0, p.f0)[1]) for p in pending]
     start = 0
     for size in (1, 2, 3, 4, 4, 4, 4, 4, 4, 4):
         fly_lanes(pending[start:start + size])
@@ -243,8 +244,8 @@ def test_lanes_with_odd_flights_among_them(change):
         W.n_samples = 1234
     elif change == "latency":
         W.latency_samples = 7
-    alone = [_world_run(lib, p.W, p.sim.onboard.struct, p.x0, p.f0)[1] for p in ps]
-    rc, got = _world_run_lanes(lib, [p.W for p in ps], [p.sim.onboard.struct for p in ps],
+    alone = [_world_run(lib, p.W, p.design, p.x0, p.f0)[1] for p in ps]
+    rc, got = _world_run_lanes(lib, [p.W for p in ps], [p.design for p in ps],
                                [p.x0 for p in ps], [p.f0 for p in ps])
     assert rc == 0
     assert [bytes(s) for s in got] == [bytes(s) for s in alone]
@@ -258,7 +259,7 @@ def test_lanes_refuse_what_they_cannot_fly():
     ps = _pending(1)
     lib = ps[0].sim._flight
     lanes = lib.lanes
-    args = ([ps[0].W] * (lanes + 1), [ps[0].sim.onboard.struct] * (lanes + 1),
+    args = ([ps[0].W] * (lanes + 1), [ps[0].design] * (lanes + 1),
             [ps[0].x0] * (lanes + 1), [ps[0].f0] * (lanes + 1))
     assert _world_run_lanes(lib, *args)[0] == 1                  # more than RL_LANES
     fn = lib.lib.rl_world_run_lanes
@@ -269,9 +270,54 @@ def test_lanes_refuse_what_they_cannot_fly():
 def test_lanes_stop_when_asked():
     ps = _pending(3)
     lib = ps[0].sim._flight
-    rc, got = _world_run_lanes(lib, [p.W for p in ps], [p.sim.onboard.struct for p in ps],
+    rc, got = _world_run_lanes(lib, [p.W for p in ps], [p.design for p in ps],
                                [p.x0 for p in ps], [p.f0 for p in ps], stop=1)
     assert rc == 0 and [(s.status, s.rows) for s in got] == [(4, 0)] * 3
+
+
+def test_lanes_stop_in_flight():
+    """The stop flag set while the lanes fly: each flight ends interrupted
+    within a sample, its summary what it had flown."""
+    import threading
+    ps = _pending(4)
+    lib = ps[0].sim._flight
+    S = [lib.structs["rl_world_summary"]() for _ in ps]
+    ptrs = lambda values: (ctypes.c_void_p * len(ps))(*values)
+    stop = ctypes.c_int(0)
+    args = (len(ps), ptrs(ctypes.addressof(p.W) for p in ps), ptrs(ctypes.addressof(p.design) for p in ps),
+            ptrs(p.x0.ctypes.data for p in ps), ptrs(p.f0.ctypes.data for p in ps),
+            ctypes.addressof(stop), ptrs(ctypes.addressof(s) for s in S))
+    th = threading.Thread(target=lambda: lib.lib.rl_world_run_lanes(*args))
+    th.start()
+    while S[0].t_end == 0.0 and th.is_alive():   # the lanes have begun (t_end moves every sample)
+        time.sleep(0.001)
+    stop.value = 1
+    th.join()
+    full = ps[0].W.n_samples + 1
+    assert all(s.status == 4 for s in S), [s.status for s in S]
+    assert all(0 < s.rows < full for s in S), [s.rows for s in S]
+
+
+def test_deferred_flights_of_one_simulator_keep_their_own_settings():
+    """Two flights deferred on one simulator, the detector on for the first
+    and off (a reported failure) for the second: each flies as it does alone."""
+    from rotorloss import FailureCase
+    from rotorloss import scenarios as sc
+    sim = sc.outer_simulator(FailureCase(2))
+    kw = dict(x0=sc.failure_initial_state(), outer={"target": (0.0, 0.0, 2.0)}, log=False)
+    runs = [{"t_fail": 1.0, "detect_delay": None}, {"t_fail": 1.0, "detect_delay": 0.1}]
+    alone = [sim.run(3.0, failure=f, **kw).summary for f in runs]
+    pending = [sim.run(3.0, failure=f, defer=True, **kw) for f in runs]
+    fly_lanes(pending)
+    got = [p.finish().summary for p in pending]
+    assert [g["declared_at"] for g in got] == [a["declared_at"] for a in alone]
+    assert got == alone
+
+
+def test_a_deferred_flight_not_flown_is_refused():
+    spec = _specs("tolerance10", ["failure"], 1, 3)[0]
+    with pytest.raises(ConfigError, match="not been flown"):
+        simulate(spec, log=False, defer=True).finish()
 
 
 def test_a_deferred_flight_is_metrics_only():
@@ -310,7 +356,9 @@ def faulty_batch(specs):
 
 
 def test_pool_in_batches_records_the_flight_that_broke_it():
-    modes = ["ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
+    """Including a flight slower than the time limit (1.5 s against 1 s),
+    timed out in its batch as it is alone: the limit is a flight's."""
+    modes = ["ok", "slow", "ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
     specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
     got = {spec["flight"]: (row, err) for spec, row, err, _ in
            run_local(specs, workers=2, time_limit=1.0, fn="tests.test_campaign:faulty",
@@ -322,9 +370,10 @@ def test_pool_in_batches_records_the_flight_that_broke_it():
             assert row["metrics"]["x"] == i and err is None, (i, err)
         else:
             assert row is None
-    assert "ZeroDivisionError: bad draw" in got[1][1]
-    assert "timed out after 1 s" in got[3][1]
-    assert "worker process died (signal 9)" in got[6][1]
+    assert "timed out after 1 s" in got[1][1]
+    assert "ZeroDivisionError: bad draw" in got[3][1]
+    assert "timed out after 1 s" in got[5][1]
+    assert "worker process died (signal 9)" in got[8][1]
 
 
 def test_the_vector_build_flies_the_plain_build_s_flights():
@@ -339,7 +388,35 @@ def test_the_vector_build_flies_the_plain_build_s_flights():
     for p in [simulate(s, log=False, defer=True) for s in specs]:
         auto = p.sim._flight
         assert auto.vector
-        ref = bytes(_world_run(plain, p.W, p.sim.onboard.struct, p.x0, p.f0)[1])
-        assert bytes(_world_run(auto, p.W, p.sim.onboard.struct, p.x0, p.f0)[1]) == ref
-        rc, got = _world_run_lanes(auto, [p.W], [p.sim.onboard.struct], [p.x0], [p.f0])
+        ref = bytes(_world_run(plain, p.W, p.design, p.x0, p.f0)[1])
+        assert bytes(_world_run(auto, p.W, p.design, p.x0, p.f0)[1]) == ref
+        rc, got = _world_run_lanes(auto, [p.W], [p.design], [p.x0], [p.f0])
         assert rc == 0 and bytes(got[0]) == ref
+
+
+def test_dask_in_batches_records_the_flight_that_broke_it():
+    """The Dask path's batches on a real LocalCluster with worker processes:
+    a flight that raises is its own error; a batch whose flight kills its
+    worker is flown again one flight per task, and only that flight is
+    recorded as an error (Dask told to give up on a task at the first death;
+    one worker, so that no other task shares the dying worker's: Dask counts
+    a death against every task on it)."""
+    import dask
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.pool import run_dask
+    modes = ["ok", "raise", "ok", "crash", "ok", "ok", "ok"]
+    specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+            got = {spec["flight"]: (row, err) for spec, row, err, _ in
+                   run_dask(specs, cl.scheduler_address, time_limit=60.0, fn="tests.test_campaign:faulty",
+                            batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
+    assert sorted(got) == list(range(len(modes)))
+    for i, m in enumerate(modes):
+        row, err = got[i]
+        if m == "ok":
+            assert row["metrics"]["x"] == i and err is None, (i, err)
+        else:
+            assert row is None and err
+    assert "ZeroDivisionError: bad draw" in got[1][1]
+    assert "KilledWorker" in got[3][1]

@@ -29,9 +29,11 @@ import numpy as np
 PACKAGE_DIR = Path(__file__).resolve().parent
 CSRC_DIR = PACKAGE_DIR / "csrc"
 # -fno-math-errno: sqrt becomes one instruction and sin/cos of one angle one sincos
-# call (the same IEEE results: errno is all it drops; never -ffast-math or -march;
-# the flight library adds VECTOR_FLAGS where the machine has AVX2, below)
-CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-fPIC", "-shared")
+# call (the same IEEE results: errno is all it drops; never -ffast-math or -march);
+# -ffp-contract=off: no a * b + c fused, whatever the compiler's default (GCC's
+# is off in ISO C mode, Clang's on), so every build rounds every operation; the
+# flight library adds VECTOR_FLAGS where the machine has AVX2, below
+CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared")
 _WARNED = set()
 
 
@@ -197,14 +199,26 @@ PRECISIONS = ("double", "float")
 
 # the flight library's vector flags where the machine has AVX2: the world's
 # lanes (csrc/world_plant.c) step four flights' plants in one vector each; no
-# FMA and no contraction, so every operation rounds as in the plain build
-VECTOR_FLAGS = ("-mavx2", "-ffp-contract=off")
+# FMA (and CFLAGS' -ffp-contract=off), so every operation rounds as in the
+# plain build
+VECTOR_FLAGS = ("-mavx2",)
+# what the lanes' vector code needs of the compiler, compiled by the probe
+_VECTOR_PROBE = """
+typedef double v4 __attribute__((vector_size(32)));
+typedef unsigned long long b4 __attribute__((vector_size(32)));
+b4 probe(v4 x, v4 y) {
+  const v4 z = 0.5 * x + y;
+  const b4 m = (b4)(z < y);
+  return (m & 3) << 62;
+}
+"""
 
 
 @lru_cache(maxsize=None)
 def vector_build_supported(compiler: str) -> bool:
-    """True when this machine's CPU has AVX2 (Linux's /proc/cpuinfo says so)
-    and ``compiler`` accepts VECTOR_FLAGS."""
+    """True when this machine's CPU has AVX2 (Linux's /proc/cpuinfo says so),
+    and ``compiler`` compiles the lanes' vector constructs with VECTOR_FLAGS
+    for x86-64."""
     try:
         flags = next((line.split(":", 1)[1].split() for line in
                       Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")), [])
@@ -212,11 +226,14 @@ def vector_build_supported(compiler: str) -> bool:
         return False
     if "avx2" not in flags:
         return False
-    try:
-        proc = subprocess.run([compiler, *VECTOR_FLAGS, "-x", "c", "-E", os.devnull],
-                              capture_output=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "probe.c"
+        src.write_text(_VECTOR_PROBE + "#if !defined(__x86_64__) || !defined(__AVX2__)\n#error\n#endif\n")
+        try:
+            proc = subprocess.run([compiler, *CFLAGS[:4], *VECTOR_FLAGS, "-c", str(src), "-o",
+                                   str(Path(tmp) / "probe.o")], capture_output=True, timeout=60)
+        except (OSError, subprocess.TimeoutExpired):
+            return False
     return proc.returncode == 0
 
 

@@ -388,7 +388,10 @@ class Simulator:
                 settings=settings)
 
         if defer:
-            return PendingFlight(self, W, np.ascontiguousarray(x0, dtype=float),
+            # the design as this run set it (det_enable): a later run of this
+            # simulator sets its own on the simulator's struct, not on this copy
+            design = type(self.onboard.struct).from_buffer_copy(self.onboard.struct)
+            return PendingFlight(self, W, design, np.ascontiguousarray(x0, dtype=float),
                                  np.ascontiguousarray(f0, dtype=float), summ, finish)
         return finish(self._call(W, x0, f0, log_arr, meas, summ))
 
@@ -442,15 +445,20 @@ def _stoppable(call):
 
 class PendingFlight:
     """A metrics-only flight set up and not yet flown (``Simulator.run(...,
-    defer=True)``): its world configuration, design, start and summary."""
+    defer=True)``): its world configuration, its own copy of the design as
+    the run set it, its start and its summary."""
 
-    def __init__(self, sim, W, x0, f0, summ, finish):
-        self.sim, self.W, self.x0, self.f0, self.summ = sim, W, x0, f0, summ
+    def __init__(self, sim, W, design, x0, f0, summ, finish):
+        self.sim, self.W, self.design, self.x0, self.f0, self.summ = sim, W, design, x0, f0, summ
+        self.flown = False
         self._finish = finish
 
     def finish(self):
         """The flown flight's SimulationResult (after :func:`fly_lanes`; it
-        raises as ``Simulator.run`` would for a refused or interrupted flight)."""
+        raises as ``Simulator.run`` would for a refused or interrupted flight,
+        and ConfigError for a flight not flown)."""
+        if not self.flown:
+            raise ConfigError("this deferred flight has not been flown (simulator.fly_lanes)")
         return self._finish(int(self.summ.rows))
 
 
@@ -470,9 +478,11 @@ def fly_lanes(pending):
             lane = group[start:start + flight.lanes]
             ptrs = lambda values: (ctypes.c_void_p * len(lane))(*values)
             W = ptrs(ctypes.addressof(p.W) for p in lane)
-            D = ptrs(ctypes.addressof(p.sim.onboard.struct) for p in lane)
+            D = ptrs(ctypes.addressof(p.design) for p in lane)
             X = ptrs(p.x0.ctypes.data for p in lane)
             F = ptrs(p.f0.ctypes.data for p in lane)
             S = ptrs(ctypes.addressof(p.summ) for p in lane)
             if _stoppable(lambda stop: flight.lib.rl_world_run_lanes(len(lane), W, D, X, F, stop, S)):
                 raise ConfigError("the world refused the flights' lanes")
+            for p in lane:
+                p.flown = True

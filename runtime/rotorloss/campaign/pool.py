@@ -12,7 +12,8 @@ time (default: the world's RL_LANES, 4), which it flies side by side
 (``flight.fly_batch``: each flight's numbers are its own, bit for bit).  A
 hung or dead worker is ended (it is ours) and replaced; the flights of a
 batch it was flying are flown again one by one, so that the flight that
-hangs or kills its worker is the one recorded, and the others are flown.  Each worker starts with one
+hangs or kills its worker is the one recorded, and the others are flown.
+The Dask path sends its flights in the same batches, one task each.  Each worker starts with one
 BLAS thread (``OPENBLAS_NUM_THREADS=1`` and its kin, unless already set): the
 workers are the parallelism, and a worker's idle BLAS threads spin after each
 design's linear algebra on the cores the other workers' flights need.
@@ -148,19 +149,18 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
 
     ``fn``: "module:function" each worker calls per spec (default
     ``flight.fly``); ``batch_fn``: the one it calls with several specs (default
-    ``flight.fly_batch`` for the default ``fn``, else none), ``lanes`` specs
-    at a time (default: the world's RL_LANES with a ``batch_fn``, else 1).
-    ``time_limit`` is per flight: a batch of n has n times it."""
+    ``flight.fly_batch`` for the default ``fn``, else none), up to ``lanes``
+    specs at a time (default :func:`default_lanes`), fewer at the end so
+    that every worker has flights.  ``time_limit`` is a flight's, and a
+    batch's as a whole: a batch that passes it, or kills its worker, is
+    flown again one flight at a time (the flight that does so alone is the
+    one recorded)."""
     specs = list(specs)
     if not specs:
         return
-    if batch_fn is None and fn == FLY:
-        batch_fn = FLY_BATCH
-    if lanes is None:
-        lanes = _world_lanes() if batch_fn else 1
-    lanes = max(1, int(lanes)) if batch_fn else 1
+    batch_fn, lanes = _batching(fn, batch_fn, lanes)
     ctx = mp.get_context("spawn")
-    workers = max(1, min(workers or mp.cpu_count(), -(-len(specs) // lanes)))
+    workers = max(1, min(workers or mp.cpu_count(), len(specs)))
     pending = list(reversed(specs))
     alone = []   # the flights of a batch that hung or died, flown again one by one
     slots = [_Slot(ctx, fn, batch_fn) for _ in range(workers)]
@@ -169,7 +169,8 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
     def next_batch():
         if alone:
             return [alone.pop()]
-        batch = [pending.pop() for _ in range(min(lanes, len(pending)))]
+        size = min(lanes, -(-len(pending) // workers))
+        batch = [pending.pop() for _ in range(size)]
         return batch or None
 
     def feed(s):
@@ -182,7 +183,7 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
             for s in slots:
                 if s.ready and s.batch is None:
                     feed(s)
-            busy = [s.started + time_limit * len(s.batch) for s in slots if s.batch is not None]
+            busy = [s.started + time_limit for s in slots if s.batch is not None]
             timeout = max(0.0, min(busy) - time.monotonic()) if busy else None
             ready = wait([s.conn for s in slots], timeout=timeout)
             for i, s in enumerate(slots):
@@ -211,10 +212,9 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
                     batch, elapsed = s.batch, time.monotonic() - s.started
                     s.batch = None
                     feed(s)  # the next flights first: the worker flies while the results are stored
-                    for spec, (rkind, _, result) in zip(batch, payload):
-                        share = elapsed / len(batch)
-                        yield (spec, result, None, share) if rkind == "ok" else (spec, None, result, share)
-                elif s.batch is not None and time.monotonic() - s.started > time_limit * len(s.batch):
+                    yield from _batch_results(batch, [(k, r) for k, _, r in payload],
+                                              [f for _, f, _ in payload], elapsed)
+                elif s.batch is not None and time.monotonic() - s.started > time_limit:
                     batch, elapsed = s.batch, time.monotonic() - s.started
                     s.stop(kill=True)
                     slots[i] = _Slot(ctx, fn, batch_fn)
@@ -227,6 +227,37 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
             s.stop(kill=s.batch is not None)
 
 
+def _batch_results(batch, results, flights, elapsed):
+    """``(spec, row, error, elapsed)`` of each flight of a returned batch: its
+    own result, matched by flight number (results that do not match their
+    batch's flights are each flight's error, never another flight's row)."""
+    share = elapsed / len(batch)
+    if len(results) != len(batch) or [s["flight"] for s in batch] != list(flights):
+        for spec in batch:
+            yield spec, None, f"the worker returned {len(results)} results for {len(batch)} flights", share
+        return
+    for spec, (kind, result) in zip(batch, results):
+        yield (spec, result, None, share) if kind == "ok" else (spec, None, result, share)
+
+
+def default_lanes():
+    """Flights a worker flies side by side: the world's RL_LANES where the
+    flight library is a vector build (native.vector_build_supported), else 1."""
+    from ..native import find_compiler, vector_build_supported
+    compiler = find_compiler()
+    return _world_lanes() if compiler and vector_build_supported(compiler) else 1
+
+
+def _batching(fn, batch_fn, lanes):
+    """(batch function, lanes) of a pool: flight.fly_batch for flight.fly;
+    one flight at a time without a batch function."""
+    if batch_fn is None and fn == FLY:
+        batch_fn = FLY_BATCH
+    if not batch_fn:
+        return None, 1
+    return batch_fn, max(1, int(default_lanes() if lanes is None else lanes))
+
+
 def _world_lanes():
     """RL_LANES of the world's C (csrc/world_plant.h), read from the header
     (no library build in the campaign's own process)."""
@@ -235,37 +266,53 @@ def _world_lanes():
     return int(defines((CSRC_DIR / "world_plant.h").read_text())["RL_LANES"])
 
 
-def _fly_remote(spec):
-    """The Dask task: a flight's own error comes back as a value, not as a task failure."""
-    try:
-        return "ok", fly(spec)
-    except Exception as e:
-        return "error", _message(e)
+def _fly_remote(specs, fn_name=FLY, batch_name=FLY_BATCH):
+    """The Dask task: one or several flights (``batch_name``'s function, the
+    flights side by side in the world's lanes) -> one ``(kind, flight,
+    payload)`` per spec; a flight's own error comes back as a value, not as a task failure."""
+    if len(specs) > 1 and batch_name:
+        outs = _resolve(batch_name)(specs)
+    else:
+        fly_one, outs = _resolve(fn_name), []
+        for spec in specs:
+            try:
+                outs.append(("ok", fly_one(spec)))
+            except Exception as e:
+                outs.append(("error", e))
+    return [(kind, spec["flight"], payload if kind == "ok" else _message(payload))
+            for spec, (kind, payload) in zip(specs, outs)]
 
 
-def run_dask(specs, address, time_limit=300.0):
+def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None):
     """Fly ``specs`` on the dask.distributed scheduler at ``address``.
 
-    At most one flight per worker thread is in flight at a time, so a flight's
-    time limit counts from its submission.  A flight that kills its worker is
-    retried by Dask on another worker and reported as an error once Dask gives
-    up on it (``KilledWorker``).  A hung flight is reported as an error when its
-    time limit passes (Dask cannot stop the running thread; it is cancelled).
+    Flights go up to ``lanes`` to a task (``fn``, ``batch_fn`` and ``lanes``
+    as :func:`run_local`'s), flown side by side as the local pool's.  At most
+    one task per worker thread is in flight at a time, so a task's time limit
+    (a flight's, and a task's as a whole) counts from its submission.  A task that
+    kills its worker is retried by Dask on another worker; once Dask gives up
+    on it (``KilledWorker``), or once its time limit passes (Dask cannot stop
+    the running thread; it is cancelled), a task of several flights is
+    submitted again one flight per task, and a single flight's is reported
+    as its error.
     """
     from dask.distributed import Client, wait as dwait
     specs = list(specs)
     if not specs:
         return
+    batch_fn, lanes = _batching(fn, batch_fn, lanes)
     pending = list(reversed(specs))
+    alone = []
     with Client(address, timeout=30) as client:
         window = max(1, sum(client.nthreads().values()))
         running = {}
-        while pending or running:
-            while pending and len(running) < window:
-                spec = pending.pop()
-                fut = client.submit(_fly_remote, spec, pure=False, key=f"rotorloss-flight-{spec['flight']}-"
-                                    f"{time.monotonic_ns()}")
-                running[fut] = (spec, time.monotonic())
+        while pending or alone or running:
+            while (pending or alone) and len(running) < window:
+                size = min(lanes, -(-len(pending) // window))
+                batch = [alone.pop()] if alone else [pending.pop() for _ in range(size)]
+                key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
+                fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key)
+                running[fut] = (batch, time.monotonic())
             deadline = min(t + time_limit for _, t in running.values())
             try:
                 done, _ = dwait(list(running), timeout=max(0.05, deadline - time.monotonic()),
@@ -274,16 +321,23 @@ def run_dask(specs, address, time_limit=300.0):
                 done = set()
             now = time.monotonic()
             for fut in list(running):
-                spec, t0 = running[fut]
+                batch, t0 = running[fut]
                 if fut in done:
                     del running[fut]
                     try:
-                        kind, payload = fut.result()
+                        results = fut.result()
                     except Exception as e:  # KilledWorker, lost data, ...
-                        yield spec, None, _message(e), now - t0
+                        if len(batch) > 1:
+                            alone.extend(reversed(batch))
+                        else:
+                            yield batch[0], None, _message(e), now - t0
                         continue
-                    yield (spec, payload, None, now - t0) if kind == "ok" else (spec, None, payload, now - t0)
+                    yield from _batch_results(batch, [(k, r) for k, _, r in results],
+                                              [f for _, f, _ in results], now - t0)
                 elif now - t0 > time_limit:
                     del running[fut]
                     fut.cancel()
-                    yield spec, None, f"timed out after {time_limit:g} s", now - t0
+                    if len(batch) > 1:
+                        alone.extend(reversed(batch))
+                    else:
+                        yield batch[0], None, f"timed out after {time_limit:g} s", now - t0

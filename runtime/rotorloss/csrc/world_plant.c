@@ -48,25 +48,29 @@ static double trig_reduce(double x, int* q) {
   return (x - k * RL_TRIG_P1) - k * RL_TRIG_P2;
 }
 
-static double trig_sin_kernel(double r) { /* fdlibm's S1-S6 */
-  const double z = r * r, v = z * r;
-  const double p = 8.33333333332248946124e-03 +
-                   z * (-1.98412698298579493134e-04 +
-                        z * (2.75573137070700676789e-06 +
-                             z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
-  return r + v * (-1.66666666666666324348e-01 + z * p);
-}
+/* fdlibm's kernels on |r| <= pi/4, for an element type T whose arithmetic is
+ * double's (double, and the lanes' vectors below, lane by lane): one text */
+#define RL_TRIG_KERNELS(T, SIN_KERNEL, COS_KERNEL)                                                   \
+  static T SIN_KERNEL(T r) { /* fdlibm's S1-S6 */                                                 \
+    const T z = r * r, v = z * r;                                                                 \
+    const T p = 8.33333333332248946124e-03 +                                                      \
+                z * (-1.98412698298579493134e-04 +                                                \
+                     z * (2.75573137070700676789e-06 +                                            \
+                          z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));   \
+    return r + v * (-1.66666666666666324348e-01 + z * p);                                         \
+  }                                                                                               \
+  static T COS_KERNEL(T r) { /* fdlibm's C1-C6, 1 - r^2/2 with its rounding error added back */   \
+    const T z = r * r, hz = 0.5 * z, w = 1.0 - hz;                                                \
+    const T p = z * (4.16666666666666019037e-02 +                                                 \
+                     z * (-1.38888888888741095749e-03 +                                           \
+                          z * (2.48015872894767294178e-05 +                                       \
+                               z * (-2.75573143513906633035e-07 +                                 \
+                                    z * (2.08757232129817482790e-09 +                             \
+                                         z * -1.13596475577881948265e-11)))));                    \
+    return w + (((1.0 - w) - hz) + z * p);                                                        \
+  }
 
-static double trig_cos_kernel(double r) { /* fdlibm's C1-C6 */
-  const double z = r * r, hz = 0.5 * z, w = 1.0 - hz;
-  const double p = z * (4.16666666666666019037e-02 +
-                        z * (-1.38888888888741095749e-03 +
-                             z * (2.48015872894767294178e-05 +
-                                  z * (-2.75573143513906633035e-07 +
-                                       z * (2.08757232129817482790e-09 +
-                                            z * -1.13596475577881948265e-11)))));
-  return w + (((1.0 - w) - hz) + z * p);
-}
+RL_TRIG_KERNELS(double, trig_sin_kernel, trig_cos_kernel)
 
 /* straight-line code, the far arguments' libm call last: the sin and the cos
  * of one angle share their reduction and kernels after inlining */
@@ -135,26 +139,36 @@ static void eval(const double* x, const double* f, const double* p, double* xdot
   plant(arg, res, 0, 0, 0);
 }
 
-/* Arguments copied to locals: the compiler knows they do not alias the stages.
- * Classical RK4 for xdot = plant(x, f(t)): stage 1 at the step's start, 2 and 3
- * at its middle, 4 at its end, each with the thrusts of its own time. */
+/* Classical RK4 for xdot = plant(x, f(t)): stage 1 at the step's start, 2 and 3
+ * at its middle, 4 at its end, each with the thrusts of its own time; for an
+ * element type T whose arithmetic is double's (double, and the lanes'
+ * vectors below), EVAL the plant on it: one text, the operations in one order. */
+#define RL_RK4_STEP(T, NAME, EVAL)                                                                 \
+  static void NAME(const T p[10], T x[12], const T fa[4], const T fm[4], const T fe[4], double h) { \
+    T k1[12], k2[12], k3[12], k4[12], xt[12], x0[12];                                             \
+    int i;                                                                                        \
+    memcpy(x0, x, sizeof x0);                                                                     \
+    EVAL(x0, fa, p, k1);                                                                          \
+    for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k1[i];                                     \
+    EVAL(xt, fm, p, k2);                                                                          \
+    for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k2[i];                                     \
+    EVAL(xt, fm, p, k3);                                                                          \
+    for (i = 0; i < 12; ++i) xt[i] = x0[i] + h * k3[i];                                           \
+    EVAL(xt, fe, p, k4);                                                                          \
+    for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]); \
+  }
+
+RL_RK4_STEP(double, rk4_step, eval)
+
+/* Arguments copied to locals: the compiler knows they do not alias the stages. */
 RL_FLATTEN void rl_world_plant_rk4_u(const double params[10], double x[12], const double f0[4],
                                      const double f_mid[4], const double f_end[4], double h) {
-  double k1[12], k2[12], k3[12], k4[12], xt[12], x0[12], fa[4], fm[4], fe[4], p[10];
-  int i;
-  memcpy(x0, x, sizeof x0);
+  double fa[4], fm[4], fe[4], p[10];
   memcpy(fa, f0, sizeof fa);
   memcpy(fm, f_mid, sizeof fm);
   memcpy(fe, f_end, sizeof fe);
   memcpy(p, params, sizeof p);
-  eval(x0, fa, p, k1);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k1[i];
-  eval(xt, fm, p, k2);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k2[i];
-  eval(xt, fm, p, k3);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + h * k3[i];
-  eval(xt, fe, p, k4);
-  for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+  rk4_step(p, x, fa, fm, fe, h);
 }
 
 /* constant thrusts: the same step, the same operations */
@@ -164,22 +178,24 @@ void rl_world_plant_rk4(const double params[10], double x[12], const double f[4]
 
 /* -- the same step for RL_LANES flights at once --
  *
- * With AVX2 (the flight library is built with -mavx2 where the machine has
- * it, native.py), each quantity of the step is a vector of RL_LANES doubles,
- * one flight per lane, and the plant is generated/plant_lanes.h: the
- * generated plant's statements on vectors (derive/lanes.py).  Every lane
- * performs the scalar step's IEEE operations in its order (no contraction:
- * ISO C's default, and no FMA is enabled), with the scalar step's sin, cos
- * and fmax lane by lane below, so each lane's result is the scalar step's
- * bit for bit (tests/test_world_lanes.py).  The step of four flights costs
- * about what one scalar step costs (bench/bench_campaign.py).  Without AVX2
- * (two lanes of SSE2 gain nothing measurable), the scalar step per flight. */
-#if defined(__GNUC__) && defined(__AVX2__)
+ * With AVX2 on x86-64 (the flight library is built with -mavx2 where the
+ * machine has it, native.py), each quantity of the step is a vector of
+ * RL_LANES doubles, one flight per lane, and the plant is
+ * generated/plant_lanes.h: the generated plant's statements on vectors
+ * (derive/lanes.py).  Every lane performs the scalar step's IEEE operations
+ * in its order (the kernels and the RK4 step are the scalar ones' text
+ * above; nothing is contracted: the library is built with -ffp-contract=off
+ * and no FMA), with the scalar step's reduction, quadrant and fmax lane by
+ * lane below, so each lane's result is the scalar step's bit for bit
+ * (tests/test_world_lanes.py).  The step of four flights takes about 0.37
+ * of four scalar steps' time (docs/world.md).  Without AVX2 (two lanes of
+ * SSE2 gained nothing measurable), the scalar step per lane. */
+#if defined(__GNUC__) && defined(__AVX2__) && defined(__x86_64__)
 #if RL_LANES != 4
 #error "the lanes' vector code below is written for four lanes of AVX2"
 #endif
 typedef double rl_lanes __attribute__((vector_size(RL_LANES * sizeof(double))));
-typedef long long rl_lane_bits __attribute__((vector_size(RL_LANES * sizeof(double))));
+typedef unsigned long long rl_lane_bits __attribute__((vector_size(RL_LANES * sizeof(double))));
 
 #define RL_LANES_SPLAT(c) ((rl_lanes){(c), (c), (c), (c)})
 #define RL_LANE_BITS(c) ((rl_lane_bits){(c), (c), (c), (c)})
@@ -201,42 +217,30 @@ static rl_lanes lanes_select(rl_lane_bits m, rl_lanes a, rl_lanes b) {
   return lanes_real((m & lanes_bits(a)) | (~m & lanes_bits(b)));
 }
 
+/* a comparison's lanes (all ones or zero) as bits */
+#define RL_LANE_MASK(c) ((rl_lane_bits)(c))
+
 static rl_lanes lanes_fabs(rl_lanes x) {
-  return lanes_real(lanes_bits(x) & RL_LANE_BITS(0x7fffffffffffffffLL));
+  return lanes_real(lanes_bits(x) & RL_LANE_BITS(0x7fffffffffffffffULL));
 }
 
-/* trig_sin_kernel and trig_cos_kernel, the same operations on lanes */
-static rl_lanes lanes_sin_kernel(rl_lanes r) {
-  const rl_lanes z = r * r, v = z * r;
-  const rl_lanes p = 8.33333333332248946124e-03 +
-                     z * (-1.98412698298579493134e-04 +
-                          z * (2.75573137070700676789e-06 +
-                               z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
-  return r + v * (-1.66666666666666324348e-01 + z * p);
-}
+RL_TRIG_KERNELS(rl_lanes, lanes_sin_kernel, lanes_cos_kernel)
 
-static rl_lanes lanes_cos_kernel(rl_lanes r) {
-  const rl_lanes z = r * r, hz = 0.5 * z, w = 1.0 - hz;
-  const rl_lanes p = z * (4.16666666666666019037e-02 +
-                          z * (-1.38888888888741095749e-03 +
-                               z * (2.48015872894767294178e-05 +
-                                    z * (-2.75573143513906633035e-07 +
-                                         z * (2.08757232129817482790e-09 +
-                                              z * -1.13596475577881948265e-11)))));
-  return w + (((1.0 - w) - hz) + z * p);
-}
-
-/* plant_sin and plant_cos of every lane: trig_reduce, the kernels, the
- * quadrant's sign (the sign bit flipped, as the scalar negation does), and
- * libm's own for the lanes beyond RL_TRIG_LIMIT (and NaN, infinities) */
+/* plant_sin and plant_cos of every lane: trig_reduce (the quadrant k mod 4
+ * from the low bits of x 2/pi + 1.5 2^52, whose last mantissa bits are k's
+ * in two's complement for |k| < 2^51: the scalar (long long)k & 3), the
+ * kernels, the quadrant's sign (the sign bit flipped, as the scalar negation
+ * does), and libm's own for the lanes beyond RL_TRIG_LIMIT (and NaN,
+ * infinities) */
 static void lanes_sin_cos(rl_lanes x, rl_lanes* s, rl_lanes* c) {
-  const rl_lane_bits near = lanes_fabs(x) < RL_TRIG_LIMIT;
+  const rl_lane_bits near = RL_LANE_MASK(lanes_fabs(x) < RL_TRIG_LIMIT);
   const rl_lanes xr = lanes_select(near, x, RL_LANES_SPLAT(0.0));
-  const rl_lanes k = (xr * RL_TRIG_2_OVER_PI + RL_TRIG_SHIFTER) - RL_TRIG_SHIFTER;
-  const rl_lane_bits q = __builtin_convertvector(k, rl_lane_bits) & 3;
+  const rl_lanes shifted = xr * RL_TRIG_2_OVER_PI + RL_TRIG_SHIFTER;
+  const rl_lanes k = shifted - RL_TRIG_SHIFTER;
+  const rl_lane_bits q = lanes_bits(shifted) & 3;
   const rl_lanes r = (xr - k * RL_TRIG_P1) - k * RL_TRIG_P2;
   const rl_lanes ks = lanes_sin_kernel(r), kc = lanes_cos_kernel(r);
-  const rl_lane_bits odd = (q & 1) != 0;
+  const rl_lane_bits odd = RL_LANE_MASK((q & 1) != 0);
   rl_lanes a = lanes_real(lanes_bits(lanes_select(odd, kc, ks)) ^ ((q & 2) << 62));
   rl_lanes b = lanes_real(lanes_bits(lanes_select(odd, ks, kc)) ^ (((q + 1) & 2) << 62));
   int i;
@@ -264,8 +268,8 @@ static rl_lanes rl_lanes_cos(rl_lanes x) {
 
 /* plant_fmax lane by lane: x > y ? x : y, and the number of a number and a NaN */
 static rl_lanes rl_lanes_fmax(rl_lanes x, rl_lanes y) {
-  const rl_lanes r = lanes_select(x > y, x, y);
-  return lanes_select(x != x, y, lanes_select(y != y, x, r));
+  const rl_lanes r = lanes_select(RL_LANE_MASK(x > y), x, y);
+  return lanes_select(RL_LANE_MASK(x != x), y, lanes_select(RL_LANE_MASK(y != y), x, r));
 }
 
 static rl_lanes rl_lanes_sqrt(rl_lanes x) {
@@ -288,23 +292,10 @@ static void lanes_eval(const rl_lanes* x, const rl_lanes* f, const rl_lanes* p, 
 }
 
 /* rl_world_plant_rk4_u's step, its operations in its order, on lanes */
-static RL_FLATTEN void lanes_rk4(const rl_lanes p[10], rl_lanes x[12], const rl_lanes fa[4],
-                                 const rl_lanes fm[4], const rl_lanes fe[4], double h) {
-  rl_lanes k1[12], k2[12], k3[12], k4[12], xt[12], x0[12];
-  int i;
-  memcpy(x0, x, sizeof x0);
-  lanes_eval(x0, fa, p, k1);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k1[i];
-  lanes_eval(xt, fm, p, k2);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + 0.5 * h * k2[i];
-  lanes_eval(xt, fm, p, k3);
-  for (i = 0; i < 12; ++i) xt[i] = x0[i] + h * k3[i];
-  lanes_eval(xt, fe, p, k4);
-  for (i = 0; i < 12; ++i) x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-}
+RL_RK4_STEP(rl_lanes, lanes_rk4, lanes_eval)
 
-void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const double* FM,
-                            const double* FE, double h) {
+RL_FLATTEN void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const double* FM,
+                                       const double* FE, double h) {
   rl_lanes p[10], x[12], fa[4], fm[4], fe[4];
   memcpy(p, P, sizeof p);
   memcpy(x, X, sizeof x);
@@ -337,26 +328,3 @@ void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const 
 
 int rl_world_lanes_vector(void) { return 0; }
 #endif
-
-/* value j of flight l at [j * RL_LANES + l]; the lanes from `lanes` on repeat flight 0 */
-static void to_lanes(double* dst, const double* const src[], int lanes, int n) {
-  int j, l;
-  for (j = 0; j < n; ++j)
-    for (l = 0; l < RL_LANES; ++l) dst[j * RL_LANES + l] = src[l < lanes ? l : 0][j];
-}
-
-void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
-                              const double* const f0[], const double* const f_mid[],
-                              const double* const f_end[], double h) {
-  double P[10 * RL_LANES], X[12 * RL_LANES], FA[4 * RL_LANES], FM[4 * RL_LANES], FE[4 * RL_LANES];
-  int j, l;
-  if (lanes < 1 || lanes > RL_LANES) return;
-  to_lanes(P, params, lanes, 10);
-  to_lanes(X, (const double* const*)x, lanes, 12);
-  to_lanes(FA, f0, lanes, 4);
-  to_lanes(FM, f_mid, lanes, 4);
-  to_lanes(FE, f_end, lanes, 4);
-  rl_world_plant_rk4_soa(P, X, FA, FM, FE, h);
-  for (l = 0; l < lanes; ++l)
-    for (j = 0; j < 12; ++j) x[l][j] = X[j * RL_LANES + l];
-}

@@ -15,21 +15,16 @@ void rl_world_plant_rk4_u(const double params[10], double x[12], const double f0
 /* Flights whose plants one call steps side by side (world_plant.c). */
 #define RL_LANES 4
 
-/* rl_world_plant_rk4_u for `lanes` (1..RL_LANES) flights at once: flight l's
- * params[l], x[l] (in place), f0[l], f_mid[l], f_end[l]; the same h.  Each
- * flight's step equals its own rl_world_plant_rk4_u bit for bit. */
-void rl_world_plant_rk4_lanes(int lanes, const double* const params[], double* const x[],
-                              const double* const f0[], const double* const f_mid[],
-                              const double* const f_end[], double h);
-
-/* The same step on the lanes' layout: value j of lane l at [j * RL_LANES + l]
- * of P (10 values: params), X (12: the state, in place), F0, FM, FE (4: the
- * thrusts at the step's start, middle and end); every lane is stepped. */
+/* rl_world_plant_rk4_u for RL_LANES flights at once, on the lanes' layout:
+ * value j of lane l at [j * RL_LANES + l] of P (10 values: params), X (12:
+ * the state, in place), F0, FM, FE (4: the thrusts at the step's start,
+ * middle and end); every lane is stepped, each lane's step the same bits as
+ * its own rl_world_plant_rk4_u's. */
 void rl_world_plant_rk4_soa(const double* P, double* X, const double* F0, const double* FM,
                             const double* FE, double h);
 
-/* 1 when rl_world_plant_rk4_lanes runs on vectors (an AVX2 build), 0 when
- * it steps each flight in turn. */
+/* 1 when rl_world_plant_rk4_soa runs on vectors (an AVX2 build), 0 when
+ * it steps each lane in turn. */
 int rl_world_lanes_vector(void);
 
 /* sin x and cos x as the plant evaluates them (world_plant.c): for tests. */
