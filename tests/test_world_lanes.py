@@ -344,15 +344,30 @@ def test_fly_batch_gives_fly_s_rows_and_keeps_errors_apart():
 
 def faulty_batch(specs):
     """The batch stand-in (imported by the worker processes): each spec's
-    ``faulty`` in turn, in one call, as fly_batch flies several."""
+    ``faulty`` in turn, in one call, as fly_batch flies several; a batch
+    with a "short" flight returns one result too few."""
     from tests.test_campaign import faulty
     out = []
     for s in specs:
         try:
-            out.append(("ok", faulty(s)))
+            out.append(("ok", faulty(dict(s, mode="ok") if s["mode"] == "short" else s)))
         except Exception as e:
             out.append(("error", e))
-    return out
+    return out[:-1] if any(s["mode"] == "short" for s in specs) else out
+
+
+def test_pool_refuses_results_that_do_not_match_the_batch():
+    """A batch function that returns one result too few: every flight of
+    that batch is an error, none gets another's row; the other batches fly."""
+    specs = [{"flight": i, "mode": m} for i, m in enumerate(["ok", "short", "ok", "ok", "ok", "ok"])]
+    got = {spec["flight"]: (row, err) for spec, row, err, _ in
+           run_local(specs, workers=1, time_limit=30.0, fn="tests.test_campaign:faulty",
+                     batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
+    assert sorted(got) == list(range(6))
+    for i in range(3):
+        assert got[i][0] is None and "returned 2 results for 3 flights" in got[i][1]
+    for i in range(3, 6):
+        assert got[i][0]["metrics"]["x"] == i
 
 
 def test_pool_in_batches_records_the_flight_that_broke_it():
