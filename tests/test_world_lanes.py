@@ -371,9 +371,10 @@ def test_pool_refuses_results_that_do_not_match_the_batch():
 
 
 def test_pool_in_batches_records_the_flight_that_broke_it():
-    """Including a flight slower than the time limit (1.5 s against 1 s),
+    """Batches of three (the first flown whole, each result to its own
+    flight), with a flight slower than the time limit (1.5 s against 1 s),
     timed out in its batch as it is alone: the limit is a flight's."""
-    modes = ["ok", "slow", "ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
+    modes = ["ok", "ok", "ok", "ok", "slow", "ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
     specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
     got = {spec["flight"]: (row, err) for spec, row, err, _ in
            run_local(specs, workers=2, time_limit=1.0, fn="tests.test_campaign:faulty",
@@ -385,10 +386,10 @@ def test_pool_in_batches_records_the_flight_that_broke_it():
             assert row["metrics"]["x"] == i and err is None, (i, err)
         else:
             assert row is None
-    assert "timed out after 1 s" in got[1][1]
-    assert "ZeroDivisionError: bad draw" in got[3][1]
-    assert "timed out after 1 s" in got[5][1]
-    assert "worker process died (signal 9)" in got[8][1]
+    assert "timed out after 1 s" in got[4][1]
+    assert "ZeroDivisionError: bad draw" in got[6][1]
+    assert "timed out after 1 s" in got[8][1]
+    assert "worker process died (signal 9)" in got[11][1]
 
 
 def test_the_vector_build_flies_the_plain_build_s_flights():
