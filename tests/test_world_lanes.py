@@ -370,22 +370,29 @@ def test_pool_refuses_results_that_do_not_match_the_batch():
         assert got[i][0]["metrics"]["x"] == i
 
 
-def test_pool_in_batches_records_the_flight_that_broke_it():
-    """Batches of three (the first flown whole, each result to its own
-    flight), with a flight slower than the time limit (1.5 s against 1 s),
-    timed out in its batch as it is alone: the limit is a flight's."""
-    modes = ["ok", "ok", "ok", "ok", "slow", "ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
+def _faulty_outcomes(modes, run):
+    """{flight: (row, error)} of the stand-in flights of ``modes`` flown by
+    ``run`` in batches of three; every "ok" flight its own row, every other
+    one an error and no row."""
     specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
     got = {spec["flight"]: (row, err) for spec, row, err, _ in
-           run_local(specs, workers=2, time_limit=1.0, fn="tests.test_campaign:faulty",
-                     batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
+           run(specs, fn="tests.test_campaign:faulty", batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
     assert sorted(got) == list(range(len(modes)))
     for i, m in enumerate(modes):
         row, err = got[i]
         if m == "ok":
             assert row["metrics"]["x"] == i and err is None, (i, err)
         else:
-            assert row is None
+            assert row is None and err, (i, row)
+    return got
+
+
+def test_pool_in_batches_records_the_flight_that_broke_it():
+    """Batches of three (the first flown whole, each result to its own
+    flight), with a flight slower than the time limit (1.5 s against 1 s),
+    timed out in its batch as it is alone: the limit is a flight's."""
+    modes = ["ok", "ok", "ok", "ok", "slow", "ok", "raise", "ok", "hang", "ok", "ok", "crash", "ok", "ok"]
+    got = _faulty_outcomes(modes, lambda specs, **kw: run_local(specs, workers=2, time_limit=1.0, **kw))
     assert "timed out after 1 s" in got[4][1]
     assert "ZeroDivisionError: bad draw" in got[6][1]
     assert "timed out after 1 s" in got[8][1]
@@ -421,18 +428,9 @@ def test_dask_in_batches_records_the_flight_that_broke_it():
     from dask.distributed import LocalCluster
     from rotorloss.campaign.pool import run_dask
     modes = ["ok", "raise", "ok", "crash", "ok", "ok", "ok"]
-    specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
-            got = {spec["flight"]: (row, err) for spec, row, err, _ in
-                   run_dask(specs, cl.scheduler_address, time_limit=60.0, fn="tests.test_campaign:faulty",
-                            batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
-    assert sorted(got) == list(range(len(modes)))
-    for i, m in enumerate(modes):
-        row, err = got[i]
-        if m == "ok":
-            assert row["metrics"]["x"] == i and err is None, (i, err)
-        else:
-            assert row is None and err
+            got = _faulty_outcomes(modes, lambda specs, **kw: run_dask(specs, cl.scheduler_address,
+                                                                       time_limit=60.0, **kw))
     assert "ZeroDivisionError: bad draw" in got[1][1]
     assert "KilledWorker" in got[3][1]

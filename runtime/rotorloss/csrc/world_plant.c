@@ -128,16 +128,20 @@ static double plant_fmax(double x, double y) {
 #define RL_FLATTEN
 #endif
 
-/* xdot = plant(x, f, params), through CasADi's calling convention */
-static void eval(const double* x, const double* f, const double* p, double* xdot) {
-  const double* arg[3];
-  double* res[1];
-  arg[0] = x;
-  arg[1] = f;
-  arg[2] = p;
-  res[0] = xdot;
-  plant(arg, res, 0, 0, 0);
-}
+/* xdot = plant(x, f, params) through CasADi's calling convention, for an
+ * element type T (double, and the lanes' vectors below) and its CALL */
+#define RL_PLANT_EVAL(T, NAME, CALL)                                        \
+  static void NAME(const T* x, const T* f, const T* p, T* xdot) {         \
+    const T* arg[3];                                                      \
+    T* res[1];                                                            \
+    arg[0] = x;                                                           \
+    arg[1] = f;                                                           \
+    arg[2] = p;                                                           \
+    res[0] = xdot;                                                        \
+    CALL;                                                                 \
+  }
+
+RL_PLANT_EVAL(double, eval, plant(arg, res, 0, 0, 0))
 
 /* Classical RK4 for xdot = plant(x, f(t)): stage 1 at the step's start, 2 and 3
  * at its middle, 4 at its end, each with the thrusts of its own time; for an
@@ -281,15 +285,7 @@ static rl_lanes rl_lanes_sqrt(rl_lanes x) {
 
 #include "plant_lanes.h"
 
-static void lanes_eval(const rl_lanes* x, const rl_lanes* f, const rl_lanes* p, rl_lanes* xdot) {
-  const rl_lanes* arg[3];
-  rl_lanes* res[1];
-  arg[0] = x;
-  arg[1] = f;
-  arg[2] = p;
-  res[0] = xdot;
-  plant_lanes(arg, res);
-}
+RL_PLANT_EVAL(rl_lanes, lanes_eval, plant_lanes(arg, res))
 
 /* rl_world_plant_rk4_u's step, its operations in its order, on lanes */
 RL_RK4_STEP(rl_lanes, lanes_rk4, lanes_eval)
