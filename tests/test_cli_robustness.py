@@ -726,3 +726,24 @@ def test_the_rate_the_rule_names_passes_it(crossover):
     assert 2 * math.pi * need >= 10 * crossover > 2 * math.pi * (need - 0.1)
     with pytest.raises(ValueError):
         check_rate(need - 0.1, crossover)
+
+
+@pytest.mark.parametrize("error", [ValueError("Invalid bounding box"), RuntimeError("a library's own")])
+def test_an_error_the_signal_caused_is_reported_as_the_signal(monkeypatch, capsys, error):
+    """A signal's exception that lands inside a library can come out as the
+    library's own error (matplotlib's "Invalid bounding box" from a draw
+    interrupted by SIGINT, seen once in CI): the command reports the signal
+    alone, in one line, with its exit code, not the error as well."""
+    import argparse
+    from rotorloss import cli
+
+    def interrupted(args):
+        cli._SignalState.code = cli.EXIT_SIGINT   # what the handler records as it raises
+        raise error
+
+    parser = argparse.ArgumentParser()
+    parser.set_defaults(func=interrupted)
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    assert cli.main([]) == cli.EXIT_SIGINT
+    assert capsys.readouterr().err.strip().splitlines() == ["rotorloss: interrupted (SIGINT)"]
+    cli._SignalState.code = None

@@ -745,10 +745,17 @@ def _main(argv):
             except MemoryError:
                 _say("error: out of memory (shorten --duration or lower --rate)")
                 return EXIT_USAGE
-            except bad_input as e:
-                _say(f"error: {e}")
-                return EXIT_USAGE
-            except Exception as e:  # a bug, not bad input: one line, the traceback on request
+            except Exception as e:
+                if _SignalState.code is not None:
+                    # raised because the signal's exception landed inside a library
+                    # that turned it into its own (matplotlib's "Invalid bounding
+                    # box" from an interrupted draw): the signal is the story
+                    _report_signal(_SignalState.code)
+                    return _SignalState.code
+                if isinstance(e, bad_input):
+                    _say(f"error: {e}")
+                    return EXIT_USAGE
+                # a bug, not bad input: one line, the traceback on request
                 if os.environ.get("ROTORLOSS_DEBUG"):
                     raise
                 _say(f"internal error: {type(e).__name__}: {e} (ROTORLOSS_DEBUG=1 shows the traceback)")
