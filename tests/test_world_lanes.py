@@ -333,11 +333,13 @@ def _without_time(row):
 def test_fly_batch_gives_fly_s_rows_and_keeps_errors_apart():
     specs = _specs("tolerance20", ["failure", "outer"], 1, 7)[:5] + _specs("ideal", ["inner"], 1, 1)[:1]
     broken = dict(specs[2], scenario_values={**specs[2]["scenario_values"], "t_fail": "soon"})
-    batch = fly_batch(specs[:2] + [broken] + specs[2:])
-    assert [k for k, _ in batch] == ["ok", "ok", "error", "ok", "ok", "ok", "ok"]
-    rows = [_without_time(r) for k, r in batch if k == "ok"]
+    given = specs[:2] + [broken] + specs[2:]
+    batch = fly_batch(given)
+    assert [f for f, _, _ in batch] == [s["flight"] for s in given]
+    assert [k for _, k, _ in batch] == ["ok", "ok", "error", "ok", "ok", "ok", "ok"]
+    rows = [_without_time(r) for _, k, r in batch if k == "ok"]
     assert rows == [_without_time(fly(s)) for s in specs]
-    assert all(r["elapsed_s"] > 0 for k, r in batch if k == "ok")
+    assert all(r["elapsed_s"] > 0 for _, k, r in batch if k == "ok")
 
 
 # -- the pool -----------------------------------------------------------------------
@@ -345,42 +347,47 @@ def test_fly_batch_gives_fly_s_rows_and_keeps_errors_apart():
 def faulty_batch(specs):
     """The batch stand-in (imported by the worker processes): each spec's
     ``faulty`` in turn, in one call, as fly_batch flies several; a batch
-    with a "short" flight returns one result too few."""
+    with a "short" flight returns one result too few, one with a "reversed"
+    flight its results in the reverse order."""
     from tests.test_campaign import faulty
     out = []
     for s in specs:
         try:
-            out.append(("ok", faulty(dict(s, mode="ok") if s["mode"] == "short" else s)))
+            out.append((s["flight"], "ok", faulty(dict(s, mode="ok") if s["mode"] in ("short", "reversed") else s)))
         except Exception as e:
-            out.append(("error", e))
-    return out[:-1] if any(s["mode"] == "short" for s in specs) else out
+            out.append((s["flight"], "error", e))
+    if any(s["mode"] == "short" for s in specs):
+        return out[:-1]
+    return out[::-1] if any(s["mode"] == "reversed" for s in specs) else out
 
 
 def test_pool_refuses_results_that_do_not_match_the_batch():
-    """A batch function that returns one result too few: every flight of
-    that batch is an error, none gets another's row; the other batches fly."""
-    specs = [{"flight": i, "mode": m} for i, m in enumerate(["ok", "short", "ok", "ok", "ok", "ok"])]
+    """A batch function that returns one result too few, or its results out of
+    order: every flight of that batch is an error, none gets another's row;
+    the other batches fly."""
+    specs = [{"flight": i, "mode": m} for i, m in enumerate(["ok", "short", "ok", "ok", "ok", "ok",
+                                                                "reversed", "ok", "ok"])]
     got = {spec["flight"]: (row, err) for spec, row, err, _ in
            run_local(specs, workers=1, time_limit=30.0, fn="tests.test_campaign:faulty",
                      batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
-    assert sorted(got) == list(range(6))
-    for i in range(3):
-        assert got[i][0] is None and "returned 2 results for 3 flights" in got[i][1]
+    assert sorted(got) == list(range(9))
+    for i in (0, 1, 2, 6, 7, 8):
+        assert got[i][0] is None and "the batch's results name the flights" in got[i][1], got[i]
     for i in range(3, 6):
         assert got[i][0]["metrics"]["x"] == i
 
 
-def _faulty_outcomes(modes, run):
+def _faulty_outcomes(modes, run, errors=()):
     """{flight: (row, error)} of the stand-in flights of ``modes`` flown by
-    ``run`` in batches of three; every "ok" flight its own row, every other
-    one an error and no row."""
+    ``run`` in batches of three; every "ok" flight its own row (but those of
+    ``errors``), every other one an error and no row."""
     specs = [{"flight": i, "mode": m} for i, m in enumerate(modes)]
     got = {spec["flight"]: (row, err) for spec, row, err, _ in
            run(specs, fn="tests.test_campaign:faulty", batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
     assert sorted(got) == list(range(len(modes)))
     for i, m in enumerate(modes):
         row, err = got[i]
-        if m == "ok":
+        if m == "ok" and i not in errors:
             assert row["metrics"]["x"] == i and err is None, (i, err)
         else:
             assert row is None and err, (i, row)
@@ -421,16 +428,21 @@ def test_dask_in_batches_records_the_flight_that_broke_it():
     """The Dask path's batches on a real LocalCluster with worker processes:
     a flight that raises is its own error; a batch whose flight kills its
     worker is flown again one flight per task, and only that flight is
-    recorded as an error (Dask told to give up on a task at the first death;
+    recorded as an error; a task's results that do not match its flights
+    (a "short" batch) are each of its flights' error, so the Dask path
+    batches (Dask told to give up on a task at the first death;
     one worker, so that no other task shares the dying worker's: Dask counts
     a death against every task on it)."""
-    import dask
+    dask = pytest.importorskip("dask")
     from dask.distributed import LocalCluster
     from rotorloss.campaign.pool import run_dask
-    modes = ["ok", "raise", "ok", "crash", "ok", "ok", "ok"]
+    modes = ["ok", "raise", "ok", "crash", "ok", "ok", "ok", "short", "ok"]
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
             got = _faulty_outcomes(modes, lambda specs, **kw: run_dask(specs, cl.scheduler_address,
-                                                                       time_limit=60.0, **kw))
+                                                                       time_limit=60.0, **kw),
+                                   errors={6, 8})
     assert "ZeroDivisionError: bad draw" in got[1][1]
     assert "KilledWorker" in got[3][1]
+    # flights 6-8 were one task (batched): its short result is each of its flights' error
+    assert all("the batch's results name the flights" in got[i][1] for i in (6, 7, 8)), got

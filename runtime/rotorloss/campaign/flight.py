@@ -298,12 +298,14 @@ def lanes_flown(spec):
 
 
 def fly_batch(specs):
-    """Fly several campaign flights -> one ``("ok", row)`` or ``("error",
-    exception)`` per spec, in order.  Each row is ``fly(spec)``'s (the
-    plants of up to RL_LANES flights integrated side by side, each flight's
-    numbers its own bit for bit); ``elapsed_s`` is the flight's own set-up
-    and outcome plus its share of the lanes' time.  One flight's error
-    leaves the others flying."""
+    """Fly several campaign flights -> one ``(flight, "ok", row)`` or
+    ``(flight, "error", exception)`` per spec, in order (``flight`` the spec's
+    number, so that the caller can tell each result's flight).  Each row is
+    ``fly(spec)``'s (the plants of up to RL_LANES flights integrated side by
+    side, each flight's numbers its own bit for bit); ``elapsed_s`` is the
+    flight's own set-up and outcome plus its share of the lanes' time.  One
+    flight's error leaves the others flying; should the lanes themselves
+    fail, their flights are flown one by one."""
     from ..simulator import fly_lanes
     out, pending = [None] * len(specs), []
     for i, spec in enumerate(specs):
@@ -316,7 +318,12 @@ def fly_batch(specs):
         except Exception as e:
             out[i] = ("error", e)
     t0 = time.perf_counter()
-    fly_lanes([p for _, p, _ in pending])
+    try:
+        fly_lanes([p for _, p, _ in pending])
+    except Exception:   # (not expected: each flight's own error comes from finish)
+        for i, _, _ in pending:
+            out[i] = _fly_alone(specs[i])
+        pending = []
     share = (time.perf_counter() - t0) / max(1, len(pending))
     for i, p, setup in pending:
         t1 = time.perf_counter()
@@ -326,7 +333,14 @@ def fly_batch(specs):
             out[i] = ("ok", row)
         except Exception as e:
             out[i] = ("error", e)
-    return out
+    return [(spec["flight"], kind, payload) for spec, (kind, payload) in zip(specs, out)]
+
+
+def _fly_alone(spec):
+    try:
+        return "ok", fly(spec)
+    except Exception as e:
+        return "error", e
 
 
 def flatten_metrics(summary):

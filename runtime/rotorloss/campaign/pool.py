@@ -26,7 +26,7 @@ import os
 import signal
 import threading
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from multiprocessing.connection import wait
 
 from .flight import fly
@@ -65,11 +65,34 @@ def _resolve(name):
     return getattr(importlib.import_module(module), attr)
 
 
+def _fly_specs(specs, fly, batch):
+    """One ``(kind, flight, payload)`` per spec (payload the row, or the
+    error's one-line message): ``batch(specs)`` for several specs, else
+    ``fly(spec)`` each.  A batch function's results must name the specs'
+    flights in their order; results that do not are every flight's error."""
+    if batch is not None and len(specs) > 1:
+        outs = batch(specs)
+        flights = [s["flight"] for s in specs]
+        named = [o[0] for o in outs]
+        if named != flights:
+            return [("error", f, f"the batch's results name the flights {named}, not {flights}")
+                    for f in flights]
+        outs = [(kind, payload) for _, kind, payload in outs]
+    else:
+        outs = []
+        for spec in specs:
+            try:
+                outs.append(("ok", fly(spec)))
+            except Exception as e:  # the flight's error, recorded; the worker lives on
+                outs.append(("error", e))
+    return [(kind, spec["flight"], payload if kind == "ok" else _message(payload))
+            for spec, (kind, payload) in zip(specs, outs)]
+
+
 def _worker(conn, fn_name, batch_name=None):
-    """Worker process: receive lists of specs, send back one ``(kind, flight,
-    payload)`` per spec (``fn(spec)`` each, or ``batch(specs)`` for several),
-    until None (or until the campaign's process is gone: the pipe breaks, the
-    worker ends quietly)."""
+    """Worker process: receive lists of specs, send back their
+    :func:`_fly_specs`, until None (or until the campaign's process is gone:
+    the pipe breaks, the worker ends quietly)."""
     fly = _resolve(fn_name)
     batch = _resolve(batch_name) if batch_name else None
     try:
@@ -78,17 +101,7 @@ def _worker(conn, fn_name, batch_name=None):
             specs = conn.recv()
             if specs is None:
                 return
-            if batch is not None and len(specs) > 1:
-                outs = batch(specs)
-            else:
-                outs = []
-                for spec in specs:
-                    try:
-                        outs.append(("ok", fly(spec)))
-                    except Exception as e:  # the flight's error, recorded; the worker lives on
-                        outs.append(("error", e))
-            results = [(kind, spec["flight"], payload if kind == "ok" else _message(payload))
-                       for spec, (kind, payload) in zip(specs, outs)]
+            results = _fly_specs(specs, fly, batch)
             try:
                 conn.send(("done", results))
             except (EOFError, OSError):
@@ -126,8 +139,11 @@ class _Slot:
         self.started = None
 
     def send(self, batch):
+        """Hand the worker ``batch``; a worker that died meanwhile is found by
+        the next wait (its pipe's end), with the batch as its own."""
         self.batch, self.started = batch, time.monotonic()
-        self.conn.send(batch)
+        with suppress(OSError):
+            self.conn.send(batch)
 
     def stop(self, kill=False):
         if kill:
@@ -148,17 +164,19 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
     """Fly ``specs`` on ``workers`` local processes (default: all cores).
 
     ``fn``: "module:function" each worker calls per spec (default
-    ``flight.fly``); ``batch_fn``: the one it calls with several specs (default
-    ``flight.fly_batch`` for the default ``fn``, else none), up to ``lanes``
-    specs at a time (default :func:`default_lanes`), fewer at the end so
-    that every worker has flights.  ``time_limit`` is a flight's, and a
+    ``flight.fly``); ``batch_fn``: the one it calls with several specs, which
+    returns one ``(flight, kind, payload)`` per spec in their order (default
+    ``flight.fly_batch`` for the default ``fn``, batching only the flights it
+    flies in the world's lanes; else none), up to ``lanes`` specs at a time
+    (default :func:`default_lanes`), fewer at the end so that every worker
+    has flights.  ``time_limit`` is a flight's, and a
     batch's as a whole: a batch that passes it, or kills its worker, is
     flown again one flight at a time (the flight that does so alone is the
     one recorded)."""
     specs = list(specs)
     if not specs:
         return
-    batch_fn, lanes = _batching(fn, batch_fn, lanes)
+    batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes)
     ctx = mp.get_context("spawn")
     workers = max(1, min(workers or mp.cpu_count(), len(specs)))
     pending = list(reversed(specs))
@@ -169,9 +187,7 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
     def next_batch():
         if alone:
             return [alone.pop()]
-        size = min(lanes, -(-len(pending) // workers))
-        batch = [pending.pop() for _ in range(size)]
-        return batch or None
+        return _take(pending, min(lanes, -(-len(pending) // workers)), batchable)
 
     def feed(s):
         batch = next_batch()
@@ -214,7 +230,8 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
                     feed(s)  # the next flights first: the worker flies while the results are stored
                     yield from _batch_results(batch, [(k, r) for k, _, r in payload],
                                               [f for _, f, _ in payload], elapsed)
-                elif s.batch is not None and time.monotonic() - s.started > time_limit:
+                elif (s.batch is not None and time.monotonic() - s.started > time_limit
+                      and not s.conn.poll()):   # (a result that came meanwhile is read, not killed)
                     batch, elapsed = s.batch, time.monotonic() - s.started
                     s.stop(kill=True)
                     slots[i] = _Slot(ctx, fn, batch_fn)
@@ -249,13 +266,29 @@ def default_lanes():
 
 
 def _batching(fn, batch_fn, lanes):
-    """(batch function, lanes) of a pool: flight.fly_batch for flight.fly;
-    one flight at a time without a batch function."""
+    """(batch function, lanes, which specs it batches) of a pool:
+    flight.fly_batch for flight.fly, batching the flights it flies in the
+    world's lanes (flight.lanes_flown); one flight at a time without a batch
+    function."""
     if batch_fn is None and fn == FLY:
         batch_fn = FLY_BATCH
     if not batch_fn:
-        return None, 1
-    return batch_fn, max(1, int(default_lanes() if lanes is None else lanes))
+        return None, 1, None
+    from .flight import lanes_flown
+    batchable = lanes_flown if batch_fn == FLY_BATCH else (lambda spec: True)
+    return batch_fn, max(1, int(default_lanes() if lanes is None else lanes)), batchable
+
+
+def _take(pending, size, batchable):
+    """The next batch from the end of ``pending``: up to ``size`` specs that
+    ``batchable`` takes, or one that it does not (None when none is left)."""
+    if not pending:
+        return None
+    batch = [pending.pop()]
+    if size > 1 and batchable(batch[0]):
+        while pending and len(batch) < size and batchable(pending[-1]):
+            batch.append(pending.pop())
+    return batch
 
 
 def _world_lanes():
@@ -267,20 +300,9 @@ def _world_lanes():
 
 
 def _fly_remote(specs, fn_name=FLY, batch_name=FLY_BATCH):
-    """The Dask task: one or several flights (``batch_name``'s function, the
-    flights side by side in the world's lanes) -> one ``(kind, flight,
-    payload)`` per spec; a flight's own error comes back as a value, not as a task failure."""
-    if len(specs) > 1 and batch_name:
-        outs = _resolve(batch_name)(specs)
-    else:
-        fly_one, outs = _resolve(fn_name), []
-        for spec in specs:
-            try:
-                outs.append(("ok", fly_one(spec)))
-            except Exception as e:
-                outs.append(("error", e))
-    return [(kind, spec["flight"], payload if kind == "ok" else _message(payload))
-            for spec, (kind, payload) in zip(specs, outs)]
+    """The Dask task: :func:`_fly_specs` of its flights (a flight's own error
+    comes back as a value, not as a task failure)."""
+    return _fly_specs(specs, _resolve(fn_name), _resolve(batch_name) if batch_name else None)
 
 
 def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None):
@@ -300,7 +322,7 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
     specs = list(specs)
     if not specs:
         return
-    batch_fn, lanes = _batching(fn, batch_fn, lanes)
+    batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes)
     pending = list(reversed(specs))
     alone = []
     with Client(address, timeout=30) as client:
@@ -308,8 +330,8 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
         running = {}
         while pending or alone or running:
             while (pending or alone) and len(running) < window:
-                size = min(lanes, -(-len(pending) // window))
-                batch = [alone.pop()] if alone else [pending.pop() for _ in range(size)]
+                batch = [alone.pop()] if alone else _take(pending, min(lanes, -(-len(pending) // window)),
+                                                          batchable)
                 key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
                 fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key)
                 running[fut] = (batch, time.monotonic())
