@@ -377,6 +377,22 @@ def test_pool_refuses_results_that_do_not_match_the_batch():
         assert got[i][0]["metrics"]["x"] == i
 
 
+def test_a_batch_s_results_are_matched_by_count_and_flight():
+    """The pool's own check of what a worker (or a Dask task) sent back: a
+    list of another length, or naming other flights, is each flight's error."""
+    from rotorloss.campaign.pool import _batch_results
+    batch = [{"flight": 4}, {"flight": 5}, {"flight": 6}]
+    rows = [("ok", {"x": 4}), ("ok", {"x": 5}), ("ok", {"x": 6})]
+    good = list(_batch_results(batch, rows, [4, 5, 6], 3.0))
+    assert [(s["flight"], row, err) for s, row, err, _ in good] == [
+        (4, {"x": 4}, None), (5, {"x": 5}, None), (6, {"x": 6}, None)]
+    assert [t for *_, t in good] == [1.0, 1.0, 1.0]
+    for results, flights in ((rows[:2], [4, 5]), (rows, [4, 6, 5]), (rows + rows[:1], [4, 5, 6, 4])):
+        bad = list(_batch_results(batch, results, flights, 3.0))
+        assert [s["flight"] for s, *_ in bad] == [4, 5, 6]
+        assert all(row is None and "results for 3 flights" in err for _, row, err, _ in bad), bad
+
+
 def _faulty_outcomes(modes, run, errors=()):
     """{flight: (row, error)} of the stand-in flights of ``modes`` flown by
     ``run`` in batches of three; every "ok" flight its own row (but those of
