@@ -350,10 +350,13 @@ def faulty_batch(specs):
     with a "short" flight returns one result too few, one with a "reversed"
     flight its results in the reverse order."""
     from tests.test_campaign import faulty
+    if any(s["mode"] == "batch_raises" for s in specs):
+        raise RuntimeError("the batch function's own failure")
     out = []
     for s in specs:
         try:
-            out.append((s["flight"], "ok", faulty(dict(s, mode="ok") if s["mode"] in ("short", "reversed") else s)))
+            out.append((s["flight"], "ok", faulty(dict(s, mode="ok") if s["mode"] in ("short", "reversed")
+                                                  else s)))
         except Exception as e:
             out.append((s["flight"], "error", e))
     if any(s["mode"] == "short" for s in specs):
@@ -364,16 +367,17 @@ def faulty_batch(specs):
 def test_pool_refuses_results_that_do_not_match_the_batch():
     """A batch function that returns one result too few, or its results out of
     order: every flight of that batch is an error, none gets another's row;
-    the other batches fly."""
+    one that raises: its flights are flown one by one; the other batches fly."""
     specs = [{"flight": i, "mode": m} for i, m in enumerate(["ok", "short", "ok", "ok", "ok", "ok",
-                                                                "reversed", "ok", "ok"])]
+                                                                "reversed", "ok", "ok",
+                                                                "batch_raises", "ok", "ok"])]
     got = {spec["flight"]: (row, err) for spec, row, err, _ in
            run_local(specs, workers=1, time_limit=30.0, fn="tests.test_campaign:faulty",
                      batch_fn="tests.test_world_lanes:faulty_batch", lanes=3)}
-    assert sorted(got) == list(range(9))
+    assert sorted(got) == list(range(12))
     for i in (0, 1, 2, 6, 7, 8):
         assert got[i][0] is None and "the batch's results name the flights" in got[i][1], got[i]
-    for i in range(3, 6):
+    for i in (3, 4, 5, 9, 10, 11):   # (a batch function that raises: its flights flown one by one)
         assert got[i][0]["metrics"]["x"] == i
 
 

@@ -7,9 +7,11 @@ comes back as an error; the other flights go on.
 
 The local pool is a few ``multiprocessing`` worker processes fed over a pipe
 (not ``concurrent.futures``: its pool can neither stop a hung flight nor say
-which flight broke a dead worker).  Flights go to a worker ``lanes`` at a
-time (default: the world's RL_LANES, 4), which it flies side by side
-(``flight.fly_batch``: each flight's numbers are its own, bit for bit).  A
+which flight broke a dead worker).  Flights go to a worker up to ``lanes``
+at a time (default: the world's RL_LANES, 4, with a vector build of the
+flight library, else 1; only flights ``flight.fly_batch`` flies in the
+world's lanes), which it flies side by side (each flight's numbers are its
+own, bit for bit).  A
 hung or dead worker is ended (it is ours) and replaced; the flights of a
 batch it was flying are flown again one by one, so that the flight that
 hangs or kills its worker is the one recorded, and the others are flown.
@@ -69,9 +71,13 @@ def _fly_specs(specs, fly, batch):
     """One ``(kind, flight, payload)`` per spec (payload the row, or the
     error's one-line message): ``batch(specs)`` for several specs, else
     ``fly(spec)`` each.  A batch function's results must name the specs'
-    flights in their order; results that do not are every flight's error."""
+    flights in their order; results that do not are every flight's error,
+    and a batch function that raises has its flights flown one by one."""
     if batch is not None and len(specs) > 1:
-        outs = batch(specs)
+        try:
+            outs = batch(specs)
+        except Exception:   # the batch function's own failure: its flights, one by one
+            return _fly_specs(specs, fly, None)
         flights = [s["flight"] for s in specs]
         named = [o[0] for o in outs]
         if named != flights:
