@@ -196,16 +196,20 @@ def test_lanes_fly_every_flight_as_it_flies_alone():
     assert len({p.summ.rows for p in pending}) > 2
 
 
-def _world_run_lanes(lib, Ws, D, x0s, f0s, stop=0):
+def _lanes_call(lib, Ws, D, x0s, f0s, stop):
+    """rl_world_run_lanes's arguments (stop: a ctypes int) and the summaries it fills."""
     S = [lib.structs["rl_world_summary"]() for _ in Ws]
-    n = len(Ws)
-    ptrs = lambda values: (ctypes.c_void_p * n)(*values)
+    ptrs = lambda values: (ctypes.c_void_p * len(Ws))(*values)
+    args = (len(Ws), ptrs(ctypes.addressof(W) for W in Ws), ptrs(ctypes.addressof(d) for d in D),
+            ptrs(x.ctypes.data for x in x0s), ptrs(f.ctypes.data for f in f0s),
+            ctypes.addressof(stop), ptrs(ctypes.addressof(s) for s in S))
+    return args, S
+
+
+def _world_run_lanes(lib, Ws, D, x0s, f0s, stop=0):
     stop_flag = ctypes.c_int(stop)
-    rc = lib.lib.rl_world_run_lanes(n, ptrs(ctypes.addressof(W) for W in Ws),
-                                    ptrs(ctypes.addressof(d) for d in D),
-                                    ptrs(x.ctypes.data for x in x0s), ptrs(f.ctypes.data for f in f0s),
-                                    ctypes.addressof(stop_flag), ptrs(ctypes.addressof(s) for s in S))
-    return rc, S
+    args, S = _lanes_call(lib, Ws, D, x0s, f0s, stop_flag)
+    return lib.lib.rl_world_run_lanes(*args), S
 
 
 def _world_run(lib, W, d, x0, f0):
@@ -281,12 +285,9 @@ def test_lanes_stop_in_flight():
     import threading
     ps = _pending(4)
     lib = ps[0].sim._flight
-    S = [lib.structs["rl_world_summary"]() for _ in ps]
-    ptrs = lambda values: (ctypes.c_void_p * len(ps))(*values)
     stop = ctypes.c_int(0)
-    args = (len(ps), ptrs(ctypes.addressof(p.W) for p in ps), ptrs(ctypes.addressof(p.design) for p in ps),
-            ptrs(p.x0.ctypes.data for p in ps), ptrs(p.f0.ctypes.data for p in ps),
-            ctypes.addressof(stop), ptrs(ctypes.addressof(s) for s in S))
+    args, S = _lanes_call(lib, [p.W for p in ps], [p.design for p in ps], [p.x0 for p in ps],
+                          [p.f0 for p in ps], stop)
     th = threading.Thread(target=lambda: lib.lib.rl_world_run_lanes(*args))
     th.start()
     while S[0].t_end == 0.0 and th.is_alive():   # the lanes have begun (t_end moves every sample)

@@ -33,7 +33,8 @@ CSRC_DIR = PACKAGE_DIR / "csrc"
 # -ffp-contract=off: no a * b + c fused, whatever the compiler's default (GCC's
 # is off in ISO C mode, Clang's on), so every build rounds every operation; the
 # flight library adds VECTOR_FLAGS where the machine has AVX2, below
-CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared")
+CODE_FLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-ffp-contract=off")  # what the code means
+CFLAGS = CODE_FLAGS + ("-fPIC", "-shared")
 _WARNED = set()
 
 
@@ -230,7 +231,7 @@ def vector_build_supported(compiler: str) -> bool:
         src = Path(tmp) / "probe.c"
         src.write_text(_VECTOR_PROBE + "#if !defined(__x86_64__) || !defined(__AVX2__)\n#error\n#endif\n")
         try:
-            proc = subprocess.run([compiler, *CFLAGS[:4], *VECTOR_FLAGS, "-c", str(src), "-o",
+            proc = subprocess.run([compiler, *CODE_FLAGS, *VECTOR_FLAGS, "-c", str(src), "-o",
                                    str(Path(tmp) / "probe.o")], capture_output=True, timeout=60)
         except (OSError, subprocess.TimeoutExpired):
             return False

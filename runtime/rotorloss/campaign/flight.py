@@ -310,10 +310,10 @@ def fly_batch(specs):
     out, pending = [None] * len(specs), []
     for i, spec in enumerate(specs):
         t0 = time.perf_counter()
+        if not lanes_flown(spec):
+            out[i] = _fly_alone(spec)
+            continue
         try:
-            if not lanes_flown(spec):
-                out[i] = ("ok", fly(spec))
-                continue
             pending.append((i, simulate(spec, log=False, defer=True), time.perf_counter() - t0))
         except Exception as e:
             out[i] = ("error", e)

@@ -625,7 +625,7 @@ int rl_world_run_lanes(int n, const rl_world_config* const* w, const rl_design* 
   rl_flight fl[RL_LANES];
   /* flight i in lane i: its true vehicle, state and the step's thrusts */
   double P[10 * RL_LANES], X[12 * RL_LANES], FA[4 * RL_LANES], FM[4 * RL_LANES], FE[4 * RL_LANES];
-  int live[RL_LANES], i, s, any;
+  int live[RL_LANES], i, s;
   if (n < 1 || n > RL_LANES || !w || !d || !x0 || !f0 || !sm) return 1;
   for (i = 0; i < n; ++i)
     if (!w[i] || !d[i] || !x0[i] || !f0[i] || !sm[i]) return 1;
@@ -672,13 +672,9 @@ int rl_world_run_lanes(int n, const rl_world_config* const* w, const rl_design* 
           }
         }
     }
-    if (first < 0) break;
-    for (i = 0, any = 0; i < n; ++i)
-      if (live[i]) {
-        flight_next(&fl[i]);
-        any = 1;
-      }
-    if (!any) break;
+    if (first < 0) break; /* (every flight ended; one that ends in a step is seen here next time) */
+    for (i = 0; i < n; ++i)
+      if (live[i]) flight_next(&fl[i]);
   }
   return 0;
 }
