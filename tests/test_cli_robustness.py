@@ -513,6 +513,62 @@ def test_signal_at_any_stage_leaves_all_or_nothing(tmp_path, sig, delay):
     assert leftovers(tmp_path) == []
 
 
+def _catches(pid, sig):
+    """Whether process ``pid`` has a handler for ``sig`` (its SigCgt mask)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (sig - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+def _numpy_loaded(pid):
+    try:
+        with open(f"/proc/{pid}/maps") as f:
+            return "_multiarray_umath" in f.read()
+    except OSError:
+        return True
+
+
+# the three ways in: the console script's own lines, python -m rotorloss.cli, python -m rotorloss.campaign
+ENTRIES = {"console script": ["-c", "import sys; from rotorloss._start import main; sys.exit(main())"],
+           "-m rotorloss.cli": ["-m", "rotorloss.cli"],
+           "-m rotorloss.campaign": ["-m", "rotorloss.campaign"]}
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads /proc for the child's handlers")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("entry", list(ENTRIES))
+def test_a_signal_during_the_imports_gets_the_same_line(tmp_path, entry, sig):
+    """From the moment the program first catches SIGTERM, which is before
+    numpy loads (the imports of the command line take 0.2-0.3 s), a SIGINT
+    or SIGTERM gives the exit code and the one line it gives later, not
+    Python's KeyboardInterrupt traceback or a silent death by the signal."""
+    args = ENTRIES[entry] + (["--n", "4"] if "campaign" in entry else ["simulate", "--failed-rotor", "2"])
+    ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    if ignored:   # (see rotorloss_process)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        p = subprocess.Popen([sys.executable, *args, "--out", str(tmp_path / "o")], cwd=tmp_path,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    deadline = time.monotonic() + 30
+    while not _catches(p.pid, signal.SIGTERM) and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.0002)
+    early = not _numpy_loaded(p.pid)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert early, "the first handler came only after numpy had loaded"
+    line = "interrupted (SIGINT)" if sig == signal.SIGINT else "terminated (SIGTERM)"
+    assert (p.returncode, err) == (128 + sig, f"rotorloss: {line}\n")
+    assert not (tmp_path / "o").exists() and leftovers(tmp_path) == []
+
+
 # -- properties ----------------------------------------------------------------------------
 
 _junk = st.sampled_from(["", " ", "nan", "-nan", "inf", "-inf", "1e400", "-1e400", "true", "false", "None",

@@ -74,3 +74,52 @@ def test_a_worker_with_the_images_flies_without_python_control(tmp_path):
                                      text=True, check=True).stdout)
     assert cold["control"] and not warm["control"] and not warm["scipy"]
     assert warm["metrics"] == cold["metrics"]
+
+
+# -- the built designs, once per process (design.build_design) ------------------------------
+
+def test_a_design_built_again_is_the_same_bytes_in_a_struct_of_its_own():
+    """The same arguments give the bytes a fresh build gives (design._build_design,
+    the code before the cache), each in its own struct: a caller that changes
+    its copy (the simulator sets det_enable per flight) changes no other."""
+    import ctypes
+    from rotorloss.outer_design import NominalDesign
+    v = Vehicle.paper()
+    args = dict(vehicle=v, rate_hz=1000.0, precision="double", inner="parked", crossover=None, outer=None,
+                nominal=NominalDesign(), weights=None, detector=None, tau_motor_model=0.015)
+    fresh = bytes(dz._build_design(**args).struct)
+    a, b = dz.build_design(**args), dz.build_design(**args)
+    assert bytes(a.struct) == bytes(b.struct) == fresh
+    assert ctypes.addressof(a.struct) != ctypes.addressof(b.struct)
+    a.struct.det_enable = 1 - a.struct.det_enable
+    assert bytes(b.struct) == fresh and bytes(dz.build_design(**args).struct) == fresh
+    heavier = dz.build_design(**{**args, "vehicle": v.replace(m=v.m * 1.1)})
+    assert bytes(heavier.struct) != fresh
+
+
+def test_an_argument_compared_by_identity_is_built_each_time():
+    """A nominal design that is not a value (no frozen dataclass) is not a key:
+    what it says at each call is what the design holds."""
+    from rotorloss.outer_design import NominalDesign
+    base = NominalDesign().gains()
+
+    class Drifting:
+        kp = 1.0
+
+        def gains(self):
+            return {**base, "kp_pos": self.kp}
+
+    d = Drifting()
+    first = dz.build_design(Vehicle.paper(), nominal=d).struct.kp_pos
+    d.kp = 2.0
+    assert (first, dz.build_design(Vehicle.paper(), nominal=d).struct.kp_pos) == (1.0, 2.0)
+
+
+def test_the_coasting_law_is_a_value():
+    """Two campaign flights' coasting laws on one base are equal (one design per worker)."""
+    from rotorloss.campaign.flight import _CoastingNominal
+    from rotorloss.outer_design import NominalDesign
+    assert _CoastingNominal() == _CoastingNominal(NominalDesign())
+    assert hash(_CoastingNominal()) == hash(_CoastingNominal())
+    assert dz._design_key({"nominal": _CoastingNominal()}) is not None
+    assert _CoastingNominal().gains()["kp_pos"] == 0.0

@@ -445,6 +445,36 @@ def test_the_vector_build_flies_the_plain_build_s_flights():
         assert rc == 0 and bytes(got[0]) == ref
 
 
+class _Cluster:
+    """A Dask client's ``run`` as cluster_lanes sees it: each worker's answer, or an error."""
+
+    def __init__(self, answers):
+        self.answers = answers
+
+    def run(self, fn):
+        if isinstance(self.answers, Exception):
+            raise self.answers
+        return dict(self.answers)
+
+
+def test_a_dask_campaigns_lanes_are_its_workers_not_the_clients(monkeypatch):
+    """The batches' size on a cluster is the fewest lanes any worker flies
+    (a worker without the vector build would fly a batch one flight after
+    the other against one flight's time limit), whatever this process's own
+    build; this process's only when no worker answers."""
+    from rotorloss.campaign import pool
+    monkeypatch.setattr(pool, "default_lanes", lambda: 4)
+    assert pool.cluster_lanes(_Cluster({"tcp://a": 4, "tcp://b": 1, "tcp://c": 4})) == 1
+    assert pool.cluster_lanes(_Cluster({"tcp://a": 4, "tcp://b": 4})) == 4
+    monkeypatch.setattr(pool, "default_lanes", lambda: 1)
+    assert pool.cluster_lanes(_Cluster({"tcp://a": 4, "tcp://b": 4})) == 4
+    assert pool.cluster_lanes(_Cluster({"tcp://a": 2, "tcp://b": "4", "tcp://c": True})) == 2
+    assert pool.cluster_lanes(_Cluster({})) == 1
+    assert pool.cluster_lanes(_Cluster(OSError("no workers"))) == 1
+    monkeypatch.setattr(pool, "default_lanes", lambda: 4)
+    assert pool.cluster_lanes(_Cluster(OSError("no workers"))) == 4
+
+
 def test_dask_in_batches_records_the_flight_that_broke_it():
     """The Dask path's batches on a real LocalCluster with worker processes:
     a flight that raises is its own error; a batch whose flight kills its

@@ -12,6 +12,10 @@ memory of the flight) before anything heavy runs; outputs go through
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m rotorloss.cli: signals answered before the imports below
+    from rotorloss._start import install as _install_early_handlers
+    _install_early_handlers()
+
 import argparse
 from pathlib import Path
 import contextlib

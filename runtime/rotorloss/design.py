@@ -20,7 +20,7 @@ import ctypes
 import json
 import math
 import numbers
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -104,6 +104,44 @@ class Design:
         write_json(self.to_dict(), path)
 
 
+# designs already built in this process, by their arguments (see _design_key)
+_BUILT = {}
+_BUILT_MAX = 32
+
+
+def _design_key(args):
+    """``build_design``'s arguments as a key when they are all values (frozen
+    dataclasses, numbers, strings, None, and a weights mapping of those), else
+    None: an object compared by identity (e.g. a guidance wrapper) is built
+    afresh each time."""
+    from dataclasses import is_dataclass
+
+    def value(x):
+        if x is None or isinstance(x, (bool, int, float, str)):
+            return True
+        if isinstance(x, tuple):
+            return all(value(e) for e in x)
+        return is_dataclass(x) and type(x).__dataclass_params__.frozen and _hashable(x)
+
+    args = dict(args)
+    w = args.get("weights")
+    if w is not None:
+        if not isinstance(w, dict):
+            return None
+        args["weights"] = tuple(sorted(w.items()))
+    if not all(value(v) for v in args.values()):
+        return None
+    return tuple(sorted(args.items()))
+
+
+def _hashable(x):
+    try:
+        hash(x)
+    except TypeError:
+        return False
+    return True
+
+
 def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision="double",
                  inner="parked", crossover=None, outer=None, nominal=None, weights=None,
                  detector=None, tau_motor_model=0.015) -> Design:
@@ -116,7 +154,30 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     inner : 'parked' (flies every scenario) or 'full' (the crossover-study loop).
     crossover : rad/s, ``inner='full'`` only (default 30).
     outer, nominal : OuterLoopDesign, NominalDesign (defaults).
+
+    A design is built once per process for the same arguments (a campaign
+    worker flies thousands of flights on one design): each call returns its
+    own copy of the ``rl_design`` struct, which callers may change.
     """
+    from .native import flight_library
+    args = dict(vehicle=vehicle, rate_hz=rate_hz, precision=precision, inner=inner,
+                crossover=crossover, outer=outer, nominal=nominal, weights=weights,
+                detector=detector, tau_motor_model=tau_motor_model)
+    key = _design_key(args)
+    if key is not None:
+        key += (("struct_type", flight_library(precision).structs["rl_design"]),)
+        built = _BUILT.get(key)
+        if built is None:
+            built = _build_design(**args)
+            if len(_BUILT) >= _BUILT_MAX:
+                _BUILT.pop(next(iter(_BUILT)))
+            _BUILT[key] = built
+        return replace(built, struct=type(built.struct).from_buffer_copy(built.struct))
+    return _build_design(**args)
+
+
+def _build_design(vehicle, rate_hz, precision, inner, crossover, outer, nominal, weights,
+                  detector, tau_motor_model):
     from .native import default_library, flight_library
     from .outer_design import DetectorDesign, NominalDesign, OuterLoopDesign
     vehicle = vehicle or Vehicle.paper()

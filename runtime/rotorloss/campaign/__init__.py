@@ -15,8 +15,24 @@ ranking of the quantities by their information on the outcome, and figures
     summary = run_campaign(plan, "out/campaign")
     spec, result = replay("out/campaign", 17)     # flight 17 again, full log
 """
-from . import dispersions
-from .plan import CampaignError, Plan
-from .runner import replay, run_campaign
+import importlib
+
+# imported when first asked for (PEP 562), so that ``python -m
+# rotorloss.campaign`` installs its signal handlers before numpy loads
+_EXPORTS = {"dispersions": None, "CampaignError": "plan", "Plan": "plan", "replay": "runner",
+            "run_campaign": "runner"}
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        module = importlib.import_module(f".{_EXPORTS[name] or name}", __name__)
+        value = module if _EXPORTS[name] is None else getattr(module, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
 
 __all__ = ["CampaignError", "Plan", "dispersions", "replay", "run_campaign"]

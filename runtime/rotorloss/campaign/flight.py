@@ -24,6 +24,7 @@ from the full log by ``scenarios.summarize``/``summarize_flight``.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import inspect
 import math
@@ -88,13 +89,19 @@ def _vehicle(mapping):
     return Vehicle(**mapping)
 
 
+@dataclasses.dataclass(frozen=True)
 class _CoastingNominal:
     """The healthy law with the horizontal position loop open: the vehicle
-    coasts level at its velocity until the failure (altitude and attitude held)."""
+    coasts level at its velocity until the failure (altitude and attitude held).
+    A value (frozen, compared by its base), so that a worker builds the
+    coasting design once (design.build_design's cache)."""
 
-    def __init__(self, base=None):
-        from ..outer_design import NominalDesign
-        self.base = base or NominalDesign()
+    base: object = None
+
+    def __post_init__(self):
+        if self.base is None:
+            from ..outer_design import NominalDesign
+            object.__setattr__(self, "base", NominalDesign())
 
     def gains(self):
         return {**self.base.gains(), "kp_pos": 0.0, "kd_pos": 0.0, "ki_pos": 0.0, "pv_pos": 0.0}

@@ -271,18 +271,35 @@ def default_lanes():
     return _world_lanes() if compiler and vector_build_supported(compiler) else 1
 
 
-def _batching(fn, batch_fn, lanes):
+def cluster_lanes(client):
+    """Flights a Dask cluster's workers fly side by side: the fewest that any
+    of them does (each one's :func:`default_lanes`: its own CPU and
+    compiler), so that no worker is sent a batch it would fly one flight
+    after the other against one flight's time limit; this process's own
+    when no worker answers."""
+    try:
+        answers = client.run(default_lanes)
+    except Exception:  # no worker yet, or one lost while answering
+        answers = {}
+    lanes = [v for v in answers.values() if isinstance(v, int) and not isinstance(v, bool) and v >= 1]
+    return min(lanes) if lanes else default_lanes()
+
+
+def _batching(fn, batch_fn, lanes, lanes_default=None):
     """(batch function, lanes, which specs it batches) of a pool:
     flight.fly_batch for flight.fly, batching the flights it flies in the
     world's lanes (flight.lanes_flown); one flight at a time without a batch
-    function."""
+    function.  ``lanes`` None: ``lanes_default()`` (default
+    :func:`default_lanes`)."""
     if batch_fn is None and fn == FLY:
         batch_fn = FLY_BATCH
     if not batch_fn:
         return None, 1, None
     from .flight import lanes_flown
     batchable = lanes_flown if batch_fn == FLY_BATCH else (lambda spec: True)
-    return batch_fn, max(1, int(default_lanes() if lanes is None else lanes)), batchable
+    if lanes is None:
+        lanes = (lanes_default or default_lanes)()
+    return batch_fn, max(1, int(lanes)), batchable
 
 
 def _take(pending, size, batchable):
@@ -315,7 +332,8 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
     """Fly ``specs`` on the dask.distributed scheduler at ``address``.
 
     Flights go up to ``lanes`` to a task (``fn``, ``batch_fn`` and ``lanes``
-    as :func:`run_local`'s), flown side by side as the local pool's.  At most
+    as :func:`run_local`'s; ``lanes`` None: :func:`cluster_lanes`, by the
+    workers' builds), flown side by side as the local pool's.  At most
     one task per worker thread is in flight at a time, so a task's time limit
     (a flight's, and a task's as a whole) counts from its submission.  A task that
     kills its worker is retried by Dask on another worker; once Dask gives up
@@ -328,10 +346,11 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
     specs = list(specs)
     if not specs:
         return
-    batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes)
     pending = list(reversed(specs))
     alone = []
     with Client(address, timeout=30) as client:
+        # the batches' size by the workers' own builds, not this client's
+        batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes, lambda: cluster_lanes(client))
         window = max(1, sum(client.nthreads().values()))
         running = {}
         while pending or alone or running:

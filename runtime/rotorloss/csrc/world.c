@@ -347,6 +347,9 @@ typedef struct {
                   * (the same draws in the same order as drawing at the sample) */
   double f_start[4], f_mid[4], d_mid[4], d_end[4]; /* the step's motors (exact in time) */
   double t, Ts, t_window;
+  /* the summary's distances, squared until the flight ends (sqrt is monotone:
+   * the root of the largest square is the largest root, bit for bit) */
+  double e2_max, e2_max_last, v2_max_last, e2_final;
   rl_real pos[3];
   long k, rows;
   int failed, status, mode, flown, reported, next_wp;
@@ -400,7 +403,6 @@ static int flight_start(rl_flight* fl, const rl_world_config* w, const rl_design
     rl_set_thrust_estimate(&fl->ctl, tmp);
   }
   sm->status = RL_WORLD_OK;
-  sm->max_error = 0.0;
   sm->min_z = fl->x[8];
   at_failure(sm, fl->x);
   if (!flying(w, fl->x, &fl->status)) return 0;
@@ -416,7 +418,7 @@ static int flight_sample(rl_flight* fl, volatile const int* stop) {
   rl_world_summary* sm = fl->sm;
   const double t = fl->t;
   const double* x = fl->x;
-  double tilt, err, speed, e2 = 0.0;
+  double tilt, v2, e2 = 0.0;
   rl_real meas[12], cmd_r[4];
   int i;
   if (stop && *stop) {
@@ -515,17 +517,16 @@ static int flight_sample(rl_flight* fl, volatile const int* stop) {
   ++fl->rows;
   tilt = fabs(x[0]) > fabs(x[1]) ? fabs(x[0]) : fabs(x[1]);
   for (i = 0; i < 3; ++i) e2 += (x[6 + i] - (double)fl->ctl.hold[i]) * (x[6 + i] - (double)fl->ctl.hold[i]);
-  err = sqrt(e2);
-  speed = sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11]);
+  v2 = x[9] * x[9] + x[10] * x[10] + x[11] * x[11];
   if (tilt > sm->max_tilt) sm->max_tilt = tilt;
   if (fl->failed && tilt > sm->max_tilt_after_fail) sm->max_tilt_after_fail = tilt;
   if (x[8] < sm->min_z) sm->min_z = x[8];
-  if (err > sm->max_error) sm->max_error = err;
+  if (e2 > fl->e2_max) fl->e2_max = e2;
   if (t + 1e-12 >= fl->t_window) {
-    if (err > sm->max_error_last) sm->max_error_last = err;
-    if (speed > sm->max_speed_last) sm->max_speed_last = speed;
+    if (e2 > fl->e2_max_last) fl->e2_max_last = e2;
+    if (v2 > fl->v2_max_last) fl->v2_max_last = v2;
   }
-  sm->final_error = err;
+  fl->e2_final = e2;
   sm->t_end = t;
   if (fl->k == w->n_samples) return 0;
   draw_noise(w, &fl->rng, fl->nz); /* the next sample's noise (independent of the state) */
@@ -561,6 +562,10 @@ static void flight_next(rl_flight* fl) {
 }
 
 static long flight_end(rl_flight* fl) {
+  fl->sm->max_error = sqrt(fl->e2_max);
+  fl->sm->max_error_last = sqrt(fl->e2_max_last);
+  fl->sm->max_speed_last = sqrt(fl->v2_max_last);
+  fl->sm->final_error = sqrt(fl->e2_final);
   fl->sm->rows = fl->rows;
   fl->sm->status = fl->status;
   memcpy(fl->sm->x_end, fl->x, sizeof fl->x);
