@@ -6,7 +6,10 @@ metrics-only path (the world's on-the-fly summary), and RL_LANES flights
 side by side in the world's lanes (``flight.fly_batch``), all in this
 process (medians of 7); then a whole campaign of N flights on W local
 workers, first with the flights in lanes (the campaign's default) and then
-one flight at a time (``lanes=1``), interleaved ``--repeats`` times (wall
+one flight at a time (``lanes=1``), and where the machine has the
+profile-guided flight library (built first when the cache has none:
+campaign/training.py) once more in lanes on the plain build, interleaved
+``--repeats`` times (wall
 time from start to the stored last flight, worker start-up included, and
 the workers' CPU time, which other jobs on the machine disturb less; then
 the outputs: CSV, summary, figures).
@@ -86,6 +89,15 @@ def main(argv=None):
         m = fly(plan.spec(args.profile_flight))["metrics"]
         print(f"flight {args.profile_flight}: {m['duration_flown_s']:g} s flown")
         return
+    # the profile-guided flight library the campaigns fly (built here when the cache has none)
+    from rotorloss import native
+    from rotorloss.campaign.training import prepare
+    all_specs = [plan.spec(k) for k in range(plan.n_flights)]
+    cached = bool(native.profiled_flight_library_path()) and native.profiled_flight_library_path().is_file()
+    t0 = time.perf_counter()
+    profiled = prepare(all_specs)
+    t_profile = time.perf_counter() - t0
+    plain = native.build_flight_library(native.generated_dir(), native.find_compiler(), "double", profiled=False)
     # a flight that flies the whole minute (lost-control flights end early and are cheaper)
     spec = next(plan.spec(k) for k in range(plan.n_flights)
                 if fly(plan.spec(k))["metrics"]["duration_flown_s"] >= args.duration - 1e-9)
@@ -94,15 +106,21 @@ def main(argv=None):
     fast = _median_time(lambda: fly(spec))
     side = _median_time(lambda: fly_batch([spec] * lanes)) / lanes
 
-    def campaign(tmp, name, lanes):
-        """One campaign -> (wall s, workers' CPU s, planning s, its store's flights)."""
+    def campaign(tmp, name, lanes, library=None):
+        """One campaign -> (wall s, workers' CPU s, planning s, its store's flights);
+        ``library``: the flight library its workers load (default: the cache's)."""
         out = Path(tmp) / name
         c0 = os.times()
         t0 = time.perf_counter()
         store, p = open_campaign(plan, out)
         specs = [p.spec(k) for k in range(p.n_flights)]
         t_plan = time.perf_counter() - t0
-        _progress_loop(store, run_local(specs, args.workers, lanes=lanes), p.n_flights, 0, progress=False)
+        if library:
+            os.environ[native.FLIGHT_LIBRARY_ENV] = str(library)   # (the workers inherit it)
+        try:
+            _progress_loop(store, run_local(specs, args.workers, lanes=lanes), p.n_flights, 0, progress=False)
+        finally:
+            os.environ.pop(native.FLIGHT_LIBRARY_ENV, None)
         t_fly = time.perf_counter() - t0
         c1 = os.times()   # the workers have been joined: their CPU time is in children_*
         cpu = (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system)
@@ -110,11 +128,13 @@ def main(argv=None):
         store.close()
         return t_fly, cpu, t_plan, flights
 
-    runs = {"lanes": [], "single": []}
+    runs = {"lanes": [], "single": []} if profiled is None else {"lanes": [], "single": [], "plain": []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(max(1, args.repeats)):
             runs["lanes"].append(campaign(tmp, f"lanes{r}", None))
             runs["single"].append(campaign(tmp, f"single{r}", 1))
+            if profiled is not None:
+                runs["plain"].append(campaign(tmp, f"plain{r}", None, plain))
         t_fly, cpu_workers, t_plan, flights = runs["lanes"][-1]
         same = all(_rows(run[3]) == _rows(flights) for kind in runs.values() for run in kind)
         t1 = time.perf_counter()
@@ -132,14 +152,26 @@ def main(argv=None):
     print(f"{'one flight, metrics only (this process)':<44}{1e3 * fast:>10.2f}ms{1 / fast:>12.1f}")
     print(f"{f'{lanes} flights in lanes, per flight (this process)':<44}{1e3 * side:>10.2f}ms{1 / side:>12.1f}"
           f"   ratio to one flight {side / fast:.2f}")
-    for kind, label in (("lanes", f"in lanes of {lanes}"), ("single", "one flight at a time")):
-        for t, cpu, _, _ in runs[kind]:
-            print(f"{f'campaign {plan.n_flights} flights, {args.workers} workers, {label}':<56}{t:>8.2f}s"
+    build = "profile-guided build" if profiled is not None else "plain build"
+    if profiled is not None:
+        print(f"flight library: the profile-guided build ({'in the cache' if cached else f'built in {t_profile:.1f} s'})"
+              f"; the plain one for the last rows")
+    else:
+        print("flight library: the plain build (no profile-guided build on this machine)")
+    for kind, label in (("lanes", f"in lanes of {lanes}, {build}"), ("single", f"one flight at a time, {build}"),
+                        ("plain", f"in lanes of {lanes}, plain build")):
+        for t, cpu, _, _ in runs.get(kind, []):
+            print(f"{f'campaign {plan.n_flights} flights, {args.workers} workers, {label}':<80}{t:>8.2f}s"
                   f"{plan.n_flights / t:>10.1f}/s   workers' CPU {1e3 * cpu / max(flown, 1e-9):.3f} ms per "
                   f"flown second ({cpu / t:.2f} cores busy)")
     med = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
     print(f"  median wall, lanes / one at a time: {med['lanes']:.2f} / {med['single']:.2f} s, ratio "
           f"{med['lanes'] / med['single']:.2f}; every campaign's stored rows the same: {same}")
+    if "plain" in med:
+        cpu = {k: statistics.median(r[1] for r in v) for k, v in runs.items()}
+        print(f"  median wall, profile-guided / plain build (both in lanes): {med['lanes']:.2f} / "
+              f"{med['plain']:.2f} s, ratio {med['lanes'] / med['plain']:.2f}; workers' CPU ratio "
+              f"{cpu['lanes'] / cpu['plain']:.2f}")
     print(f"{f'machinery only (no-op flights), {args.workers} workers':<44}{t_noop:>11.2f}s"
           f"{plan.n_flights / t_noop:>12.1f}")
     print(f"  of which planning {t_plan:.2f} s; then outputs (CSV, summary, figures) {t_out:.2f} s")

@@ -112,13 +112,8 @@ def _shim_source(manifest) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
-    """Compile ``sources`` (+ an optional shim translation unit) into a shared
-    library in the cache, keyed by a hash of everything that goes into it.
-
-    The library's own sha256 is recorded beside it; :func:`load_cached`
-    checks it before loading, so a truncated or altered cache entry is
-    rebuilt instead of crashing the process."""
+def _cache_path(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
+    """The cache entry of a library: keyed by a hash of everything that goes into it."""
     headers = sorted({h for d in include_dirs for h in Path(d).glob("*.h")})
     h = hashlib.sha256()
     for part in (compiler, *CFLAGS, *flags, shim):
@@ -126,7 +121,27 @@ def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Pa
     for p in [*sources, *headers]:
         h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     key = h.hexdigest()[:20]
-    out = cache_dir() / f"{stem}-{key}.so"
+    return cache_dir() / f"{stem}-{key}.so"
+
+
+def _store(tmp, built: Path, out: Path):
+    """Move ``built`` (in the temporary directory ``tmp``) to the cache entry
+    ``out``, its sha256 recorded beside it; atomic, so concurrent builders agree."""
+    digest = _file_digest(built)
+    sidecar = Path(tmp) / (out.name + ".sha256")
+    sidecar.write_text(digest + "\n")
+    os.replace(built, out)
+    os.replace(sidecar, out.with_name(out.name + ".sha256"))
+
+
+def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
+    """Compile ``sources`` (+ an optional shim translation unit) into a shared
+    library in the cache, keyed by a hash of everything that goes into it.
+
+    The library's own sha256 is recorded beside it; :func:`load_cached`
+    checks it before loading, so a truncated or altered cache entry is
+    rebuilt instead of crashing the process."""
+    out = _cache_path(stem, sources, include_dirs, flags, compiler, shim)
     if out.is_file():
         if _recorded_digest(out) == _file_digest(out):
             return out
@@ -149,11 +164,7 @@ def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Pa
         if proc.returncode != 0 or not tmp_out.is_file():
             first = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[0]
             raise GeneratedCodeError(f"compiling the C sources with {compiler} failed: {first}")
-        digest = _file_digest(tmp_out)
-        sidecar = Path(tmp) / (out.name + ".sha256")
-        sidecar.write_text(digest + "\n")
-        os.replace(tmp_out, out)  # atomic: concurrent builders agree
-        os.replace(sidecar, out.with_name(out.name + ".sha256"))
+        _store(tmp, tmp_out, out)
     return out
 
 
@@ -238,10 +249,8 @@ def vector_build_supported(compiler: str) -> bool:
     return proc.returncode == 0
 
 
-def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=None) -> Path:
-    """The onboard controller (csrc/rotorloss.c) in one precision, with the
-    world around it (csrc/world.c, the double plant), as one shared library.
-    ``vector``: build with VECTOR_FLAGS (None: where the machine supports them)."""
+def _flight_build(gen_dir: Path, compiler: str, precision: str, vector=None):
+    """(stem, sources, include dirs, flags) of the flight library."""
     onboard = gen_dir / "onboard" / precision
     sources = [CSRC_DIR / "rotorloss.c", CSRC_DIR / "world.c", CSRC_DIR / "world_plant.c", gen_dir / "plant.c",
                onboard / "rl_laws.c"]
@@ -250,8 +259,79 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=No
         vector = vector_build_supported(compiler)
     if vector:
         flags += VECTOR_FLAGS
-    return _compile_cached(f"librotorloss-flight-{precision}", sources,
-                           [onboard, gen_dir, CSRC_DIR], flags, compiler)
+    return f"librotorloss-flight-{precision}", sources, [onboard, gen_dir, CSRC_DIR], flags
+
+
+def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=None, profiled=True) -> Path:
+    """The onboard controller (csrc/rotorloss.c) in one precision, with the
+    world around it (csrc/world.c, the double plant), as one shared library.
+    ``vector``: build with VECTOR_FLAGS (None: where the machine supports them).
+    The profile-guided build of the same code is taken instead when the
+    cache holds one (:func:`build_profiled_flight_library`) and ``profiled``."""
+    stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
+    profiled = profiled and _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE],
+                                        compiler)
+    if profiled and profiled.is_file():
+        if _recorded_digest(profiled) == _file_digest(profiled):
+            return profiled
+        for p in (profiled, profiled.with_name(profiled.name + ".sha256")):
+            p.unlink(missing_ok=True)   # built again by the next campaign that asks
+    return _compile_cached(stem, sources, include_dirs, flags, compiler)
+
+
+# The profile-guided build (GCC's and Clang's -fprofile-generate / -fprofile-use):
+# the same sources and flags, their code laid out, inlined and unrolled by where a
+# training run spends its time.  Nothing in it changes what an operation computes
+# (no -ffast-math; CFLAGS' -ffp-contract=off), so it flies the same bits
+# (tests/test_profiled_build.py); 6-7 % less time per campaign flight, measured
+# (docs/world.md).
+PROFILE_GENERATE = ("-fprofile-generate", "-fprofile-update=single")
+PROFILE_USE = ("-fprofile-use", "-fprofile-correction", "-Wno-missing-profile")
+PROFILE_TIMEOUT_S = 600.0
+
+
+def profiled_flight_library_path(precision: str = "double", vector=None, gen_dir=None):
+    """The cache entry of the profile-guided flight library (whether or not built)."""
+    compiler = find_compiler()
+    if compiler is None:
+        return None
+    stem, sources, include_dirs, flags = _flight_build(Path(gen_dir) if gen_dir else generated_dir(),
+                                                       compiler, precision, vector)
+    return _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+
+
+def build_profiled_flight_library(train, precision: str = "double", vector=None, gen_dir=None):
+    """Build the profile-guided flight library into the cache, unless it is
+    there: an instrumented build, ``train(path)`` flying with it (in a process
+    of its own, whose exit writes the profile beside ``path``; True when it
+    ran), then the build that uses the profile.  Returns its path, or None
+    when a step fails (the plain build then flies, with the same bits)."""
+    compiler = find_compiler()
+    if compiler is None:
+        return None
+    gen_dir = Path(gen_dir) if gen_dir else generated_dir()
+    stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
+    out = _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+    if out.is_file() and _recorded_digest(out) == _file_digest(out):
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+        lib = Path(tmp) / "lib.so"   # the same name in both builds: the profile's files follow it
+        base = [compiler, *CFLAGS, *flags, *(f"-I{d}" for d in include_dirs), *map(str, sources),
+                "-o", str(lib), "-lm"]
+        for stage in (PROFILE_GENERATE, None, PROFILE_USE):
+            if stage is None:
+                if not train(lib) or not any(Path(tmp).glob("*.gcda")):
+                    return None
+                continue
+            try:
+                proc = subprocess.run([*base, *stage], capture_output=True, timeout=PROFILE_TIMEOUT_S)
+            except (OSError, subprocess.TimeoutExpired):
+                return None
+            if proc.returncode != 0 or not lib.is_file():
+                return None
+        _store(tmp, lib, out)
+    return out
 
 
 class _Function:
@@ -385,17 +465,23 @@ class FlightLibrary:
     rl_real), ``columns`` (the log's column names), ``precision``.
     """
 
-    def __init__(self, precision="double", gen_dir=None, vector=None):
+    def __init__(self, precision="double", gen_dir=None, vector=None, path=None):
         from . import cstruct
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be 'double' or 'float', got {precision!r}")
         self.precision = precision
         self.gen_dir = Path(gen_dir) if gen_dir else generated_dir()
-        compiler = find_compiler()
-        if compiler is None:
-            raise GeneratedCodeError("the simulator needs a C compiler (none found; set ROTORLOSS_CC or CC)")
-        self.library_path, self.lib = load_cached(
-            lambda: build_flight_library(self.gen_dir, compiler, precision, vector))
+        if path is not None:   # a given build (the profile-guided build's training run)
+            try:
+                self.library_path, self.lib = Path(path), ctypes.CDLL(str(path))
+            except OSError as e:
+                raise GeneratedCodeError(f"cannot load the flight library {path}: {e}") from None
+        else:
+            compiler = find_compiler()
+            if compiler is None:
+                raise GeneratedCodeError("the simulator needs a C compiler (none found; set ROTORLOSS_CC or CC)")
+            self.library_path, self.lib = load_cached(
+                lambda: build_flight_library(self.gen_dir, compiler, precision, vector))
         self.real = ctypes.c_float if precision == "float" else ctypes.c_double
         self.headers = [self.gen_dir / "onboard" / precision / "rl_laws_api.h",
                         CSRC_DIR / "rotorloss.h", CSRC_DIR / "world_plant.h", CSRC_DIR / "world.h"]
@@ -418,7 +504,13 @@ class FlightLibrary:
         self.vector = bool(self.lib.rl_world_lanes_vector())
 
 
+# the double flight library to load instead of building one: set by the
+# profile-guided build for its training run (build_profiled_flight_library)
+FLIGHT_LIBRARY_ENV = "ROTORLOSS_FLIGHT_LIBRARY"
+
+
 @lru_cache(maxsize=None)
 def flight_library(precision="double") -> FlightLibrary:
-    return FlightLibrary(precision)
+    given = os.environ.get(FLIGHT_LIBRARY_ENV) if precision == "double" else None
+    return FlightLibrary(precision, path=given or None)
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from . import flight as fl
@@ -96,6 +97,12 @@ def open_campaign(plan, out, resume=False, overrides=None):
     store = Store(out, create=True, lock=True)
     store.save_plan(plan.to_json())
     return store, plan
+
+
+def _say(line):
+    import contextlib
+    with contextlib.suppress(OSError, ValueError):   # (a closed stderr says nothing)
+        print(f"rotorloss: {line}", file=sys.stderr, flush=True)
 
 
 def _warn_thrust_floor(plan, specs):
@@ -232,6 +239,9 @@ def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_lim
             specs = [plan.spec(k) for k in range(plan.n_flights) if k not in done]
             _check_flyable(specs)
         _warn_thrust_floor(plan, specs)
+        if not scheduler:   # (a cluster's workers build their own, plain)
+            from .training import prepare
+            prepare(specs, say=_say if progress else None)
         flown = (run_dask(specs, scheduler, time_limit) if scheduler
                  else run_local(specs, workers, time_limit))
         _progress_loop(store, flown, plan.n_flights, len(done), progress)

@@ -1,0 +1,115 @@
+"""The profile-guided flight library (native.build_profiled_flight_library,
+campaign/training.py): the same bits as the plain build, built only for a
+campaign long enough to pay for it, and never in a campaign's way."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rotorloss import native
+from rotorloss.campaign import training
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# flights that are not the training's: another preset, seed and length, the detector
+FLY = """
+import hashlib, json, sys
+from rotorloss import native
+from rotorloss.campaign import dispersions as dsp
+from rotorloss.campaign.dispersions import Dispersion
+from rotorloss.campaign.flight import fly, fly_batch
+from rotorloss.campaign.plan import Plan
+d = {**dsp.load("tolerance20"), "detector": Dispersion("scenario", "detector", "constant", (1,))}
+plan = Plan(scenarios=["failure"], rotors=[1, 2, 3, 4], n=2, seed=11, duration=12.0, dispersions=d)
+specs = [plan.spec(k) for k in range(plan.n_flights)]
+rows = [r for _, _, r in fly_batch(specs[:4])] + [fly(s) for s in specs[4:]]
+for r in rows:
+    r.pop("elapsed_s")
+print(native.flight_library("double").library_path)
+print(hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest())
+"""
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A cache of its own, sharing the machine's designed inner loops (no synthesis here)."""
+    real = native.cache_dir()
+    mine = tmp_path / "cache"
+    mine.mkdir()
+    if (real / "designs").is_dir():
+        (mine / "designs").symlink_to(real / "designs", target_is_directory=True)
+    monkeypatch.setenv("ROTORLOSS_CACHE_DIR", str(mine))
+    return mine
+
+
+def _fly_with(library, cache):
+    env = {**os.environ, "ROTORLOSS_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT / "runtime")}
+    if library is not None:
+        env[native.FLIGHT_LIBRARY_ENV] = str(library)
+    p = subprocess.run([sys.executable, "-c", FLY], env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    path, digest = p.stdout.split()
+    return Path(path), digest
+
+
+@pytest.mark.skipif(native.find_compiler() is None, reason="needs the C compiler")
+def test_the_profile_guided_build_flies_the_same_bits(cache):
+    plain = native.build_flight_library(native.generated_dir(), native.find_compiler(), "double")
+    built = native.build_profiled_flight_library(training.train)
+    if built is None and "gcc" not in Path(native.find_compiler()).resolve().name:
+        pytest.skip("the profile-guided build is GCC's (this compiler gave none)")
+    assert built is not None and built.is_file() and built != plain
+    assert native.profiled_flight_library_path() == built
+    # from now on the cache's double build is the profile-guided one
+    assert native.build_flight_library(native.generated_dir(), native.find_compiler(), "double") == built
+    assert native.build_flight_library(native.generated_dir(), native.find_compiler(), "double",
+                                       profiled=False) == plain
+    assert built.read_bytes() != plain.read_bytes()
+    got_plain, bits_plain = _fly_with(plain, cache)
+    got_built, bits_built = _fly_with(None, cache)       # the cache's: the profiled one
+    assert (got_plain, got_built) == (plain, built)
+    assert bits_built == bits_plain
+
+
+def test_a_training_that_fails_or_writes_no_profile_leaves_the_plain_build(cache):
+    assert native.build_profiled_flight_library(lambda lib: False) is None
+    assert native.build_profiled_flight_library(lambda lib: True) is None   # flew nothing: no profile
+    assert not native.profiled_flight_library_path().exists()
+    plain = native.build_flight_library(native.generated_dir(), native.find_compiler(), "double")
+    assert "-profiled-" not in plain.name
+
+
+def test_a_damaged_profile_guided_entry_is_dropped(cache):
+    path = native.profiled_flight_library_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"not a library")
+    path.with_name(path.name + ".sha256").write_text("0" * 64 + "\n")
+    got = native.build_flight_library(native.generated_dir(), native.find_compiler(), "double")
+    assert "-profiled-" not in got.name and not path.exists()
+
+
+def test_only_a_long_campaign_builds_it(cache, monkeypatch):
+    """Below BUILD_FROM_FLOWN_S of flight the campaign flies the plain build;
+    above it the build is made (here: recorded, not made); a build that
+    raises leaves the plain one."""
+    asked = []
+    monkeypatch.setattr(native, "build_profiled_flight_library", lambda train, precision: asked.append(1))
+    short = [{"duration": 60.0}] * int(training.BUILD_FROM_FLOWN_S // 60.0 - 1)
+    assert training.prepare(short) is None and asked == []
+    lines = []
+    training.prepare(short + [{"duration": 120.0}], say=lines.append)
+    assert asked == [1] and len(lines) == 1 and "once per machine" in lines[0]
+
+    def broken(train, precision):
+        raise OSError("read-only cache")
+    monkeypatch.setattr(native, "build_profiled_flight_library", broken)
+    assert training.prepare(short * 2) is None
+
+
+def test_the_training_run_without_its_library_is_refused():
+    env = {k: v for k, v in os.environ.items() if k != native.FLIGHT_LIBRARY_ENV}
+    p = subprocess.run([sys.executable, "-m", "rotorloss.campaign.training"], env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and native.FLIGHT_LIBRARY_ENV in p.stderr
