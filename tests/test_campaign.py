@@ -606,6 +606,18 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
     assert csv_text(frozen) == csv_text(good)
 
 
+def test_a_resume_compares_numbers_as_values_not_as_flights(tmp_path):
+    """A duration one ulp longer flies the same controller samples, but is
+    another value than the stored one: refused, both named (docs/guarantees.md)."""
+    import math
+    d = tmp_path / "c"
+    run_campaign(small_plan(n=1, rotors=[1]), d, workers=1, progress=False, figures=False)
+    longer = math.nextafter(2.0, 3.0)
+    with pytest.raises(ValueError, match=r"in --duration \(stored 2\.0, given 2\.0000000000000004\)"):
+        run_campaign(None, d, resume=True, progress=False, figures=False, overrides={"duration": longer})
+    run_campaign(None, d, resume=True, progress=False, figures=False, overrides={"duration": 2.0})
+
+
 def test_the_look_at_a_linked_database_leaves_nothing_beside_its_target(tmp_path):
     other = tmp_path / "elsewhere"
     other.mkdir()

@@ -513,6 +513,15 @@ def test_signal_at_any_stage_leaves_all_or_nothing(tmp_path, sig, delay):
     assert leftovers(tmp_path) == []
 
 
+@pytest.mark.parametrize("argv", [["--"], ["simulate", "--"], ["campaign", "--"], ["info", "--", "--failed-rotor", "2"]])
+def test_a_double_dash_is_refused_in_one_line(argv, capsys, tmp_path):
+    """No command takes positional arguments: a ``--`` is refused as an
+    unrecognized argument (docs/guarantees.md), not read as the end of the options."""
+    code, out, err = run(argv, capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("rotorloss: error: ") and "--" in err
+
+
 def _catches(pid, sig):
     """Whether process ``pid`` has a handler for ``sig`` (its SigCgt mask)."""
     try:
