@@ -548,6 +548,17 @@ ENTRIES = {"console script": ["-c", "import sys; from rotorloss._start import ma
            "-m rotorloss.campaign": ["-m", "rotorloss.campaign"]}
 
 
+def test_the_console_script_enters_through_the_early_handlers():
+    """The installed ``rotorloss`` is rotorloss._start:main (pyproject.toml), which the
+    test below runs by its own lines."""
+    from importlib.metadata import entry_points
+    scripts = {e.name: e.value for e in entry_points(group="console_scripts")}
+    assert scripts.get("rotorloss") == "rotorloss._start:main"
+    import tomllib
+    with open(os.path.join(os.path.dirname(__file__), "..", "pyproject.toml"), "rb") as f:
+        assert tomllib.load(f)["project"]["scripts"]["rotorloss"] == "rotorloss._start:main"
+
+
 @pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads /proc for the child's handlers")
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("entry", list(ENTRIES))
@@ -569,8 +580,10 @@ def test_a_signal_during_the_imports_gets_the_same_line(tmp_path, entry, sig):
     deadline = time.monotonic() + 30
     while not _catches(p.pid, signal.SIGTERM) and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.0002)
+    p.send_signal(signal.SIGSTOP)   # held where it was when the handler was seen, while its maps are read
     early = not _numpy_loaded(p.pid)
     p.send_signal(sig)
+    p.send_signal(signal.SIGCONT)
     _, err = p.communicate(timeout=60)
     assert early, "the first handler came only after numpy had loaded"
     line = "interrupted (SIGINT)" if sig == signal.SIGINT else "terminated (SIGTERM)"

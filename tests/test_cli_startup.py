@@ -72,3 +72,30 @@ def test_controllability_matrix_agrees_with_python_control():
     for j in (1, 2, 3, 4):
         A, B, _C = FailureCase(j).linearization()
         assert np.linalg.matrix_rank(controllability_matrix(A, B)) == np.linalg.matrix_rank(control.ctrb(A, B))
+
+
+def test_the_packages_import_their_parts_when_asked_for(tmp_path):
+    """``import rotorloss`` and ``import rotorloss.campaign`` load no numpy (the
+    command line installs its signal handlers first: rotorloss._start), and
+    their names and submodules are there when asked for, as an eager import
+    left them; an unknown name is still an AttributeError."""
+    code = """
+import sys
+import rotorloss, rotorloss.campaign
+assert "numpy" not in sys.modules, "numpy loaded by the package inits"
+from rotorloss import Vehicle, FailureCase
+assert rotorloss.vehicle.Vehicle is Vehicle and rotorloss.failure_case.FailureCase is FailureCase
+from rotorloss.campaign import Plan, dispersions, run_campaign
+assert rotorloss.campaign.pool.run_local and rotorloss.campaign.plan.Plan is Plan
+for pkg in (rotorloss, rotorloss.campaign):
+    try:
+        pkg.no_such_name
+    except AttributeError as e:
+        assert "no_such_name" in str(e)
+    else:
+        raise AssertionError("an unknown name was found")
+assert {"Vehicle", "FailureCase"} <= set(dir(rotorloss))
+print("ok")
+"""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr

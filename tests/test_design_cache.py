@@ -115,6 +115,41 @@ def test_an_argument_compared_by_identity_is_built_each_time():
     assert (first, dz.build_design(Vehicle.paper(), nominal=d).struct.kp_pos) == (1.0, 2.0)
 
 
+def test_a_value_holding_an_identity_compared_object_is_built_each_time():
+    """The check goes all the way down: a frozen law whose base is a mutable
+    object is no key either (its base may change between calls)."""
+    from rotorloss.campaign.flight import _CoastingNominal
+    from rotorloss.outer_design import NominalDesign
+    base = NominalDesign().gains()
+
+    class Drifting:
+        kd = 0.5
+
+        def gains(self):
+            return {**base, "kd_att": self.kd}
+
+    d = Drifting()
+    first = dz.build_design(Vehicle.paper(), nominal=_CoastingNominal(d)).struct.kd_att
+    d.kd = 0.9
+    assert (first, dz.build_design(Vehicle.paper(), nominal=_CoastingNominal(d)).struct.kd_att) == (0.5, 0.9)
+
+
+def test_equal_but_different_arguments_are_different_keys():
+    """-0.0 and 0.0, 30 and 30.0, 1 and True compare equal in Python; a
+    design built for one is not handed out for the other (its bytes, or its
+    recorded crossover, would differ from a fresh build's)."""
+    v = Vehicle.paper()
+    zero, negzero = v.replace(f_min=0.0), v.replace(f_min=-0.0)
+    dz.build_design(zero)
+    got = dz.build_design(negzero)
+    assert bytes(got.struct) == bytes(dz._build_design(negzero, 1000.0, "double", "parked", None, None, None,
+                                                        None, None, 0.015).struct)
+    assert dz._design_key({"crossover": 30}) != dz._design_key({"crossover": 30.0})
+    assert dz._design_key({"rate_hz": 1}) != dz._design_key({"rate_hz": True})
+    dz.build_design(inner="full", crossover=30.0)
+    assert type(dz.build_design(inner="full", crossover=30).crossover) is int
+
+
 def test_the_coasting_law_is_a_value():
     """Two campaign flights' coasting laws on one base are equal (one design per worker)."""
     from rotorloss.campaign.flight import _CoastingNominal

@@ -4,6 +4,7 @@ campaign long enough to pay for it, and never in a campaign's way."""
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -19,7 +20,7 @@ import hashlib, json, sys
 from rotorloss import native
 from rotorloss.campaign import dispersions as dsp
 from rotorloss.campaign.dispersions import Dispersion
-from rotorloss.campaign.flight import fly, fly_batch
+from rotorloss.campaign.flight import fly, fly_batch, simulate
 from rotorloss.campaign.plan import Plan
 d = {**dsp.load("tolerance20"), "detector": Dispersion("scenario", "detector", "constant", (1,))}
 plan = Plan(scenarios=["failure"], rotors=[1, 2, 3, 4], n=2, seed=11, duration=12.0, dispersions=d)
@@ -27,8 +28,10 @@ specs = [plan.spec(k) for k in range(plan.n_flights)]
 rows = [r for _, _, r in fly_batch(specs[:4])] + [fly(s) for s in specs[4:]]
 for r in rows:
     r.pop("elapsed_s")
+h = hashlib.sha256(json.dumps(rows, sort_keys=True).encode())
+h.update(simulate(specs[1], log=True).log.tobytes())   # and one flight's full log, sample by sample
 print(native.flight_library("double").library_path)
-print(hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest())
+print(h.hexdigest())
 """
 
 
@@ -74,11 +77,67 @@ def test_the_profile_guided_build_flies_the_same_bits(cache):
 
 
 def test_a_training_that_fails_or_writes_no_profile_leaves_the_plain_build(cache):
-    assert native.build_profiled_flight_library(lambda lib: False) is None
+    """...and is marked, so that the next long campaign does not build and
+    train again (nor says it will); the mark has the entry's key."""
+    trained = []
+    assert native.build_profiled_flight_library(lambda lib: trained.append(lib) or False) is None
+    path = native.profiled_flight_library_path()
+    assert len(trained) == 1 and not path.exists() and native.profile_failed_path(path).exists()
+    assert native.build_profiled_flight_library(lambda lib: trained.append(lib) or True) is None
+    assert len(trained) == 1                                   # not tried again
+    lines = []
+    assert training.prepare([{"duration": 2 * training.BUILD_FROM_FLOWN_S}], say=lines.append) is None
+    assert lines == []
+    native.profile_failed_path(path).unlink()
     assert native.build_profiled_flight_library(lambda lib: True) is None   # flew nothing: no profile
-    assert not native.profiled_flight_library_path().exists()
+    assert not path.exists()
     plain = native.build_flight_library(native.generated_dir(), native.find_compiler(), "double")
     assert "-profiled-" not in plain.name
+
+
+def test_a_compiler_that_is_not_gcc_builds_none(cache, tmp_path, monkeypatch):
+    """Clang's profiles need llvm-profdata and land in the working directory:
+    only GCC builds it (told by the compiler's predefined macros)."""
+    fake = tmp_path / "clang-like"
+    fake.write_text('#!/bin/sh\nprintf "#define __GNUC__ 4\\n#define __clang__ 1\\n"\n')
+    fake.chmod(0o755)
+    assert native.is_gcc(native.find_compiler())
+    assert not native.is_gcc(str(fake))
+    monkeypatch.setenv("ROTORLOSS_CC", str(fake))
+    trained = []
+    assert native.build_profiled_flight_library(lambda lib: trained.append(lib) or True) is None
+    assert trained == []
+
+
+def test_an_interrupted_build_leaves_no_compiler_running(tmp_path):
+    """native.run_group kills the whole group it started (a driver's cc1 too)
+    when this process is interrupted or the time limit passes."""
+    pidfile = tmp_path / "pid"
+    with pytest.raises(subprocess.TimeoutExpired):
+        native.run_group(["sh", "-c", f"sleep 30 & echo $! > {pidfile}; wait"], timeout=1.0)
+    pid = int(pidfile.read_text())
+    for _ in range(100):
+        try:
+            os.kill(pid, 0)
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().split(")")[-1].split()[0] == "Z":   # killed, not yet reaped by init
+                    break
+        except (ProcessLookupError, FileNotFoundError):
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("the grandchild outlived the interrupted call")
+
+
+def test_a_local_campaign_prepares_it(tmp_path, monkeypatch):
+    from rotorloss.campaign import dispersions as dsp
+    from rotorloss.campaign.plan import Plan
+    from rotorloss.campaign.runner import run_campaign
+    asked = []
+    monkeypatch.setattr(training, "prepare", lambda specs, say=None: asked.append(len(specs)))
+    plan = Plan(scenarios=["outer"], rotors=[1], n=2, seed=3, duration=0.2, dispersions=dsp.load("ideal"))
+    run_campaign(plan, tmp_path / "c", workers=1, progress=False, figures=False)
+    assert asked == [2]
 
 
 def test_a_damaged_profile_guided_entry_is_dropped(cache):

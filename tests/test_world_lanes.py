@@ -451,6 +451,9 @@ class _Cluster:
     def __init__(self, answers):
         self.answers = answers
 
+    def wait_for_workers(self, n, timeout=None):
+        pass
+
     def run(self, fn):
         if isinstance(self.answers, Exception):
             raise self.answers

@@ -20,6 +20,7 @@ import ctypes
 import json
 import math
 import numbers
+import threading
 from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 
@@ -107,39 +108,43 @@ class Design:
 # designs already built in this process, by their arguments (see _design_key)
 _BUILT = {}
 _BUILT_MAX = 32
+_BUILT_LOCK = threading.Lock()   # (Dask's worker threads share a process)
+
+
+def _canonical(x):
+    """``x`` as a key that only the same value gives: typed (1, 1.0 and True
+    differ), floats by their bits (-0.0 is not 0.0), frozen dataclasses field
+    by field, all the way down; None when any part is not such a value (an
+    object compared by identity, a list, a mutable dataclass)."""
+    from dataclasses import fields, is_dataclass
+    if x is None or isinstance(x, (bool, int, str)):
+        return (type(x).__name__, x)
+    if isinstance(x, float):
+        return ("float", x.hex())
+    if isinstance(x, tuple):
+        parts = tuple(_canonical(e) for e in x)
+        return None if any(p is None for p in parts) else ("tuple", parts)
+    if is_dataclass(x) and not isinstance(x, type) and type(x).__dataclass_params__.frozen:
+        parts = tuple((f.name, _canonical(getattr(x, f.name))) for f in fields(x))
+        if any(p is None for _, p in parts):
+            return None
+        return (f"{type(x).__module__}.{type(x).__qualname__}", id(type(x)), parts)
+    return None
 
 
 def _design_key(args):
-    """``build_design``'s arguments as a key when they are all values (frozen
-    dataclasses, numbers, strings, None, and a weights mapping of those), else
-    None: an object compared by identity (e.g. a guidance wrapper) is built
-    afresh each time."""
-    from dataclasses import is_dataclass
-
-    def value(x):
-        if x is None or isinstance(x, (bool, int, float, str)):
-            return True
-        if isinstance(x, tuple):
-            return all(value(e) for e in x)
-        return is_dataclass(x) and type(x).__dataclass_params__.frozen and _hashable(x)
-
-    args = dict(args)
-    w = args.get("weights")
-    if w is not None:
-        if not isinstance(w, dict):
+    """``build_design``'s arguments as a key (:func:`_canonical`, a weights
+    mapping by its sorted items), or None when any is not a value: such a
+    design is built afresh each time."""
+    key = []
+    for name, v in sorted(args.items()):
+        if name == "weights" and isinstance(v, dict):
+            v = tuple(sorted(v.items()))
+        c = _canonical(v)
+        if c is None:
             return None
-        args["weights"] = tuple(sorted(w.items()))
-    if not all(value(v) for v in args.values()):
-        return None
-    return tuple(sorted(args.items()))
-
-
-def _hashable(x):
-    try:
-        hash(x)
-    except TypeError:
-        return False
-    return True
+        key.append((name, c))
+    return tuple(key)
 
 
 def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision="double",
@@ -164,16 +169,18 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
                 crossover=crossover, outer=outer, nominal=nominal, weights=weights,
                 detector=detector, tau_motor_model=tau_motor_model)
     key = _design_key(args)
-    if key is not None:
-        key += (("struct_type", flight_library(precision).structs["rl_design"]),)
+    if key is None:
+        return _build_design(**args)
+    key += (("struct_type", id(flight_library(precision).structs["rl_design"])),)
+    with _BUILT_LOCK:
         built = _BUILT.get(key)
-        if built is None:
-            built = _build_design(**args)
-            if len(_BUILT) >= _BUILT_MAX:
+    if built is None:
+        built = _build_design(**args)
+        with _BUILT_LOCK:
+            while len(_BUILT) >= _BUILT_MAX:
                 _BUILT.pop(next(iter(_BUILT)))
             _BUILT[key] = built
-        return replace(built, struct=type(built.struct).from_buffer_copy(built.struct))
-    return _build_design(**args)
+    return replace(built, struct=type(built.struct).from_buffer_copy(built.struct))
 
 
 def _build_design(vehicle, rate_hz, precision, inner, crossover, outer, nominal, weights,

@@ -112,6 +112,26 @@ def _shim_source(manifest) -> str:
     return "\n".join(lines) + "\n"
 
 
+def run_group(cmd, timeout=None, **kw):
+    """subprocess.run(cmd, capture_output=True) in a session of its own,
+    whose whole process group is killed if this process is interrupted
+    (SIGINT/SIGTERM raise here) or the timeout passes: a compiler driver's
+    cc1, or a training run's own compiler, is not left running.  Returns the
+    CompletedProcess; raises subprocess.TimeoutExpired like subprocess.run."""
+    import signal
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, **kw)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except BaseException:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        p.wait()
+        raise
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
+
+
 def _cache_path(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
     """The cache entry of a library: keyed by a hash of everything that goes into it."""
     headers = sorted({h for d in include_dirs for h in Path(d).glob("*.h")})
@@ -126,12 +146,14 @@ def _cache_path(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
 
 def _store(tmp, built: Path, out: Path):
     """Move ``built`` (in the temporary directory ``tmp``) to the cache entry
-    ``out``, its sha256 recorded beside it; atomic, so concurrent builders agree."""
+    ``out``, its sha256 recorded beside it first; each move atomic, so
+    concurrent builders agree."""
     digest = _file_digest(built)
     sidecar = Path(tmp) / (out.name + ".sha256")
     sidecar.write_text(digest + "\n")
-    os.replace(built, out)
+    # the digest first: a reader never finds the library without it
     os.replace(sidecar, out.with_name(out.name + ".sha256"))
+    os.replace(built, out)
 
 
 def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Path:
@@ -158,7 +180,7 @@ def _compile_cached(stem, sources, include_dirs, flags, compiler, shim="") -> Pa
         cmd = [compiler, *CFLAGS, *flags, *(f"-I{d}" for d in include_dirs), *srcs,
                "-o", str(tmp_out), "-lm"]
         try:
-            proc = subprocess.run(cmd, capture_output=True, text=True)
+            proc = run_group(cmd, text=True)
         except OSError as e:
             raise GeneratedCodeError(f"cannot run the C compiler {compiler}: {e}") from None
         if proc.returncode != 0 or not tmp_out.is_file():
@@ -272,10 +294,12 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=No
     profiled = profiled and _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE],
                                         compiler)
     if profiled and profiled.is_file():
-        if _recorded_digest(profiled) == _file_digest(profiled):
+        recorded = _recorded_digest(profiled)
+        if recorded == _file_digest(profiled):
             return profiled
-        for p in (profiled, profiled.with_name(profiled.name + ".sha256")):
-            p.unlink(missing_ok=True)   # built again by the next campaign that asks
+        if recorded is not None:   # damaged: built again by the next campaign that asks
+            for p in (profiled, profiled.with_name(profiled.name + ".sha256")):
+                p.unlink(missing_ok=True)
     return _compile_cached(stem, sources, include_dirs, flags, compiler)
 
 
@@ -283,8 +307,9 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=No
 # the same sources and flags, their code laid out, inlined and unrolled by where a
 # training run spends its time.  Nothing in it changes what an operation computes
 # (no -ffast-math; CFLAGS' -ffp-contract=off), so it flies the same bits
-# (tests/test_profiled_build.py); 6-7 % less time per campaign flight, measured
-# (docs/world.md).
+# (tests/test_profiled_build.py); 0.89-0.97 of the plain build's time per
+# campaign flight in one process, a few per cent in a whole campaign, within
+# this machine's swings (docs/world.md).
 PROFILE_GENERATE = ("-fprofile-generate", "-fprofile-update=single")
 PROFILE_USE = ("-fprofile-use", "-fprofile-correction", "-Wno-missing-profile")
 PROFILE_TIMEOUT_S = 600.0
@@ -300,20 +325,43 @@ def profiled_flight_library_path(precision: str = "double", vector=None, gen_dir
     return _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
 
 
+@lru_cache(maxsize=None)
+def is_gcc(compiler: str) -> bool:
+    """Whether ``compiler`` is GCC (its predefined macros: __GNUC__ without
+    __clang__; Clang's profiles take another route, through llvm-profdata)."""
+    try:
+        proc = run_group([compiler, "-dM", "-E", "-x", "c", os.devnull], timeout=60, text=True)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    macros = set(line.split()[1] for line in proc.stdout.splitlines() if line.startswith("#define "))
+    return proc.returncode == 0 and "__GNUC__" in macros and "__clang__" not in macros
+
+
+def profile_failed_path(out: Path) -> Path:
+    """The mark a failed profile-guided build leaves beside its cache entry
+    (the same key: an edit of the C tries again)."""
+    return out.with_name(out.name + ".failed")
+
+
 def build_profiled_flight_library(train, precision: str = "double", vector=None, gen_dir=None):
     """Build the profile-guided flight library into the cache, unless it is
     there: an instrumented build, ``train(path)`` flying with it (in a process
-    of its own, whose exit writes the profile beside ``path``; True when it
-    ran), then the build that uses the profile.  Returns its path, or None
-    when a step fails (the plain build then flies, with the same bits)."""
+    of its own, in the build's temporary directory, whose exit writes the
+    profile beside ``path``; True when it ran), then the build that uses the
+    profile.  Returns its path, or None when the compiler is not GCC or a
+    step fails (the plain build then flies, with the same bits); a failure
+    is marked in the cache (:func:`profile_failed_path`), so that later
+    campaigns do not try again."""
     compiler = find_compiler()
-    if compiler is None:
+    if compiler is None or not is_gcc(compiler):
         return None
     gen_dir = Path(gen_dir) if gen_dir else generated_dir()
     stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
     out = _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
     if out.is_file() and _recorded_digest(out) == _file_digest(out):
         return out
+    if profile_failed_path(out).exists():
+        return None
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         lib = Path(tmp) / "lib.so"   # the same name in both builds: the profile's files follow it
@@ -321,14 +369,16 @@ def build_profiled_flight_library(train, precision: str = "double", vector=None,
                 "-o", str(lib), "-lm"]
         for stage in (PROFILE_GENERATE, None, PROFILE_USE):
             if stage is None:
-                if not train(lib) or not any(Path(tmp).glob("*.gcda")):
-                    return None
-                continue
-            try:
-                proc = subprocess.run([*base, *stage], capture_output=True, timeout=PROFILE_TIMEOUT_S)
-            except (OSError, subprocess.TimeoutExpired):
-                return None
-            if proc.returncode != 0 or not lib.is_file():
+                ok = train(lib) and any(Path(tmp).glob("*.gcda"))
+            else:
+                try:
+                    proc = run_group([*base, *stage], timeout=PROFILE_TIMEOUT_S, cwd=tmp)
+                except (OSError, subprocess.TimeoutExpired):
+                    proc = None
+                ok = proc is not None and proc.returncode == 0 and lib.is_file()
+            if not ok:
+                profile_failed_path(out).write_text("the profile-guided build failed; delete this file "
+                                                    "to let the next long campaign try again\n")
                 return None
         _store(tmp, lib, out)
     return out

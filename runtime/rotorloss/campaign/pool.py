@@ -276,8 +276,10 @@ def cluster_lanes(client):
     of them does (each one's :func:`default_lanes`: its own CPU and
     compiler), so that no worker is sent a batch it would fly one flight
     after the other against one flight's time limit; this process's own
-    when no worker answers."""
+    when no worker answers within 30 s.  (Asked once: a worker that joins
+    later flies the batches of those asked, the same bits either way.)"""
     try:
+        client.wait_for_workers(1, timeout=30)
         answers = client.run(default_lanes)
     except Exception:  # no worker yet, or one lost while answering
         answers = {}

@@ -15,11 +15,12 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 # a campaign of at least this much flight (s, over its flights) builds the
 # profile-guided library when the cache has none: ~10 s once per machine,
-# against 6-7 % of the flights' time (1,000 sixty-second flights: ~3 s of
-# 2 cores); a smaller campaign flies the plain build (the same bits)
+# against a few per cent of the flights' time (docs/world.md); a smaller
+# campaign flies the plain build (the same bits)
 BUILD_FROM_FLOWN_S = 20000.0
 TRAINING_TIMEOUT_S = 600.0
 TRAINING_DURATION_S = 20.0
@@ -50,9 +51,9 @@ def train(library):
            native.FLIGHT_LIBRARY_ENV: str(library),
            "PYTHONPATH": os.pathsep.join([str(native.PACKAGE_DIR.parent),
                                           *filter(None, [os.environ.get("PYTHONPATH")])])}
-    try:
-        proc = subprocess.run([sys.executable, "-m", __name__], env=env, capture_output=True,
-                              timeout=TRAINING_TIMEOUT_S, stdin=subprocess.DEVNULL)
+    try:   # (in the build's directory: nothing lands in the campaign's, nothing there shadows the package)
+        proc = native.run_group([sys.executable, "-m", __name__], env=env, timeout=TRAINING_TIMEOUT_S,
+                                stdin=subprocess.DEVNULL, cwd=str(Path(library).parent))
     except (OSError, subprocess.TimeoutExpired):
         return False
     return proc.returncode == 0
@@ -74,7 +75,8 @@ def prepare(specs, say=None):
         return None
     if path.is_file():
         return path
-    if flown < BUILD_FROM_FLOWN_S:
+    if flown < BUILD_FROM_FLOWN_S or native.profile_failed_path(path).exists() \
+            or not native.is_gcc(native.find_compiler()):
         return None
     if say:
         say("building the profile-guided flight library (once per machine, about 10 s)")
