@@ -116,17 +116,20 @@ def test_an_interrupted_build_leaves_no_compiler_running(tmp_path):
     with pytest.raises(subprocess.TimeoutExpired):
         native.run_group(["sh", "-c", f"sleep 30 & echo $! > {pidfile}; wait"], timeout=1.0)
     pid = int(pidfile.read_text())
-    for _ in range(100):
+
+    def alive():
         try:
             os.kill(pid, 0)
             with open(f"/proc/{pid}/stat") as f:
-                if f.read().split(")")[-1].split()[0] == "Z":   # killed, not yet reaped by init
-                    break
+                return f.read().split(")")[-1].split()[0] != "Z"   # (a zombie: killed, not yet reaped)
         except (ProcessLookupError, FileNotFoundError):
+            return False
+
+    for _ in range(100):
+        if not alive():
             break
         time.sleep(0.05)
-    else:
-        pytest.fail("the grandchild outlived the interrupted call")
+    assert not alive(), "the grandchild outlived the interrupted call"
 
 
 def test_a_local_campaign_prepares_it(tmp_path, monkeypatch):

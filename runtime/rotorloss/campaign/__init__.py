@@ -15,30 +15,12 @@ ranking of the quantities by their information on the outcome, and figures
     summary = run_campaign(plan, "out/campaign")
     spec, result = replay("out/campaign", 17)     # flight 17 again, full log
 """
-import importlib
+from .._lazy import lazy_names
 
-# imported when first asked for (PEP 562), so that ``python -m
-# rotorloss.campaign`` installs its signal handlers before numpy loads
+# imported when first asked for, so that ``python -m rotorloss.campaign``
+# installs its signal handlers before numpy loads
 _EXPORTS = {"dispersions": None, "CampaignError": "plan", "Plan": "plan", "replay": "runner",
             "run_campaign": "runner"}
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        module = importlib.import_module(f".{_EXPORTS[name] or name}", __name__)
-        value = module if _EXPORTS[name] is None else getattr(module, name)
-        globals()[name] = value
-        return value
-    if not name.startswith("__"):
-        try:   # a submodule, as an eager import would have left it (rotorloss.vehicle, ...)
-            return importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as e:
-            if e.name != f"{__name__}.{name}":
-                raise
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_names(__name__, _EXPORTS, globals())
 
 __all__ = ["CampaignError", "Plan", "dispersions", "replay", "run_campaign"]
