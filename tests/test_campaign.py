@@ -573,7 +573,8 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
     """A --resume whose options differ is refused before anything is written,
     and a replay only reads: the database is neither converted to WAL nor
     checkpointed, and no -wal or -shm appears, in rollback-journal mode, in
-    WAL mode, and for a campaign killed mid-flight (flights in its -wal)."""
+    WAL mode, for a campaign killed mid-flight (flights in its -wal), and
+    for its database and -wal copied without the -shm (read from a copy)."""
     import shutil
     good = tmp_path / "good"
     run_campaign(small_plan(n=2), good, workers=1, progress=False, figures=False)
@@ -594,7 +595,11 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
             shutil.copy2(p, frozen / p.name)
     c.close()
     assert {"campaign.sqlite-wal", "campaign.sqlite-shm"} <= set(_files(frozen))
-    for d in (good, journal, frozen):
+    copied = tmp_path / "copied"                   # its database and -wal copied, not the -shm
+    copied.mkdir()
+    for name in ("campaign.sqlite", "campaign.sqlite-wal"):
+        shutil.copy2(frozen / name, copied / name)
+    for d in (good, journal, frozen, copied):
         before = _files(d)
         with pytest.raises(ValueError, match=r"the options differ from the stored campaign in --seed \(stored"):
             run_campaign(None, d, resume=True, progress=False, figures=False, overrides={"seed": 8})
@@ -602,8 +607,14 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
         replay(d, 0)
         assert _files(d) == before, d.name
     # the killed campaign's -wal was read, not skipped: flight 3 is missing and resumed
-    run_campaign(None, frozen, resume=True, progress=False, figures=False)
-    assert csv_text(frozen) == csv_text(good)
+    from rotorloss.campaign.store import Store
+    for d in (frozen, copied):
+        before = _files(d)
+        with Store(d, readonly=True) as st:
+            assert sorted(st.done()) == [0, 1, 2]
+        assert _files(d) == before, d.name
+        run_campaign(None, d, resume=True, progress=False, figures=False)
+        assert csv_text(d) == csv_text(good)
 
 
 def test_a_resume_compares_numbers_as_values_not_as_flights(tmp_path):

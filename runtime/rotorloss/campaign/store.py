@@ -46,10 +46,12 @@ def _check_existing(path, validate=None):
     look opens it as immutable, which creates neither, so a refused file is
     left exactly as it was found. When they are there they are read as they
     are (a campaign killed with ``kill -9`` keeps flights in its ``-wal``);
+    a ``-wal`` with data beside no ``-shm`` is read from a copy (:class:`_Look`);
     nothing is ever deleted, so no other process's files can go missing."""
-    uri = _readonly_uri(path)
+    look = None
     try:
-        db = sqlite3.connect(uri, uri=True, timeout=30)
+        look = _Look(path)
+        db = look.db
         try:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             row = (db.execute("SELECT value FROM meta WHERE key = 'plan'").fetchone()
@@ -67,14 +69,14 @@ def _check_existing(path, validate=None):
                 except (TypeError, ValueError):
                     raise StoreError(f"{path} is damaged (flight {flight}'s row cannot be read)") from None
         finally:
-            db.close()
+            look.close()
     except sqlite3.Error as e:
-        real = Path(path).resolve()
-        if "immutable=1" not in uri and not os.path.lexists(f"{real}-shm") \
-                and not os.access(real.parent, os.W_OK):
-            raise StoreError(f"{path} cannot be read here: its -wal holds flights, and SQLite must create "
-                             f"its -shm beside it, in {real.parent}, which cannot be written ({e})") from None
+        if look is not None:
+            look.close()
         raise StoreError(f"{path} is not a campaign database ({e})") from None
+    except OSError as e:   # (the copy of a -wal without its -shm)
+        raise StoreError(f"{path} cannot be read: its -wal holds flights beside no -shm, and copying "
+                         f"the two to read them failed ({e})") from None
     if validate is not None:
         try:
             validate(json.loads(row[0]))
@@ -92,6 +94,52 @@ def _readonly_uri(path):
     whole = (not any(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal"))
              and (not os.path.lexists(wal) or (wal.is_file() and wal.stat().st_size == 0)))
     return f"file:{quote(str(real))}?mode=ro" + ("&immutable=1" if whole else "")
+
+
+def _wal_without_index(real):
+    """A ``-wal`` that holds data beside no ``-shm`` (its files copied without
+    the index, or the index removed): a reader would have to create the
+    ``-shm`` beside the database."""
+    wal = Path(f"{real}-wal")
+    return (wal.is_file() and wal.stat().st_size > 0
+            and not any(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal")))
+
+
+class _Look:
+    """A read-only connection to a campaign database that leaves no file
+    beside it: the database itself (:func:`_readonly_uri`), or, when its
+    ``-wal`` holds data but it has no ``-shm``, a copy of the two in a
+    temporary directory (where SQLite makes its index), removed on close.
+    No writer can have it open then: a writer keeps the ``-shm``."""
+
+    def __init__(self, path):
+        import shutil
+        import tempfile
+        real = Path(path).resolve()
+        self._tmp = None
+        if _wal_without_index(real):
+            self._tmp = tempfile.TemporaryDirectory(prefix="rotorloss-look-")
+            copy = Path(self._tmp.name) / real.name
+            try:
+                shutil.copyfile(real, copy)
+                shutil.copyfile(f"{real}-wal", f"{copy}-wal")
+            except OSError:
+                self._tmp.cleanup()
+                raise
+            real = copy
+        try:
+            self.db = sqlite3.connect(_readonly_uri(real), uri=True, timeout=30)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self):
+        db = getattr(self, "db", None)
+        if db is not None:
+            db.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
 
 
 class Store:
@@ -116,9 +164,10 @@ class Store:
             _check_existing(self.path, validate)
         if readonly:   # a look that writes nothing: no journal mode, no schema, no sidecars of its own
             try:
-                self.db = sqlite3.connect(_readonly_uri(self.path), uri=True, timeout=30)
-            except sqlite3.Error as e:
+                self._look = _Look(self.path)
+            except (sqlite3.Error, OSError) as e:
                 raise StoreError(f"cannot open {self.path} ({e})") from None
+            self.db = self._look.db
             return
         if lock:  # before SQLite opens the file: closing our descriptor later drops no lock of its
             self._take_lock()
@@ -157,6 +206,9 @@ class Store:
 
     def close(self):
         self.db.close()  # SQLite's own locks first, then ours
+        look = getattr(self, "_look", None)
+        if look is not None:
+            look.close()   # (a copy's temporary directory)
         self._release()
 
     def __enter__(self):
