@@ -617,6 +617,56 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
         assert csv_text(d) == csv_text(good)
 
 
+def _copied_campaign(tmp_path):
+    """A campaign whose last flight is in its -wal, copied without the -shm;
+    and the flights its database holds."""
+    import shutil
+    good = tmp_path / "good"
+    run_campaign(small_plan(n=2), good, workers=1, progress=False, figures=False)
+    c = sqlite3.connect(good / "campaign.sqlite")
+    c.execute("PRAGMA wal_autocheckpoint=0")
+    c.execute("DELETE FROM flights WHERE flight = 3")
+    c.commit()
+    copied = tmp_path / "copied"
+    copied.mkdir()
+    for name in ("campaign.sqlite", "campaign.sqlite-wal"):
+        shutil.copy2(good / name, copied / name)
+    c.close()
+    return copied
+
+
+@pytest.mark.parametrize("writer", ["opens and checkpoints", "opens and closes"])
+def test_a_look_whose_copy_a_writer_tears_reads_the_database_again(tmp_path, monkeypatch, writer):
+    """A writer that opens the database between the look's copies of it and
+    of its -wal (and checkpoints, or closes, which removes the -wal) would
+    tear the copy: the look sees the files change and reads them again, in
+    place once the writer's -shm is there, and gets every stored flight."""
+    import glob
+    import shutil
+    import tempfile
+    from rotorloss.campaign.store import _Look
+    d = _copied_campaign(tmp_path)
+    real_copy, writers = shutil.copyfile, []
+
+    def copyfile(src, dst, *a, **kw):
+        out = real_copy(src, dst, *a, **kw)
+        if not writers and str(src).endswith("campaign.sqlite"):
+            w = sqlite3.connect(d / "campaign.sqlite")
+            w.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            writers.append(w)
+            if writer == "opens and closes":
+                w.close()
+        return out
+    monkeypatch.setattr(shutil, "copyfile", copyfile)
+    look = _Look(d / "campaign.sqlite")
+    try:
+        assert sorted(r[0] for r in look.db.execute("SELECT flight FROM flights")) == [0, 1, 2]
+    finally:
+        look.close()
+        writers[0].close()
+    assert writers and not glob.glob(f"{tempfile.gettempdir()}/rotorloss-look-*")
+
+
 def test_a_resume_compares_numbers_as_values_not_as_flights(tmp_path):
     """A duration one ulp longer flies the same controller samples, but is
     another value than the stored one: refused, both named (docs/guarantees.md)."""

@@ -578,9 +578,13 @@ def test_a_signal_during_the_imports_gets_the_same_line(tmp_path, entry, sig):
         if ignored:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
     deadline = time.monotonic() + 30
-    while not _catches(p.pid, signal.SIGTERM) and p.poll() is None and time.monotonic() < deadline:
+    while p.poll() is None and time.monotonic() < deadline:
+        p.send_signal(signal.SIGSTOP)   # looked at while it stands still: its handlers, then its maps
+        time.sleep(0.0005)
+        if _catches(p.pid, signal.SIGTERM):
+            break
+        p.send_signal(signal.SIGCONT)
         time.sleep(0.0002)
-    p.send_signal(signal.SIGSTOP)   # held where it was when the handler was seen, while its maps are read
     early = not _numpy_loaded(p.pid)
     p.send_signal(sig)
     p.send_signal(signal.SIGCONT)

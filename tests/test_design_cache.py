@@ -134,6 +134,25 @@ def test_a_value_holding_an_identity_compared_object_is_built_each_time():
     assert (first, dz.build_design(Vehicle.paper(), nominal=_CoastingNominal(d)).struct.kd_att) == (0.5, 0.9)
 
 
+def test_a_plain_subclass_of_a_frozen_design_is_built_each_time():
+    """A subclass that is not itself a frozen dataclass can keep writable
+    attributes that are no fields (and a float subclass may carry more than
+    its value): neither is a key."""
+    import numpy as np
+    from rotorloss.outer_design import NominalDesign
+
+    class Tuned(NominalDesign):
+        def gains(self):
+            return {**super().gains(), "kd_att": self.kd}
+
+    n = Tuned()
+    object.__setattr__(n, "kd", 0.5)
+    first = dz.build_design(Vehicle.paper(), nominal=n).struct.kd_att
+    object.__setattr__(n, "kd", 0.9)
+    assert (first, dz.build_design(Vehicle.paper(), nominal=n).struct.kd_att) == (0.5, 0.9)
+    assert dz._canonical(np.float64(1.0)) is None and dz._canonical(1.0) is not None
+
+
 def test_equal_but_different_arguments_are_different_keys():
     """-0.0 and 0.0, 30 and 30.0, 1 and True compare equal in Python; a
     design built for one is not handed out for the other (its bytes, or its

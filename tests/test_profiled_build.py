@@ -175,3 +175,85 @@ def test_the_training_run_without_its_library_is_refused():
     p = subprocess.run([sys.executable, "-m", "rotorloss.campaign.training"], env=env, capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and native.FLIGHT_LIBRARY_ENV in p.stderr
+
+
+def _gone(pid):
+    try:
+        os.kill(pid, 0)
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] == "Z"   # (a zombie: killed, not yet reaped)
+    except (ProcessLookupError, FileNotFoundError):
+        return True
+
+
+def _wait_gone(pid):
+    for _ in range(100):
+        if _gone(pid):
+            return True
+        time.sleep(0.05)
+    return _gone(pid)
+
+
+def test_a_signal_kills_the_group_and_a_nested_group_with_it(tmp_path):
+    """The signal path (SIGALRM's handler raising here, as SIGTERM's does in
+    the command line), and a run_group inside what run_group started (a
+    training run's own compile), which stays in the outer group."""
+    import signal
+    pidfile = tmp_path / "pid"
+
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt
+    old = signal.signal(signal.SIGALRM, interrupted)
+    signal.setitimer(signal.ITIMER_REAL, 1.0)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            native.run_group(["sh", "-c", f"sleep 30 & echo $! > {pidfile}; wait"])
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert _wait_gone(int(pidfile.read_text())), "the grandchild outlived the interrupted call"
+    inner = (f"from rotorloss.native import run_group; "
+             f"run_group(['sh', '-c', 'sleep 30 & echo $! > {pidfile}; wait'])")
+    pidfile.unlink()
+    with pytest.raises(subprocess.TimeoutExpired):
+        native.run_group([sys.executable, "-c", inner], timeout=3.0,
+                         env={**os.environ, "PYTHONPATH": str(ROOT / "runtime")})
+    assert _wait_gone(int(pidfile.read_text())), "the nested group's process outlived the outer one"
+
+
+def test_the_training_runs_in_the_builds_directory(monkeypatch):
+    seen = {}
+
+    def run_group(cmd, **kw):
+        seen.update(kw, cmd=cmd)
+        return subprocess.CompletedProcess(cmd, 0, b"", b"")
+    monkeypatch.setattr(native, "run_group", run_group)
+    assert training.train(Path("/some/build/lib.so"))
+    assert seen["cwd"] == "/some/build" and seen["env"][native.FLIGHT_LIBRARY_ENV] == "/some/build/lib.so"
+    assert seen["cmd"][1:] == ["-m", "rotorloss.campaign.training"]
+
+
+def test_an_entry_without_its_digest_is_left_while_young_and_dropped_when_old(cache, monkeypatch):
+    """The digest is published before the library (so a reader never drops a
+    builder's fresh entry); one without it for ORPHAN_AFTER_S is damaged."""
+    order = []
+    real_replace = os.replace
+    monkeypatch.setattr(native.os, "replace", lambda a, b: (order.append(Path(b).name), real_replace(a, b)))
+    out = native.profiled_flight_library_path()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / "t"
+    tmp.mkdir()
+    (tmp / "lib.so").write_bytes(b"library")
+    native._store(tmp, tmp / "lib.so", out)
+    assert order == [out.name + ".sha256", out.name]
+    monkeypatch.setattr(native.os, "replace", real_replace)
+    out.with_name(out.name + ".sha256").unlink()                      # an orphan, young
+    plain = native.build_flight_library(native.generated_dir(), native.find_compiler(), "double")
+    assert "-profiled-" not in plain.name and out.exists()
+    asked = []
+    monkeypatch.setattr(native, "build_profiled_flight_library", lambda train, precision: asked.append(1))
+    assert training.prepare([{"duration": 2 * training.BUILD_FROM_FLOWN_S}]) is None and asked == [1]
+    old = time.time() - 2 * native.ORPHAN_AFTER_S
+    os.utime(out, (old, old))                                          # ... and old
+    native.build_flight_library(native.generated_dir(), native.find_compiler(), "double")
+    assert not out.exists()

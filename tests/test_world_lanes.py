@@ -452,9 +452,10 @@ class _Cluster:
         self.answers = answers
 
     def wait_for_workers(self, n, timeout=None):
-        pass
+        self.waited = n
 
     def run(self, fn):
+        assert getattr(self, "waited", 0) >= 1, "asked before any worker had joined"
         if isinstance(self.answers, Exception):
             raise self.answers
         return dict(self.answers)

@@ -116,19 +116,26 @@ def _canonical(x):
     differ), floats by their bits (-0.0 is not 0.0), frozen dataclasses field
     by field, all the way down; None when any part is not such a value (an
     object compared by identity, a list, a mutable dataclass)."""
-    from dataclasses import fields, is_dataclass
-    if x is None or isinstance(x, (bool, int, str)):
-        return (type(x).__name__, x)
-    if isinstance(x, float):
+    from dataclasses import fields
+    t = type(x)
+    if x is None or t in (bool, int, str):   # (exact types: a subclass may carry more)
+        return (t.__name__, x)
+    if t is float:
         return ("float", x.hex())
-    if isinstance(x, tuple):
+    if t is tuple:
         parts = tuple(_canonical(e) for e in x)
         return None if any(p is None for p in parts) else ("tuple", parts)
-    if is_dataclass(x) and not isinstance(x, type) and type(x).__dataclass_params__.frozen:
-        parts = tuple((f.name, _canonical(getattr(x, f.name))) for f in fields(x))
+    # a frozen dataclass declared as such (not a plain subclass of one, whose other
+    # attributes stay writable), holding nothing but its fields
+    params = t.__dict__.get("__dataclass_params__")
+    if params is not None and params.frozen:
+        names = [f.name for f in fields(x)]
+        if not set(getattr(x, "__dict__", {})) <= set(names):
+            return None
+        parts = tuple((n, _canonical(getattr(x, n))) for n in names)
         if any(p is None for _, p in parts):
             return None
-        return (f"{type(x).__module__}.{type(x).__qualname__}", id(type(x)), parts)
+        return (t, parts)   # (the type itself: the key keeps it alive, no id is reused)
     return None
 
 
@@ -171,7 +178,7 @@ def build_design(vehicle: Vehicle | None = None, rate_hz=DEFAULT_RATE, precision
     key = _design_key(args)
     if key is None:
         return _build_design(**args)
-    key += (("struct_type", id(flight_library(precision).structs["rl_design"])),)
+    key += (("struct_type", flight_library(precision).structs["rl_design"]),)
     with _BUILT_LOCK:
         built = _BUILT.get(key)
     if built is None:

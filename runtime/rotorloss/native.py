@@ -21,6 +21,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
+from contextlib import suppress
 from functools import lru_cache
 from pathlib import Path
 
@@ -112,23 +113,34 @@ def _shim_source(manifest) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_group(cmd, timeout=None, **kw):
-    """subprocess.run(cmd, capture_output=True) in a session of its own,
-    whose whole process group is killed if this process is interrupted
-    (SIGINT/SIGTERM raise here) or the timeout passes: a compiler driver's
-    cc1, or a training run's own compiler, is not left running.  Returns the
-    CompletedProcess; raises subprocess.TimeoutExpired like subprocess.run."""
+# set in the environment of what run_group starts: a run_group inside it (a
+# training run's own compile) stays in its process group, which is killed whole
+GROUP_ENV = "ROTORLOSS_PROCESS_GROUP"
+
+
+def run_group(cmd, timeout=None, env=None, **kw):
+    """subprocess.run(cmd, capture_output=True) in a process group of its
+    own, killed whole if this process is interrupted (SIGINT/SIGTERM raise
+    here) or the timeout passes: a compiler driver's cc1, or a training run
+    and the compiles it starts (which stay in its group), are not left
+    running.  Returns the CompletedProcess; raises subprocess.TimeoutExpired
+    like subprocess.run."""
     import signal
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, **kw)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except BaseException:
+    nested = bool(os.environ.get(GROUP_ENV))   # inside a group run_group made: stay in it
+    env = {**(os.environ if env is None else env), GROUP_ENV: "1"}
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=not nested,
+                          env=env, **kw) as p:
         try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except OSError:
-            pass
-        p.wait()
-        raise
+            out, err = p.communicate(timeout=timeout)
+        except BaseException:
+            try:
+                if nested:
+                    p.kill()
+                else:
+                    os.killpg(p.pid, signal.SIGKILL)
+            except OSError:
+                pass
+            raise   # (leaving the with block closes the pipes and reaps the child)
     return subprocess.CompletedProcess(cmd, p.returncode, out, err)
 
 
@@ -264,8 +276,8 @@ def vector_build_supported(compiler: str) -> bool:
         src = Path(tmp) / "probe.c"
         src.write_text(_VECTOR_PROBE + "#if !defined(__x86_64__) || !defined(__AVX2__)\n#error\n#endif\n")
         try:
-            proc = subprocess.run([compiler, *CODE_FLAGS, *VECTOR_FLAGS, "-c", str(src), "-o",
-                                   str(Path(tmp) / "probe.o")], capture_output=True, timeout=60)
+            proc = run_group([compiler, *CODE_FLAGS, *VECTOR_FLAGS, "-c", str(src), "-o",
+                              str(Path(tmp) / "probe.o")], timeout=60)
         except (OSError, subprocess.TimeoutExpired):
             return False
     return proc.returncode == 0
@@ -294,13 +306,34 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=No
     profiled = profiled and _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE],
                                         compiler)
     if profiled and profiled.is_file():
-        recorded = _recorded_digest(profiled)
-        if recorded == _file_digest(profiled):
+        if profiled_ready(profiled):
             return profiled
-        if recorded is not None:   # damaged: built again by the next campaign that asks
-            for p in (profiled, profiled.with_name(profiled.name + ".sha256")):
-                p.unlink(missing_ok=True)
+        _drop_if_damaged(profiled)
     return _compile_cached(stem, sources, include_dirs, flags, compiler)
+
+
+# a library whose digest is not beside it is a builder's that is being
+# published (the digest goes first: _store) for at most this long, then damaged
+ORPHAN_AFTER_S = 60.0
+
+
+def profiled_ready(path: Path) -> bool:
+    """Whether the profile-guided build at ``path`` is there, whole (its digest matches)."""
+    return path.is_file() and _recorded_digest(path) == _file_digest(path)
+
+
+def _drop_if_damaged(path: Path):
+    """Remove a cache entry whose digest does not match it, or that has had
+    none for ORPHAN_AFTER_S (built again by the next campaign that asks)."""
+    import time
+    try:
+        recorded = _recorded_digest(path)
+        if recorded is None and time.time() - path.stat().st_mtime < ORPHAN_AFTER_S:
+            return
+        for p in (path, path.with_name(path.name + ".sha256")):
+            p.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 # The profile-guided build (GCC's and Clang's -fprofile-generate / -fprofile-use):
@@ -358,10 +391,12 @@ def build_profiled_flight_library(train, precision: str = "double", vector=None,
     gen_dir = Path(gen_dir) if gen_dir else generated_dir()
     stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
     out = _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
-    if out.is_file() and _recorded_digest(out) == _file_digest(out):
+    if profiled_ready(out):
         return out
     if profile_failed_path(out).exists():
         return None
+    if out.is_file():
+        _drop_if_damaged(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         lib = Path(tmp) / "lib.so"   # the same name in both builds: the profile's files follow it
@@ -377,10 +412,12 @@ def build_profiled_flight_library(train, precision: str = "double", vector=None,
                     proc = None
                 ok = proc is not None and proc.returncode == 0 and lib.is_file()
             if not ok:
-                profile_failed_path(out).write_text("the profile-guided build failed; delete this file "
-                                                    "to let the next long campaign try again\n")
+                with suppress(OSError):   # (a cache it cannot write to: tried again next time)
+                    profile_failed_path(out).write_text("the profile-guided build failed; delete this file "
+                                                        "to let the next long campaign try again\n")
                 return None
         _store(tmp, lib, out)
+    profile_failed_path(out).unlink(missing_ok=True)
     return out
 
 

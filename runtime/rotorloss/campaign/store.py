@@ -105,28 +105,60 @@ def _wal_without_index(real):
             and not any(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal")))
 
 
+def _files_state(real):
+    """What a copy must see unchanged: the database's and its -wal's identity,
+    size and modification time, and whether a -shm or -journal is beside them."""
+    def state(p):
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            return None
+        return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    return (state(real), state(f"{real}-wal"),
+            tuple(os.path.lexists(f"{real}{s}") for s in ("-shm", "-journal")))
+
+
 class _Look:
     """A read-only connection to a campaign database that leaves no file
     beside it: the database itself (:func:`_readonly_uri`), or, when its
     ``-wal`` holds data but it has no ``-shm``, a copy of the two in a
     temporary directory (where SQLite makes its index), removed on close.
-    No writer can have it open then: a writer keeps the ``-shm``."""
+
+    A writer that opens the database while it is copied (SQLite opens the
+    ``-wal`` before it makes the ``-shm``), or closes it (the ``-shm`` goes
+    before the ``-wal``), could tear the copy: the copy is kept only when
+    both files are unchanged across it and no ``-shm`` or ``-journal``
+    appeared; else it is taken again, and after COPY_TRIES the database is
+    read in place, as a look at a live campaign is."""
+
+    COPY_TRIES = 5
 
     def __init__(self, path):
         import shutil
         import tempfile
+        import time
         real = Path(path).resolve()
         self._tmp = None
-        if _wal_without_index(real):
-            self._tmp = tempfile.TemporaryDirectory(prefix="rotorloss-look-")
-            copy = Path(self._tmp.name) / real.name
+        for attempt in range(self.COPY_TRIES):
+            if not _wal_without_index(real):
+                break
+            before = _files_state(real)
+            tmp = tempfile.TemporaryDirectory(prefix="rotorloss-look-")
+            copy = Path(tmp.name) / real.name
             try:
                 shutil.copyfile(real, copy)
                 shutil.copyfile(f"{real}-wal", f"{copy}-wal")
-            except OSError:
-                self._tmp.cleanup()
+            except FileNotFoundError:   # a writer closed it meanwhile: decide again
+                tmp.cleanup()
+                continue
+            except BaseException:
+                tmp.cleanup()
                 raise
-            real = copy
+            if _files_state(real) == before:
+                self._tmp, real = tmp, copy
+                break
+            tmp.cleanup()
+            time.sleep(0.02 * (attempt + 1))
         try:
             self.db = sqlite3.connect(_readonly_uri(real), uri=True, timeout=30)
         except BaseException:

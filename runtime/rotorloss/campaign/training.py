@@ -73,7 +73,7 @@ def prepare(specs, say=None):
         return None
     if path is None:
         return None
-    if path.is_file():
+    if native.profiled_ready(path):
         return path
     if flown < BUILD_FROM_FLOWN_S or native.profile_failed_path(path).exists() \
             or not native.is_gcc(native.find_compiler()):
