@@ -584,10 +584,7 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
         c.execute("PRAGMA journal_mode=DELETE")
     killed = tmp_path / "killed"                   # a writer still holding it: -wal with flights, -shm
     shutil.copytree(good, killed)
-    c = sqlite3.connect(killed / "campaign.sqlite")
-    c.execute("PRAGMA wal_autocheckpoint=0")
-    c.execute("DELETE FROM flights WHERE flight = 3")
-    c.commit()
+    c = _writer_deleting_flight_3(killed / "campaign.sqlite")
     frozen = tmp_path / "frozen"
     frozen.mkdir()
     for p in killed.iterdir():
@@ -617,16 +614,22 @@ def test_a_refused_resume_or_a_replay_writes_nothing(tmp_path):
         assert csv_text(d) == csv_text(good)
 
 
-def _copied_campaign(tmp_path):
-    """A campaign whose last flight is in its -wal, copied without the -shm;
-    and the flights its database holds."""
-    import shutil
-    good = tmp_path / "good"
-    run_campaign(small_plan(n=2), good, workers=1, progress=False, figures=False)
-    c = sqlite3.connect(good / "campaign.sqlite")
+def _writer_deleting_flight_3(db):
+    """A writer holding ``db`` open, flight 3 deleted in its -wal (not checkpointed)."""
+    c = sqlite3.connect(db)
     c.execute("PRAGMA wal_autocheckpoint=0")
     c.execute("DELETE FROM flights WHERE flight = 3")
     c.commit()
+    return c
+
+
+def _copied_campaign(tmp_path):
+    """A campaign of flights 0-3 whose -wal deletes flight 3, its database and
+    -wal copied without the -shm."""
+    import shutil
+    good = tmp_path / "good"
+    run_campaign(small_plan(n=2), good, workers=1, progress=False, figures=False)
+    c = _writer_deleting_flight_3(good / "campaign.sqlite")
     copied = tmp_path / "copied"
     copied.mkdir()
     for name in ("campaign.sqlite", "campaign.sqlite-wal"):

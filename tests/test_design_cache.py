@@ -141,15 +141,26 @@ def test_a_plain_subclass_of_a_frozen_design_is_built_each_time():
     import numpy as np
     from rotorloss.outer_design import NominalDesign
 
-    class Tuned(NominalDesign):
+    class Tuned(NominalDesign):   # its setting a class attribute: no instance state at all
+        kd = 0.5
+
+        def gains(self):
+            return {**super().gains(), "kd_att": type(self).kd}
+
+    n = Tuned()
+    first = dz.build_design(Vehicle.paper(), nominal=n).struct.kd_att
+    Tuned.kd = 0.9
+    assert (first, dz.build_design(Vehicle.paper(), nominal=n).struct.kd_att) == (0.5, 0.9)
+
+    class Stateful(NominalDesign):   # state of its own beside the fields
         def gains(self):
             return {**super().gains(), "kd_att": self.kd}
 
-    n = Tuned()
-    object.__setattr__(n, "kd", 0.5)
-    first = dz.build_design(Vehicle.paper(), nominal=n).struct.kd_att
-    object.__setattr__(n, "kd", 0.9)
-    assert (first, dz.build_design(Vehicle.paper(), nominal=n).struct.kd_att) == (0.5, 0.9)
+    m = Stateful()
+    object.__setattr__(m, "kd", 0.5)
+    first = dz.build_design(Vehicle.paper(), nominal=m).struct.kd_att
+    object.__setattr__(m, "kd", 0.9)
+    assert (first, dz.build_design(Vehicle.paper(), nominal=m).struct.kd_att) == (0.5, 0.9)
     assert dz._canonical(np.float64(1.0)) is None and dz._canonical(1.0) is not None
 
 

@@ -229,7 +229,7 @@ def test_the_training_runs_in_the_builds_directory(monkeypatch):
         return subprocess.CompletedProcess(cmd, 0, b"", b"")
     monkeypatch.setattr(native, "run_group", run_group)
     assert training.train(Path("/some/build/lib.so"))
-    assert seen["cwd"] == "/some/build" and seen["env"][native.FLIGHT_LIBRARY_ENV] == "/some/build/lib.so"
+    assert seen.get("cwd") == "/some/build" and seen["env"][native.FLIGHT_LIBRARY_ENV] == "/some/build/lib.so"
     assert seen["cmd"][1:] == ["-m", "rotorloss.campaign.training"]
 
 
