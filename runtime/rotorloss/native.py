@@ -303,12 +303,12 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=No
     The profile-guided build of the same code is taken instead when the
     cache holds one (:func:`build_profiled_flight_library`) and ``profiled``."""
     stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
-    profiled = profiled and _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE],
-                                        compiler)
-    if profiled and profiled.is_file():
-        if profiled_ready(profiled):
-            return profiled
-        _drop_if_damaged(profiled)
+    if profiled:
+        entry = _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+        if profiled_ready(entry):
+            return entry
+        if entry.is_file():
+            _drop_if_damaged(entry)
     return _compile_cached(stem, sources, include_dirs, flags, compiler)
 
 
@@ -336,7 +336,7 @@ def _drop_if_damaged(path: Path):
         pass
 
 
-# The profile-guided build (GCC's and Clang's -fprofile-generate / -fprofile-use):
+# The profile-guided build (GCC's -fprofile-generate / -fprofile-use):
 # the same sources and flags, their code laid out, inlined and unrolled by where a
 # training run spends its time.  Nothing in it changes what an operation computes
 # (no -ffast-math; CFLAGS' -ffp-contract=off), so it flies the same bits
