@@ -190,13 +190,8 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
     slots = [_Slot(ctx, fn, batch_fn) for _ in range(workers)]
     deaths = 0
 
-    def next_batch():
-        if alone:
-            return [alone.pop()]
-        return _take(pending, min(lanes, -(-len(pending) // workers)), batchable)
-
     def feed(s):
-        batch = next_batch()
+        batch = _next_batch(pending, alone, lanes, workers, batchable)
         if batch:
             s.send(batch)
 
@@ -223,10 +218,8 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
                             if deaths > 3 * workers:
                                 raise RuntimeError(f"campaign worker processes die on start ({how})")
                         slots[i] = _Slot(ctx, fn, batch_fn)
-                        if batch is not None and len(batch) > 1:
-                            alone.extend(reversed(batch))
-                        elif batch is not None:
-                            yield batch[0], None, f"worker process died ({how})", elapsed
+                        if batch is not None:
+                            yield from _broken(batch, alone, f"worker process died ({how})", elapsed)
                         continue
                     if kind == "ready":
                         s.ready = True
@@ -241,13 +234,29 @@ def run_local(specs, workers=None, time_limit=300.0, fn=FLY, batch_fn=None, lane
                     batch, elapsed = s.batch, time.monotonic() - s.started
                     s.stop(kill=True)
                     slots[i] = _Slot(ctx, fn, batch_fn)
-                    if len(batch) > 1:
-                        alone.extend(reversed(batch))
-                    else:
-                        yield batch[0], None, f"timed out after {time_limit:g} s (worker stopped)", elapsed
+                    yield from _broken(batch, alone, f"timed out after {time_limit:g} s (worker stopped)", elapsed)
     finally:
         for s in slots:
             s.stop(kill=s.batch is not None)
+
+
+def _next_batch(pending, alone, lanes, share, batchable):
+    """The next flights to send: a broken batch's flights one at a time first
+    (``alone``), else up to ``lanes`` of ``pending``, fewer at the end so that
+    each of ``share`` workers (or worker threads) has flights."""
+    if alone:
+        return [alone.pop()]
+    return _take(pending, min(lanes, -(-len(pending) // share)), batchable)
+
+
+def _broken(batch, alone, error, elapsed):
+    """A batch that hung or killed its worker: several flights go to ``alone``
+    to be flown again one at a time (the one that does so alone is the one
+    recorded); a single flight's ``(spec, None, error, elapsed)``."""
+    if len(batch) > 1:
+        alone.extend(reversed(batch))
+        return []
+    return [(batch[0], None, error, elapsed)]
 
 
 def _batch_results(batch, results, flights, elapsed):
@@ -357,8 +366,7 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
         running = {}
         while pending or alone or running:
             while (pending or alone) and len(running) < window:
-                batch = [alone.pop()] if alone else _take(pending, min(lanes, -(-len(pending) // window)),
-                                                          batchable)
+                batch = _next_batch(pending, alone, lanes, window, batchable)
                 key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
                 fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key)
                 running[fut] = (batch, time.monotonic())
@@ -376,17 +384,11 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
                     try:
                         results = fut.result()
                     except Exception as e:  # KilledWorker, lost data, ...
-                        if len(batch) > 1:
-                            alone.extend(reversed(batch))
-                        else:
-                            yield batch[0], None, _message(e), now - t0
+                        yield from _broken(batch, alone, _message(e), now - t0)
                         continue
                     yield from _batch_results(batch, [(k, r) for k, _, r in results],
                                               [f for _, f, _ in results], now - t0)
                 elif now - t0 > time_limit:
                     del running[fut]
                     fut.cancel()
-                    if len(batch) > 1:
-                        alone.extend(reversed(batch))
-                    else:
-                        yield batch[0], None, f"timed out after {time_limit:g} s", now - t0
+                    yield from _broken(batch, alone, f"timed out after {time_limit:g} s", now - t0)
