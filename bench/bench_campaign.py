@@ -93,7 +93,8 @@ def main(argv=None):
     from rotorloss import native
     from rotorloss.campaign.training import prepare
     all_specs = [plan.spec(k) for k in range(plan.n_flights)]
-    cached = bool(native.profiled_flight_library_path()) and native.profiled_flight_library_path().is_file()
+    entry = native.profiled_flight_library_path()
+    cached = entry is not None and native.profiled_ready(entry)
     t0 = time.perf_counter()
     profiled = prepare(all_specs)
     t_profile = time.perf_counter() - t0

@@ -304,7 +304,7 @@ def build_flight_library(gen_dir: Path, compiler: str, precision: str, vector=No
     cache holds one (:func:`build_profiled_flight_library`) and ``profiled``."""
     stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
     if profiled:
-        entry = _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+        entry = _profiled_path(stem, sources, include_dirs, flags, compiler)
         if profiled_ready(entry):
             return entry
         if entry.is_file():
@@ -348,14 +348,18 @@ PROFILE_USE = ("-fprofile-use", "-fprofile-correction", "-Wno-missing-profile")
 PROFILE_TIMEOUT_S = 600.0
 
 
+def _profiled_path(stem, sources, include_dirs, flags, compiler) -> Path:
+    """The profile-guided build's cache entry: the plain build's key with the profile flags."""
+    return _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+
+
 def profiled_flight_library_path(precision: str = "double", vector=None, gen_dir=None):
     """The cache entry of the profile-guided flight library (whether or not built)."""
     compiler = find_compiler()
     if compiler is None:
         return None
-    stem, sources, include_dirs, flags = _flight_build(Path(gen_dir) if gen_dir else generated_dir(),
-                                                       compiler, precision, vector)
-    return _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+    return _profiled_path(*_flight_build(Path(gen_dir) if gen_dir else generated_dir(), compiler, precision,
+                                         vector), compiler)
 
 
 @lru_cache(maxsize=None)
@@ -390,7 +394,7 @@ def build_profiled_flight_library(train, precision: str = "double", vector=None,
         return None
     gen_dir = Path(gen_dir) if gen_dir else generated_dir()
     stem, sources, include_dirs, flags = _flight_build(gen_dir, compiler, precision, vector)
-    out = _cache_path(stem + "-profiled", sources, include_dirs, [*flags, *PROFILE_USE], compiler)
+    out = _profiled_path(stem, sources, include_dirs, flags, compiler)
     if profiled_ready(out):
         return out
     if profile_failed_path(out).exists():
