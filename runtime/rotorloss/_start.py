@@ -27,10 +27,12 @@ def _early(signum, frame):
 
 
 def install():
-    """The early handlers (SIGINT kept ignored when the job was started so)."""
-    signal.signal(signal.SIGTERM, _early)
+    """The early handlers (SIGINT kept ignored when the job was started so).
+    SIGINT's first: once SIGTERM is caught (what can be seen from outside:
+    Python itself catches SIGINT from the start), both are this module's."""
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _early)
+    signal.signal(signal.SIGTERM, _early)
 
 
 def main():
