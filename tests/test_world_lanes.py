@@ -446,19 +446,28 @@ def test_the_vector_build_flies_the_plain_build_s_flights():
 
 
 class _Cluster:
-    """A Dask client's ``run`` as cluster_lanes sees it: each worker's answer, or an error."""
+    """A Dask client as cluster_lanes and the campaign's view of the cluster
+    see it: its workers' threads and each worker's answer, or an error."""
 
-    def __init__(self, answers):
+    def __init__(self, answers, threads=None):
         self.answers = answers
+        self.threads = threads
+        self.asked = []
 
     def wait_for_workers(self, n, timeout=None):
         self.waited = n
 
-    def run(self, fn):
-        assert getattr(self, "waited", 0) >= 1, "asked before any worker had joined"
+    def nthreads(self):
         if isinstance(self.answers, Exception):
             raise self.answers
-        return dict(self.answers)
+        return dict(self.threads) if self.threads is not None else {w: 1 for w in self.answers}
+
+    def run(self, fn, workers=None):
+        assert getattr(self, "waited", 0) >= 1 or self.threads is not None, "asked before any worker had joined"
+        if isinstance(self.answers, Exception):
+            raise self.answers
+        self.asked.append(sorted(workers) if workers is not None else None)
+        return {w: v for w, v in self.answers.items() if workers is None or w in workers}
 
 
 def test_a_dask_campaigns_lanes_are_its_workers_not_the_clients(monkeypatch):
@@ -477,6 +486,68 @@ def test_a_dask_campaigns_lanes_are_its_workers_not_the_clients(monkeypatch):
     assert pool.cluster_lanes(_Cluster(OSError("no workers"))) == 1
     monkeypatch.setattr(pool, "default_lanes", lambda: 4)
     assert pool.cluster_lanes(_Cluster(OSError("no workers"))) == 4
+
+
+def test_a_dask_campaign_sees_the_workers_that_join():
+    """The campaign looks at the cluster again (at most once a second): a
+    worker that joins is asked its lanes once, its threads widen the tasks
+    in flight, one with fewer lanes shrinks the batches, and one that
+    leaves no longer counts; lanes the caller fixed stay fixed."""
+    from rotorloss.campaign.pool import _ClusterView
+    c = _Cluster({"tcp://a": 4}, threads={"tcp://a": 2})
+    v = _ClusterView(c, lanes_fixed=False, every=1.0)
+    assert v.first_lanes() == 4 and v.window() == 2 and c.asked == [["tcp://a"]]
+    c.answers = {"tcp://a": 4, "tcp://b": 1}
+    c.threads = {"tcp://a": 2, "tcp://b": 3}
+    v.look(v.looked + 0.5)                   # within the second: not looked at again
+    assert v.window() == 2 and v.lanes(4) == 4
+    v.look(v.looked + 1.0)
+    assert v.window() == 5 and v.lanes(4) == 1 and c.asked[-1] == ["tcp://b"]
+    c.threads = {"tcp://a": 2}               # b left: a's lanes again
+    v.look(v.looked + 1.0)
+    assert v.window() == 2 and v.lanes(1) == 4 and len(c.asked) == 2
+    c.threads = {"tcp://a": 2, "tcp://c": 1}  # c's answer unusable: the batches as they were
+    c.answers = {"tcp://a": 4, "tcp://c": "4"}
+    v.look(v.looked + 1.0)
+    assert v.window() == 3 and v.lanes(4) == 4
+    c.answers = OSError("scheduler gone")    # the last look stands
+    v.look(v.looked + 1.0)
+    assert v.window() == 3 and v.lanes(4) == 4
+    fixed = _ClusterView(_Cluster({"tcp://a": 4, "tcp://b": 1}), lanes_fixed=True)
+    fixed.look(None)
+    assert fixed.window() == 2 and fixed.lanes(3) == 3 and fixed.client.asked == []
+
+
+def _worker_window(spec):
+    """A stand-in flight that takes 0.3 s and says when it ran."""
+    import time as _time
+    t0 = _time.time()
+    _time.sleep(0.3)
+    return {"status": "ok", "success": True, "metrics": {"x": spec["flight"], "t0": t0, "t1": _time.time()}}
+
+
+def test_a_dask_campaign_shares_its_work_with_a_worker_that_joins():
+    """A real LocalCluster that starts with one single-threaded worker and
+    gets a second once the campaign is under way: from then on two flights
+    are in flight at a time (before, the tasks in flight stayed the
+    threads counted at the start, so the second worker never flew beside
+    the first)."""
+    pytest.importorskip("dask")
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.pool import run_dask
+    specs = [{"flight": i} for i in range(24)]
+    spans = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=60.0,
+                                          fn="tests.test_world_lanes:_worker_window", lanes=1):
+            assert err is None, err
+            spans.append((row["metrics"]["t0"], row["metrics"]["t1"]))
+            if len(spans) == 1:
+                cl.scale(2)
+    assert len(spans) == 24
+    spans.sort()
+    overlaps = sum(1 for (a0, a1), (b0, _) in zip(spans, spans[1:]) if b0 < a1 - 0.05)
+    assert overlaps >= 3, spans
 
 
 def test_dask_in_batches_records_the_flight_that_broke_it():

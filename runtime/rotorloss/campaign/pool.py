@@ -285,15 +285,73 @@ def cluster_lanes(client):
     of them does (each one's :func:`default_lanes`: its own CPU and
     compiler), so that no worker is sent a batch it would fly one flight
     after the other against one flight's time limit; this process's own
-    when no worker answers within 30 s.  (Asked once: a worker that joins
-    later flies the batches of those asked, the same bits either way.)"""
-    try:
-        client.wait_for_workers(1, timeout=30)
-        answers = client.run(default_lanes)
-    except Exception:  # no worker yet, or one lost while answering
+    when no worker answers within 30 s.  (A campaign asks again as workers
+    join: :class:`_ClusterView`.)"""
+    return _ClusterView(client, lanes_fixed=False).first_lanes()
+
+
+def _lanes_answered(answers):
+    """{worker: lanes} of the answers that are a whole number of lanes."""
+    return {w: v for w, v in answers.items() if isinstance(v, int) and not isinstance(v, bool) and v >= 1}
+
+
+class _ClusterView:
+    """A Dask cluster as a campaign sees it, looked at again at most once
+    every ``every`` seconds: its worker threads (how many tasks are kept in
+    flight) and, unless ``lanes_fixed``, the fewest lanes of its workers
+    (the batches' size), each worker asked once, when it is first seen.
+    Workers join and leave during a campaign; a batch sent to a worker
+    before its answer is flown there in its own lanes, with the same bits."""
+
+    def __init__(self, client, lanes_fixed, every=1.0):
+        self.client, self.lanes_fixed, self.every = client, lanes_fixed, every
+        self.asked = {}     # worker -> its lanes (None: no usable answer, or not asked)
+        self.threads = {}   # worker -> its threads, at the last look
+        self.looked = None
+
+    def first_lanes(self):
+        """The batches' first size: once a worker has joined (waiting up to
+        30 s), the fewest lanes of those there; this process's own
+        :func:`default_lanes` when none answers."""
+        try:
+            self.client.wait_for_workers(1, timeout=30)
+        except Exception:  # no worker yet
+            pass
+        self.look(None)
+        return self.lanes(None) or default_lanes()
+
+    def look(self, now):
+        """Look at the cluster again (``now`` None: whenever ``every`` has passed or not)."""
+        if now is not None and self.looked is not None and now - self.looked < self.every:
+            return
+        self.looked = time.monotonic() if now is None else now
+        try:
+            self.threads = dict(self.client.nthreads())
+        except Exception:  # the scheduler busy or gone: the last look stands
+            return
+        new = [w for w in self.threads if w not in self.asked]
+        if not new:
+            return
         answers = {}
-    lanes = [v for v in answers.values() if isinstance(v, int) and not isinstance(v, bool) and v >= 1]
-    return min(lanes) if lanes else default_lanes()
+        if not self.lanes_fixed:
+            try:
+                answers = _lanes_answered(self.client.run(default_lanes, workers=new))
+            except Exception:  # a worker lost while answering: all asked again next time
+                return
+        for w in new:
+            self.asked[w] = answers.get(w)
+
+    def window(self):
+        """Tasks in flight at a time: one per worker thread (at least one)."""
+        return max(1, sum(n for n in self.threads.values() if isinstance(n, int) and n > 0))
+
+    def lanes(self, current):
+        """The batches' size: the fewest lanes of the workers there now
+        (``current`` when the lanes are fixed, or no worker there answered)."""
+        if self.lanes_fixed:
+            return current
+        known = [self.asked[w] for w in self.threads if self.asked.get(w)]
+        return min(known) if known else current
 
 
 def _batching(fn, batch_fn, lanes, lanes_default=None):
@@ -344,8 +402,10 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
 
     Flights go up to ``lanes`` to a task (``fn``, ``batch_fn`` and ``lanes``
     as :func:`run_local`'s; ``lanes`` None: :func:`cluster_lanes`, by the
-    workers' builds), flown side by side as the local pool's.  At most
-    one task per worker thread is in flight at a time, so a task's time limit
+    workers' builds, asked again of every worker that joins), flown side by
+    side as the local pool's.  At most one task per worker thread is in
+    flight at a time, the threads counted again once a second (workers that
+    join share the work from then on), so a task's time limit
     (a flight's, and a task's as a whole) counts from its submission.  A task that
     kills its worker is retried by Dask on another worker; once Dask gives up
     on it (``KilledWorker``), or once its time limit passes (Dask cannot stop
@@ -361,10 +421,14 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
     alone = []
     with Client(address, timeout=30) as client:
         # the batches' size by the workers' own builds, not this client's
-        batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes, lambda: cluster_lanes(client))
-        window = max(1, sum(client.nthreads().values()))
+        view = _ClusterView(client, lanes_fixed=lanes is not None)
+        batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes, view.first_lanes)
+        view.lanes_fixed = view.lanes_fixed or batch_fn is None   # (one flight a task: no lanes)
         running = {}
         while pending or alone or running:
+            # workers that joined since the last look share the work, in their own lanes
+            view.look(time.monotonic())
+            window, lanes = view.window(), view.lanes(lanes)
             while (pending or alone) and len(running) < window:
                 batch = _next_batch(pending, alone, lanes, window, batchable)
                 key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
