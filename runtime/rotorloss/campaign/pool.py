@@ -347,9 +347,7 @@ class _ClusterView:
 
     def lanes(self, current):
         """The batches' size: the fewest lanes of the workers there now
-        (``current`` when the lanes are fixed, or no worker there answered)."""
-        if self.lanes_fixed:
-            return current
+        (``current`` when none there was asked, as when the lanes are fixed)."""
         known = [self.asked[w] for w in self.threads if self.asked.get(w)]
         return min(known) if known else current
 
