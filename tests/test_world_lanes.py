@@ -513,7 +513,8 @@ def test_a_dask_campaign_sees_the_workers_that_join():
     c.answers = OSError("scheduler gone")    # the last look stands
     v.look(v.looked + 1.0)
     assert v.window() == 3 and v.lanes(4) == 4
-    fixed = _ClusterView(_Cluster({"tcp://a": 4, "tcp://b": 1}), lanes_fixed=True)
+    fixed = _ClusterView(_Cluster({"tcp://a": 4, "tcp://b": 1}, threads={"tcp://a": 1, "tcp://b": 1}),
+                         lanes_fixed=True)
     fixed.look(None)
     assert fixed.window() == 2 and fixed.lanes(3) == 3 and fixed.client.asked == []
 
