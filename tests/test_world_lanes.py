@@ -520,10 +520,10 @@ def test_a_dask_campaign_sees_the_workers_that_join():
 
 
 def _worker_window(spec):
-    """A stand-in flight that takes 0.3 s and says when it ran."""
+    """A stand-in flight that takes 0.3 s (``hang``: ``spec["hang"]`` s) and says when it ran."""
     import time as _time
     t0 = _time.time()
-    _time.sleep(0.3)
+    _time.sleep(spec.get("hang", 0.3))
     return {"status": "ok", "success": True, "metrics": {"x": spec["flight"], "t0": t0, "t1": _time.time()}}
 
 
@@ -549,6 +549,54 @@ def test_a_dask_campaign_shares_its_work_with_a_worker_that_joins():
     spans.sort()
     overlaps = sum(1 for (a0, a1), (b0, _) in zip(spans, spans[1:]) if b0 < a1 - 0.05)
     assert overlaps >= 3, spans
+
+
+def test_a_dask_flight_past_its_time_limit_holds_only_its_own_thread():
+    """Dask cannot stop a task cancelled past its time limit: it runs on in
+    its worker's thread, and a task sent there waits behind it.  So that
+    worker is sent nothing until the task has left it: only the slow
+    flight is timed out (before, flights sent to its worker after it were
+    recorded as timed out too, which flights depended on the scheduling),
+    and once it ends the worker flies again beside the other."""
+    pytest.importorskip("dask")
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.pool import run_dask
+    specs = [{"flight": 0, "hang": 4.0}] + [{"flight": i} for i in range(1, 31)]
+    got, spans = {}, []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        t_start = time.time()
+        for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=1.5,
+                                          fn="tests.test_world_lanes:_worker_window", lanes=1):
+            got[spec["flight"]] = err
+            if row:
+                spans.append((row["metrics"]["t0"], row["metrics"]["t1"]))
+    assert sorted(got) == list(range(31))
+    assert "timed out after 1.5 s" in got[0]
+    assert [f for f, err in got.items() if err and f != 0] == []
+    # after the slow flight's end (4 s) and a look (1 s), two flights fly at a time again
+    late = sorted(sp for sp in spans if sp[0] > t_start + 4.0)
+    overlaps = sum(1 for (a0, a1), (b0, _) in zip(late, late[1:]) if b0 < a1 - 0.05)
+    assert overlaps >= 2, (t_start, late)
+
+
+def test_a_dask_campaign_whose_every_worker_hangs_restarts_them():
+    """A flight that never ends on a one-worker cluster holds the only
+    worker: after another time limit the campaign restarts it (Dask's
+    nanny), and the other flights are flown, none of them timed out."""
+    pytest.importorskip("dask")
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.pool import run_dask
+    specs = [{"flight": 0, "hang": 60.0}] + [{"flight": i} for i in range(1, 5)]   # (60 s: "never")
+    got = {}
+    t0 = time.monotonic()
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=1.0,
+                                          fn="tests.test_world_lanes:_worker_window", lanes=1):
+            got[spec["flight"]] = err
+    assert sorted(got) == list(range(5))
+    assert "timed out after 1 s" in got[0]
+    assert [f for f, err in got.items() if err and f != 0] == []
+    assert time.monotonic() - t0 < 40   # (the restart, not the flight's end)
 
 
 def test_dask_in_batches_records_the_flight_that_broke_it():

@@ -301,12 +301,22 @@ class _ClusterView:
     flight) and, unless ``lanes_fixed``, the fewest lanes of its workers
     (the batches' size), each worker asked once, when it is first seen.
     Workers join and leave during a campaign; a batch sent to a worker
-    before its answer is flown there in its own lanes, with the same bits."""
+    before its answer is flown there in its own lanes, with the same bits.
+
+    A task cancelled past its time limit keeps running in its worker's
+    thread (Dask cannot stop a thread), and a task the scheduler sends
+    there waits behind it, its own time limit running: so a worker holding
+    such a task (:meth:`held`) is sent nothing, and counts no thread, until
+    the look finds the task gone from its worker.  When every worker is
+    held, for another time limit after the last hold, the held workers are
+    restarted (:meth:`restart_held`), as the local pool ends a hung worker."""
 
     def __init__(self, client, lanes_fixed, every=1.0):
         self.client, self.lanes_fixed, self.every = client, lanes_fixed, every
         self.asked = {}     # worker -> its lanes (None: no usable answer, or not asked)
         self.threads = {}   # worker -> its threads, at the last look
+        self.stuck = {}     # key of a task cancelled past its time limit -> its worker
+        self.held_at = None  # when the last one was held (or its workers restarted)
         self.looked = None
 
     def first_lanes(self):
@@ -329,6 +339,7 @@ class _ClusterView:
             self.threads = dict(self.client.nthreads())
         except Exception:  # the scheduler busy or gone: the last look stands
             return
+        self._release()
         new = [w for w in self.threads if w not in self.asked]
         if not new:
             return
@@ -341,15 +352,72 @@ class _ClusterView:
         for w in new:
             self.asked[w] = answers.get(w)
 
+    def held(self, key):
+        """The task ``key``, past its time limit, is about to be cancelled:
+        its worker (the one the scheduler says is processing it) is held
+        until the task has left it."""
+        try:
+            processing = self.client.processing()
+        except Exception:  # the scheduler busy or gone: nothing known to hold
+            return
+        for w, keys in processing.items():
+            if key in keys:
+                self.stuck[key] = w
+                self.held_at = time.monotonic()
+
+    def restart_held(self, now, time_limit):
+        """Restart the held workers once every worker has been held for
+        ``time_limit`` after the last hold (their cancelled tasks may never
+        end; Dask's nanny starts each again, and the look sees it join)."""
+        if not self.stuck or self.free() or now - self.held_at < time_limit:
+            return
+        self.held_at = now
+        try:
+            self.client.restart_workers(sorted(set(self.stuck.values())), timeout=60, raise_for_error=False)
+        except Exception:  # no nanny, or the scheduler gone: held as they are
+            pass
+
+    def _release(self):
+        """Drop the held tasks that have left their workers (or whose worker left)."""
+        for key, w in list(self.stuck.items()):
+            if w not in self.threads:
+                del self.stuck[key]
+        if not self.stuck:
+            return
+        try:
+            running = self.client.run(_executing, workers=sorted(set(self.stuck.values())))
+        except Exception:  # a worker lost while answering: held until the next look
+            return
+        for key, w in list(self.stuck.items()):
+            if w in running and key not in running[w]:
+                del self.stuck[key]
+
+    def free(self):
+        """The workers that hold no cancelled task, or None when none is held."""
+        if not self.stuck:
+            return None
+        held = set(self.stuck.values())
+        return [w for w in self.threads if w not in held]
+
     def window(self):
-        """Tasks in flight at a time: one per worker thread (at least one)."""
-        return max(1, sum(n for n in self.threads.values() if isinstance(n, int) and n > 0))
+        """Tasks in flight at a time: one per thread of the workers that hold
+        no cancelled task (at least one while none is held)."""
+        free = self.free()
+        threads = [n for w, n in self.threads.items() if free is None or w in free]
+        n = sum(t for t in threads if isinstance(t, int) and t > 0)
+        return n if free is not None else max(1, n)
 
     def lanes(self, current):
         """The batches' size: the fewest lanes of the workers there now
         (``current`` when none there was asked, as when the lanes are fixed)."""
         known = [self.asked[w] for w in self.threads if self.asked.get(w)]
         return min(known) if known else current
+
+
+def _executing(dask_worker):
+    """The keys of the tasks a Dask worker's threads are running, cancelled
+    ones included (run on the worker by :meth:`_ClusterView._release`)."""
+    return [str(ts.key) for ts in dask_worker.state.executing]
 
 
 def _batching(fn, batch_fn, lanes, lanes_default=None):
@@ -430,12 +498,19 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
             while (pending or alone) and len(running) < window:
                 batch = _next_batch(pending, alone, lanes, window, batchable)
                 key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
-                fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key)
+                free = view.free()   # not to a worker that still runs a cancelled task
+                where = {} if free is None else {"workers": free, "allow_other_workers": True}
+                fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key, **where)
                 running[fut] = (batch, time.monotonic())
+            if not running:   # every worker holds a cancelled task: wait for one to come free
+                view.restart_held(time.monotonic(), time_limit)
+                time.sleep(view.every)
+                continue
             deadline = min(t + time_limit for _, t in running.values())
             try:
-                done, _ = dwait(list(running), timeout=max(0.05, deadline - time.monotonic()),
-                                return_when="FIRST_COMPLETED")
+                # (back within a look's time, to see the workers that join)
+                done, _ = dwait(list(running), return_when="FIRST_COMPLETED",
+                                timeout=max(0.05, min(deadline - time.monotonic(), view.every)))
             except TimeoutError:
                 done = set()
             now = time.monotonic()
@@ -452,5 +527,6 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
                                               [f for _, f, _ in results], now - t0)
                 elif now - t0 > time_limit:
                     del running[fut]
+                    view.held(fut.key)   # (its thread runs on: its worker is sent nothing more)
                     fut.cancel()
                     yield from _broken(batch, alone, f"timed out after {time_limit:g} s", now - t0)
