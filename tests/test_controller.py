@@ -58,14 +58,19 @@ def test_the_controller_source_knows_no_plant():
     assert "plant" not in text.replace("plant's", "").replace("the plant", "")
 
 
+@pytest.mark.parametrize("mass", [0.52, 0.45], ids=["heavier", "lighter"])
 @pytest.mark.parametrize("precision", ["double", "float"])
-def test_commands_depend_only_on_design_and_measurements(precision):
+def test_commands_depend_only_on_design_and_measurements(precision, mass):
     """Replay a failure flight's measurements (noisy, with motor lag and a
     different true vehicle; the onboard detector decides the hand-over) into a
-    fresh controller, one rl_step at a time: every thrust command and mode the
-    world logged is reproduced bit for bit."""
+    fresh controller built from the design alone, one rl_step at a time:
+    every thrust command and mode the world logged is reproduced bit for
+    bit."""
     case = FailureCase(3)
-    true = Vehicle.paper(m=0.52, kr=6.2e-3, name="heavier")
+    # (a lighter vehicle's hand-over starts the hover trim from the weight the
+    # controller measured while healthy: a thrust model seeded from the true
+    # vehicle would show there)
+    true = Vehicle.paper(m=mass, kr=6.2e-3, name="true")
     sim = sc.outer_simulator(case, precision=precision, true_vehicle=true,
                              world={"tau_motor": 0.02, "noise_attitude": 1e-3, "noise_rate": 5e-3,
                                     "noise_position": 5e-3, "noise_velocity": 5e-3,
@@ -77,7 +82,8 @@ def test_commands_depend_only_on_design_and_measurements(precision):
     x0 = sc.failure_initial_state()
     ctl = OnboardController(sim.onboard, position=x0[6:9], yaw=x0[2])
     ctl.set_target(sc.FAILURE_TARGET)
-    ctl.set_thrust_estimate(np.full(4, true.m * true.g / 4))
+    # (nothing of the true vehicle: not even its hover thrust, which the
+    # world's motors start at; the controller starts at its design's)
     t, cmds = r.t, np.c_[r["f1_cmd"], r["f2_cmd"], r["f3_cmd"], r["f4_cmd"]]
     for k in range(len(t)):
         mode, f = ctl.step(r.measurements[k])

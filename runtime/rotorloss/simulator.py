@@ -359,10 +359,17 @@ class Simulator:
             # a per-flight constant bias, uniform within +-gyro_bias per axis
             gb = np.random.default_rng(W.seed).uniform(-gb, gb, 3) if gb else np.zeros(3)
         W.gyro_bias[:] = list(gb)
+        # The motors start at the true vehicle's hover (failure and healthy
+        # flights) or at the design's equilibrium allocation (outer and inner
+        # flights, fault tolerant from the start).  The controller's thrust
+        # model is seeded only with the second, a value of its own design;
+        # otherwise it starts at its design's hover (rl_init_design), never
+        # at the true vehicle's, and never at thrusts a caller gives the motors.
+        seed_from_design = f0 is None and not failure
         if f0 is None:
             f0 = (np.full(4, tv.m * tv.g / 4) if failure else case.allocation(case.u_eq))
         f0 = np.clip(_vector("initial thrusts", f0, 4), tv.f_min, tv.f_max)
-        W.seed_thrusts = 1
+        W.seed_thrusts = int(seed_from_design)
         log_arr = np.empty((n_samples + 1, ncol)) if log else None
         meas = np.empty((n_samples + 1, 12)) if measurements else None
         summ = self._flight.structs["rl_world_summary"]()
