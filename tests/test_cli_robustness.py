@@ -170,6 +170,12 @@ REFUSED = [
     (["campaign", "--grid", "tau_motor=0:0.01:2_0"], "expected LO:HI:N"),
     (["campaign", "--grid", "tau_motor=0:1_0e-3:2"], "expected LO:HI:N"),
     (["campaign", "--seed", "-1"], "--seed must be >= 0, got -1"),
+    # a grid over what a scenario does not fly, and the detector where no rotor fails mid-flight
+    (["campaign", "--scenario", "failure,outer", "--grid", "t_fail=1:2:2"],
+     "--grid t_fail: the outer scenario flies no t_fail"),
+    (["campaign", "--scenario", "outer", "--grid", "speed=0:3:2"], "--grid speed: the outer scenario flies no speed"),
+    (["campaign", "--scenario", "outer", "--detector"], "--detector applies to the failure scenario only"),
+    (["campaign", "--scenario", "healthy,inner", "--detector"], "--detector applies to the failure scenario only"),
     (SIM + ["--replay", "somewhere", "--flight", "1_0"], "--flight must be a whole number"),
     # an unknown option is named, even when a required one is missing too
     (["info", "--failed"], "unrecognized arguments: --failed"),

@@ -131,8 +131,8 @@ def grid_feasibility(rows, grid):
     keys = [k for k, _ in grid]
     cells = {}
     for r in rows:
-        if r["status"] == "error":
-            continue
+        if r["status"] == "error" or any(k not in r["drawn"] for k in keys):
+            continue   # (a flight that does not fly the grid's quantity is on no grid point)
         pt = tuple(r["drawn"][k] for k in keys)
         c = cells.setdefault(pt, [0, 0])
         c[0] += bool(r["success"])

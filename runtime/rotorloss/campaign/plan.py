@@ -76,6 +76,16 @@ class Plan:
         keys = [k for k, _ in self.grid]
         if len(set(keys)) != len(keys):
             raise CampaignError(f"--grid names a quantity twice: {', '.join(keys)}")
+        for k in keys:
+            # (a scenario that does not use it would fly the same flights at every grid point)
+            idle = [s for s in self.scenarios if not applies(k, s)]
+            if idle:
+                raise CampaignError(f"--grid {k}: the {' and '.join(idle)} scenario{'s' if len(idle) > 1 else ''} "
+                                    f"fl{'y' if len(idle) > 1 else 'ies'} no {k} (grid the scenarios it "
+                                    f"applies to on their own)")
+        if "detector" in self.dispersions and "failure" not in self.scenarios:
+            raise CampaignError("--detector applies to the failure scenario only (the healthy "
+                                "scenario always flies the detector; outer and inner start fault tolerant)")
         if self.n_flights > MAX_FLIGHTS:
             raise CampaignError(f"the campaign would fly {self.n_flights:.4g} flights, over the limit of "
                                 f"{MAX_FLIGHTS:,} (fewer --n, scenarios, rotors or grid points)")
