@@ -599,6 +599,47 @@ def test_a_dask_campaign_whose_every_worker_hangs_restarts_them():
     assert time.monotonic() - t0 < 40   # (the restart, not the flight's end)
 
 
+def test_a_dask_campaign_that_loses_its_scheduler_says_so_and_records_no_error(capfd):
+    """The scheduler gone mid-campaign: one CampaignError naming it (the
+    CLI's one-line exit 2), no flight recorded as an error for it, and the
+    Dask client's own error log kept off the terminal."""
+    pytest.importorskip("dask")
+    import logging
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.plan import CampaignError
+    from rotorloss.campaign.pool import run_dask
+    specs = [{"flight": i} for i in range(40)]
+    rows = []
+    level = logging.getLogger("distributed.client").level
+    cl = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        # (the client waits connect_timeout for the scheduler to come back: 30 s by default)
+        with pytest.raises(CampaignError, match="lost the Dask scheduler at tcp://"):
+            for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=60.0,
+                                              fn="tests.test_world_lanes:_worker_window", lanes=1,
+                                              connect_timeout=3.0):
+                rows.append((spec["flight"], err))
+                if len(rows) == 2:
+                    cl.close()
+    finally:
+        cl.close()
+    assert 2 <= len(rows) < 40 and all(err is None for _, err in rows), rows
+    assert logging.getLogger("distributed.client").level == level
+    assert "distributed.client - ERROR" not in capfd.readouterr().err
+
+
+def test_the_dask_client_s_error_log_is_off_while_a_campaign_flies():
+    """(A real scheduler killed under a campaign has the client log its
+    reconnection's traceback at ERROR: docs/world.md.)"""
+    import logging
+    from rotorloss.campaign.pool import _client_log_quiet
+    log = logging.getLogger("distributed.client")
+    before = log.level
+    with _client_log_quiet():
+        assert not log.isEnabledFor(logging.ERROR)
+    assert log.level == before
+
+
 def test_dask_in_batches_records_the_flight_that_broke_it():
     """The Dask path's batches on a real LocalCluster with worker processes:
     a flight that raises is its own error; a batch whose flight kills its

@@ -463,7 +463,7 @@ def _fly_remote(specs, fn_name=FLY, batch_name=FLY_BATCH):
     return _fly_specs(specs, _resolve(fn_name), _resolve(batch_name) if batch_name else None)
 
 
-def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None):
+def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None, connect_timeout=30.0):
     """Fly ``specs`` on the dask.distributed scheduler at ``address``.
 
     Flights go up to ``lanes`` to a task (``fn``, ``batch_fn`` and ``lanes``
@@ -477,56 +477,93 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
     on it (``KilledWorker``), or once its time limit passes (Dask cannot stop
     the running thread; it is cancelled), a task of several flights is
     submitted again one flight per task, and a single flight's is reported
-    as its error.
+    as its error.  A scheduler that is lost (and not back within
+    ``connect_timeout`` seconds, the client's own reconnection) is a
+    :class:`~rotorloss.campaign.plan.CampaignError`; no flight is recorded
+    for it.
     """
-    from dask.distributed import Client, wait as dwait
+    from dask.distributed import Client
     specs = list(specs)
     if not specs:
         return
+    with _client_log_quiet(), Client(address, timeout=connect_timeout) as client:
+        try:
+            yield from _dask_flights(client, specs, time_limit, fn, batch_fn, lanes)
+        except Exception as e:
+            if _connected(client):
+                raise
+            from .plan import CampaignError
+            raise CampaignError(f"lost the Dask scheduler at {address} ({type(e).__name__}); the flights "
+                                f"stored so far are kept, and --resume finishes the campaign") from None
+
+
+def _connected(client):
+    """Whether a Dask client still has its scheduler."""
+    return getattr(client, "status", None) == "running"
+
+
+@contextmanager
+def _client_log_quiet():
+    """The Dask client's own error log off while a campaign flies (a lost
+    scheduler is the campaign's one-line error, not the client's traceback)."""
+    import logging
+    log = logging.getLogger("distributed.client")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
+def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes):
+    """:func:`run_dask`'s flights on ``client``."""
+    from dask.distributed import wait as dwait
     pending = list(reversed(specs))
     alone = []
-    with Client(address, timeout=30) as client:
-        # the batches' size by the workers' own builds, not this client's
-        view = _ClusterView(client, lanes_fixed=lanes is not None)
-        batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes, view.first_lanes)
-        view.lanes_fixed = view.lanes_fixed or batch_fn is None   # (one flight a task: no lanes)
-        running = {}
-        while pending or alone or running:
-            # workers that joined since the last look share the work, in their own lanes
-            view.look(time.monotonic())
-            window, lanes = view.window(), view.lanes(lanes)
-            while (pending or alone) and len(running) < window:
-                batch = _next_batch(pending, alone, lanes, window, batchable)
-                key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
-                free = view.free()   # not to a worker that still runs a cancelled task
-                where = {} if free is None else {"workers": free, "allow_other_workers": True}
-                fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key, **where)
-                running[fut] = (batch, time.monotonic())
-            if not running:   # every worker holds a cancelled task: wait for one to come free
-                view.restart_held(time.monotonic(), time_limit)
-                time.sleep(view.every)
-                continue
-            deadline = min(t + time_limit for _, t in running.values())
-            try:
-                # (back within a look's time, to see the workers that join)
-                done, _ = dwait(list(running), return_when="FIRST_COMPLETED",
-                                timeout=max(0.05, min(deadline - time.monotonic(), view.every)))
-            except TimeoutError:
-                done = set()
-            now = time.monotonic()
-            for fut in list(running):
-                batch, t0 = running[fut]
-                if fut in done:
-                    del running[fut]
-                    try:
-                        results = fut.result()
-                    except Exception as e:  # KilledWorker, lost data, ...
-                        yield from _broken(batch, alone, _message(e), now - t0)
-                        continue
-                    yield from _batch_results(batch, [(k, r) for k, _, r in results],
-                                              [f for _, f, _ in results], now - t0)
-                elif now - t0 > time_limit:
-                    del running[fut]
-                    view.held(fut.key)   # (its thread runs on: its worker is sent nothing more)
-                    fut.cancel()
-                    yield from _broken(batch, alone, f"timed out after {time_limit:g} s", now - t0)
+    # the batches' size by the workers' own builds, not this client's
+    view = _ClusterView(client, lanes_fixed=lanes is not None)
+    batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes, view.first_lanes)
+    view.lanes_fixed = view.lanes_fixed or batch_fn is None   # (one flight a task: no lanes)
+    running = {}
+    while pending or alone or running:
+        # workers that joined since the last look share the work, in their own lanes
+        view.look(time.monotonic())
+        window, lanes = view.window(), view.lanes(lanes)
+        while (pending or alone) and len(running) < window:
+            batch = _next_batch(pending, alone, lanes, window, batchable)
+            key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
+            free = view.free()   # not to a worker that still runs a cancelled task
+            where = {} if free is None else {"workers": free, "allow_other_workers": True}
+            fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key, **where)
+            running[fut] = (batch, time.monotonic())
+        if not running:   # every worker holds a cancelled task: wait for one to come free
+            view.restart_held(time.monotonic(), time_limit)
+            time.sleep(view.every)
+            continue
+        deadline = min(t + time_limit for _, t in running.values())
+        try:
+            # (back within a look's time, to see the workers that join)
+            done, _ = dwait(list(running), return_when="FIRST_COMPLETED",
+                            timeout=max(0.05, min(deadline - time.monotonic(), view.every)))
+        except TimeoutError:
+            done = set()
+        now = time.monotonic()
+        for fut in list(running):
+            batch, t0 = running[fut]
+            if fut in done:
+                del running[fut]
+                try:
+                    results = fut.result()
+                except Exception as e:  # KilledWorker, lost data, ...
+                    if not _connected(client):
+                        raise   # (the scheduler lost: no flight's error)
+                    yield from _broken(batch, alone, _message(e), now - t0)
+                    continue
+                yield from _batch_results(batch, [(k, r) for k, _, r in results],
+                                          [f for _, f, _ in results], now - t0)
+            elif now - t0 > time_limit:
+                del running[fut]
+                view.held(fut.key)   # (its thread runs on: its worker is sent nothing more)
+                fut.cancel()
+                yield from _broken(batch, alone, f"timed out after {time_limit:g} s", now - t0)
