@@ -640,6 +640,33 @@ def test_the_dask_client_s_error_log_is_off_while_a_campaign_flies():
     assert log.level == before
 
 
+def test_a_dask_worker_that_flies_other_code_is_refused(tmp_path):
+    """A worker whose code is not the campaign's (here: its generated laws'
+    directory holds one file more) is refused with one CampaignError before
+    any of its rows is taken; a worker of the same code is not."""
+    pytest.importorskip("dask")
+    import shutil
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.plan import CampaignError
+    from rotorloss.campaign.pool import run_dask
+    from rotorloss.native import generated_dir
+    other = tmp_path / "generated"
+    shutil.copytree(generated_dir(), other)
+    (other / "NOTE.txt").write_text("one file more\n")
+    specs = [{"flight": i} for i in range(3)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      env={"ROTORLOSS_GENERATED_DIR": str(other)}) as cl:
+        rows = []
+        with pytest.raises(CampaignError, match="flies other code than this campaign"):
+            for item in run_dask(specs, cl.scheduler_address, time_limit=60.0,
+                                 fn="tests.test_world_lanes:_worker_window", lanes=1):
+                rows.append(item)
+        assert rows == []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        assert len(list(run_dask(specs, cl.scheduler_address, time_limit=60.0,
+                                 fn="tests.test_world_lanes:_worker_window", lanes=1))) == 3
+
+
 def test_dask_in_batches_records_the_flight_that_broke_it():
     """The Dask path's batches on a real LocalCluster with worker processes:
     a flight that raises is its own error; a batch whose flight kills its

@@ -457,10 +457,36 @@ def _world_lanes():
     return int(defines((CSRC_DIR / "world_plant.h").read_text())["RL_LANES"])
 
 
+_DIGEST = []
+
+
+def code_digest():
+    """SHA-256 of the code that flies a flight here: the package's sources,
+    presets and templates, and the generated laws (computed once per
+    process).  A Dask worker's must be the campaign's own (:func:`run_dask`)."""
+    if not _DIGEST:
+        import hashlib
+        from ..native import PACKAGE_DIR, generated_dir
+        h = hashlib.sha256()
+        for root in (PACKAGE_DIR, generated_dir()):
+            for f in sorted(root.rglob("*")):
+                if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+                    h.update(f.relative_to(root).as_posix().encode() + b"\0")
+                    h.update(f.read_bytes() + b"\0")
+        _DIGEST.append(h.hexdigest())
+    return _DIGEST[0]
+
+
 def _fly_remote(specs, fn_name=FLY, batch_name=FLY_BATCH):
-    """The Dask task: :func:`_fly_specs` of its flights (a flight's own error
-    comes back as a value, not as a task failure)."""
-    return _fly_specs(specs, _resolve(fn_name), _resolve(batch_name) if batch_name else None)
+    """The Dask task: (the worker's :func:`code_digest`, its address,
+    :func:`_fly_specs` of its flights; a flight's own error comes back as a
+    value, not as a task failure)."""
+    try:
+        from dask.distributed import get_worker
+        where = get_worker().address
+    except Exception:  # (not on a worker: called directly)
+        where = None
+    return code_digest(), where, _fly_specs(specs, _resolve(fn_name), _resolve(batch_name) if batch_name else None)
 
 
 def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None, connect_timeout=30.0):
@@ -519,6 +545,7 @@ def _client_log_quiet():
 def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes):
     """:func:`run_dask`'s flights on ``client``."""
     from dask.distributed import wait as dwait
+    ours = code_digest()
     pending = list(reversed(specs))
     alone = []
     # the batches' size by the workers' own builds, not this client's
@@ -554,12 +581,17 @@ def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes):
             if fut in done:
                 del running[fut]
                 try:
-                    results = fut.result()
+                    digest, where, results = fut.result()
                 except Exception as e:  # KilledWorker, lost data, ...
                     if not _connected(client):
                         raise   # (the scheduler lost: no flight's error)
                     yield from _broken(batch, alone, _message(e), now - t0)
                     continue
+                if digest != ours:   # (before any of its rows is stored)
+                    from .plan import CampaignError
+                    raise CampaignError(f"the Dask worker at {where} flies other code than this campaign "
+                                        f"(code digest {digest[:12]}, this campaign's {ours[:12]}): start the "
+                                        f"workers from the same rotorloss, e.g. with the same PYTHONPATH")
                 yield from _batch_results(batch, [(k, r) for k, _, r in results],
                                           [f for _, f, _ in results], now - t0)
             elif now - t0 > time_limit:
