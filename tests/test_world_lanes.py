@@ -462,6 +462,9 @@ class _Cluster:
             raise self.answers
         return dict(self.threads) if self.threads is not None else {w: 1 for w in self.answers}
 
+    def processing(self):
+        return {w: () for w in self.nthreads()}
+
     def run(self, fn, workers=None):
         assert getattr(self, "waited", 0) >= 1 or self.threads is not None, "asked before any worker had joined"
         if isinstance(self.answers, Exception):
@@ -665,6 +668,37 @@ def test_a_dask_worker_that_flies_other_code_is_refused(tmp_path):
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         assert len(list(run_dask(specs, cl.scheduler_address, time_limit=60.0,
                                  fn="tests.test_world_lanes:_worker_window", lanes=1))) == 3
+
+
+def test_a_dask_campaign_without_workers_is_refused_and_waits_for_them_without_timing_out():
+    """No worker within the wait: one CampaignError, no flight recorded.
+    Every worker gone mid-campaign and back later: the flights wait (their
+    time limits do not run without a worker; before, a flight sent to a
+    cluster without workers was stored as timed out)."""
+    pytest.importorskip("dask")
+    import threading
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.plan import CampaignError
+    from rotorloss.campaign.pool import run_dask
+    specs = [{"flight": i} for i in range(12)]
+    with LocalCluster(n_workers=0, processes=True, dashboard_address=None) as cl:
+        with pytest.raises(CampaignError, match="no Dask worker joined the scheduler"):
+            list(run_dask(specs, cl.scheduler_address, fn="tests.test_world_lanes:_worker_window", lanes=1,
+                          connect_timeout=2.0))
+    got = {}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        gone = threading.Timer(1.0, lambda: cl.scale(0))
+        back = threading.Timer(5.0, lambda: cl.scale(1))
+        gone.start()
+        back.start()
+        try:
+            for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=2.0,
+                                              fn="tests.test_world_lanes:_worker_window", lanes=1):
+                got[spec["flight"]] = err
+        finally:
+            gone.cancel()
+            back.cancel()
+    assert sorted(got) == list(range(12)) and all(err is None for err in got.values()), got
 
 
 def test_dask_in_batches_records_the_flight_that_broke_it():

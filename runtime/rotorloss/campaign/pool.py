@@ -316,6 +316,7 @@ class _ClusterView:
         self.asked = {}     # worker -> its lanes (None: no usable answer, or not asked)
         self.threads = {}   # worker -> its threads, at the last look
         self.stuck = {}     # key of a task cancelled past its time limit -> its worker
+        self.on_workers = set()  # keys the workers had at the last look (waiting ones not)
         self.held_at = None  # when the last one was held (or its workers restarted)
         self.looked = None
 
@@ -337,6 +338,7 @@ class _ClusterView:
         self.looked = time.monotonic() if now is None else now
         try:
             self.threads = dict(self.client.nthreads())
+            self.on_workers = {k for keys in self.client.processing().values() for k in keys}
         except Exception:  # the scheduler busy or gone: the last look stands
             return
         self._release()
@@ -401,11 +403,10 @@ class _ClusterView:
 
     def window(self):
         """Tasks in flight at a time: one per thread of the workers that hold
-        no cancelled task (at least one while none is held)."""
+        no cancelled task (none while no worker is there)."""
         free = self.free()
         threads = [n for w, n in self.threads.items() if free is None or w in free]
-        n = sum(t for t in threads if isinstance(t, int) and t > 0)
-        return n if free is not None else max(1, n)
+        return sum(t for t in threads if isinstance(t, int) and t > 0)
 
     def lanes(self, current):
         """The batches' size: the fewest lanes of the workers there now
@@ -503,7 +504,9 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
     on it (``KilledWorker``), or once its time limit passes (Dask cannot stop
     the running thread; it is cancelled), a task of several flights is
     submitted again one flight per task, and a single flight's is reported
-    as its error.  A scheduler that is lost (and not back within
+    as its error.  A task's time limit runs while a worker has it, not while
+    it waits for one; a cluster where no worker joins within
+    ``connect_timeout`` is refused.  A scheduler that is lost (and not back within
     ``connect_timeout`` seconds, the client's own reconnection) is a
     :class:`~rotorloss.campaign.plan.CampaignError`; no flight is recorded
     for it.
@@ -514,7 +517,7 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
         return
     with _client_log_quiet(), Client(address, timeout=connect_timeout) as client:
         try:
-            yield from _dask_flights(client, specs, time_limit, fn, batch_fn, lanes)
+            yield from _dask_flights(client, specs, time_limit, fn, batch_fn, lanes, connect_timeout)
         except Exception as e:
             if _connected(client):
                 raise
@@ -542,10 +545,16 @@ def _client_log_quiet():
         log.setLevel(level)
 
 
-def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes):
-    """:func:`run_dask`'s flights on ``client``."""
+def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes, wait_s=30.0):
+    """:func:`run_dask`'s flights on ``client`` (refused when no worker joins within ``wait_s``)."""
     from dask.distributed import wait as dwait
     ours = code_digest()
+    try:
+        client.wait_for_workers(1, timeout=wait_s)
+    except Exception:
+        from .plan import CampaignError
+        raise CampaignError(f"no Dask worker joined the scheduler at {client.scheduler.address} within "
+                            f"{wait_s:g} s: start one (dask worker ADDRESS) and run the campaign again") from None
     pending = list(reversed(specs))
     alone = []
     # the batches' size by the workers' own builds, not this client's
@@ -557,6 +566,10 @@ def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes):
         # workers that joined since the last look share the work, in their own lanes
         view.look(time.monotonic())
         window, lanes = view.window(), view.lanes(lanes)
+        for fut, (batch, t0) in running.items():
+            if fut.key not in view.on_workers and not fut.done():
+                # waiting for a worker (none there, or all held): its time limit has not begun
+                running[fut] = (batch, max(t0, view.looked))
         while (pending or alone) and len(running) < window:
             batch = _next_batch(pending, alone, lanes, window, batchable)
             key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
@@ -564,7 +577,7 @@ def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes):
             where = {} if free is None else {"workers": free, "allow_other_workers": True}
             fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key, **where)
             running[fut] = (batch, time.monotonic())
-        if not running:   # every worker holds a cancelled task: wait for one to come free
+        if not running:   # no worker there, or every one holds a cancelled task: wait
             view.restart_held(time.monotonic(), time_limit)
             time.sleep(view.every)
             continue
