@@ -617,7 +617,7 @@ def test_a_dask_campaign_that_loses_its_scheduler_says_so_and_records_no_error(c
     cl = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
     try:
         # (the client waits connect_timeout for the scheduler to come back: 30 s by default)
-        with pytest.raises(CampaignError, match="lost the Dask scheduler at tcp://"):
+        with pytest.raises(Exception) as raised:
             for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=60.0,
                                               fn="tests.test_world_lanes:_worker_window", lanes=1,
                                               connect_timeout=3.0):
@@ -626,6 +626,8 @@ def test_a_dask_campaign_that_loses_its_scheduler_says_so_and_records_no_error(c
                     cl.close()
     finally:
         cl.close()
+    assert isinstance(raised.value, CampaignError), raised.value
+    assert "lost the Dask scheduler at tcp://" in str(raised.value)
     assert 2 <= len(rows) < 40 and all(err is None for _, err in rows), rows
     assert logging.getLogger("distributed.client").level == level
     assert "distributed.client - ERROR" not in capfd.readouterr().err
