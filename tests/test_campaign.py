@@ -799,3 +799,18 @@ def test_a_replay_never_writes_over_its_campaign(tmp_path, capsys):
         assert _files(d) == before
     code = main(["simulate", "--replay", str(d), "--flight", "0", "--no-plots", "--out", str(tmp_path / "r")])
     assert code in (0, 3) and (tmp_path / "r" / "trajectory.csv").is_file()
+
+
+def test_outputs_a_killed_writer_left_are_removed_by_the_next(tmp_path):
+    """A process killed while it wrote the outputs leaves its staging
+    directory in DIR; the next writer of the campaign (here a --resume,
+    which holds the campaign's lock) removes it and leaves none of its own."""
+    d = tmp_path / "c"
+    run_campaign(small_plan(), d, progress=False, figures=False)
+    stale = d / ".outputs-killed"
+    stale.mkdir()
+    (stale / "flights.csv").write_text("half a file")
+    before = csv_text(d)
+    run_campaign(None, d, resume=True, progress=False, figures=False)
+    assert not any(p.name.startswith(".outputs-") for p in d.iterdir())
+    assert csv_text(d) == before

@@ -116,12 +116,21 @@ def write_figures(plan, rows, summary, directory: Path):
     return written
 
 
+STAGING_PREFIX = ".outputs-"
+
+
 def write_outputs(out, plan, flights, figures=True):
-    """Write the campaign's outputs into ``out`` (atomically); returns the summary."""
+    """Write the campaign's outputs into ``out`` (atomically); returns the summary.
+
+    The caller holds the campaign (its store's lock): a staging directory
+    left in ``out`` by a process killed while it wrote is removed first."""
     out = Path(out)
+    for stale in out.glob(STAGING_PREFIX + "*"):
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
     rows = analysis_rows(flights)
     summary = build_summary(plan, rows)
-    tmp = Path(tempfile.mkdtemp(prefix=".outputs-", dir=out))
+    tmp = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
     try:
         write_csv(rows, plan.columns(), tmp / "flights.csv")
         if figures:
