@@ -114,6 +114,20 @@ def test_world_keys_at_their_documented_ends(key):
             Simulator._check_world({key: bad})
 
 
+def test_a_world_seed_is_taken_exactly_or_refused():
+    """An integer seed is the seed written, beyond 2**53 too (it used to pass
+    through a float: 2**53 + 1 flew as 2**53); a float one only where every
+    integer is a float; fractions and negatives refused."""
+    big = 2 ** 53 + 1
+    assert Simulator._check_world({"seed": big})["seed"] == big
+    assert Simulator._check_world({"seed": 2 ** 63 - 1})["seed"] == 2 ** 63 - 1
+    assert Simulator._check_world({"seed": 12.0})["seed"] == 12
+    for bad, message in ((2.0 ** 53, "a float beyond 2\\*\\*53"), (1.5, "whole number"), (-1, "outside"),
+                         (2 ** 63, "outside"), (True, "must be a number")):
+        with pytest.raises(ConfigError, match=message):
+            Simulator._check_world({"seed": bad})
+
+
 def test_flight_statuses(case):
     """A flight that tilts past the limit ends lost_control; one that hits the ground, crashed."""
     full = Simulator(case, inner="full")

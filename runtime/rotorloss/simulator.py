@@ -125,6 +125,25 @@ def _finite(name, value, lo=None, hi=None):
     return v
 
 
+def _whole(name, value, lo, hi):
+    """A whole number within [lo, hi], exactly: an integer as given (never
+    through a float, which would round one above 2**53), or a float that is
+    a whole number no larger than 2**53 (where every integer is a float)."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        v = int(value)
+    else:
+        f = _finite(name, value)
+        if f != int(f):
+            raise ConfigError(f"{name} must be a whole number, got {value!r}")
+        if abs(f) >= 2 ** 53:
+            raise ConfigError(f"{name} = {value!r} is a float beyond 2**53, where it may not be the "
+                              f"number written: give it as an integer")
+        v = int(f)
+    if not lo <= v <= hi:
+        raise ConfigError(f"{name} = {v} is outside [{lo}, {hi}]")
+    return v
+
+
 def _vector(name, value, n):
     try:
         a = np.asarray(value, dtype=float)
@@ -240,11 +259,10 @@ class Simulator:
             if k == "gyro_bias" and not np.isscalar(v):
                 out[k] = [_finite(f"world.{k}", x, -hi, hi) for x in _vector(f"world.{k}", v, 3)]
                 continue
-            out[k] = _finite(f"world.{k}", v, lo, hi)
             if k in ("latency_samples", "seed"):
-                if out[k] != int(out[k]):
-                    raise ConfigError(f"world.{k} must be a whole number, got {v!r}")
-                out[k] = int(out[k])
+                out[k] = _whole(f"world.{k}", v, lo, hi)
+                continue
+            out[k] = _finite(f"world.{k}", v, lo, hi)
         return out
 
     def run(self, duration, x0=None, refs=(0.0, 0.0, None), outer=None, check_ground=True, f0=None,
