@@ -814,3 +814,39 @@ def test_outputs_a_killed_writer_left_are_removed_by_the_next(tmp_path):
     run_campaign(None, d, resume=True, progress=False, figures=False)
     assert not any(p.name.startswith(".outputs-") for p in d.iterdir())
     assert csv_text(d) == before
+
+
+@pytest.mark.parametrize("scenario", ["failure", "outer", "inner", "healthy"])
+def test_every_histogram_names_a_metric_its_flights_have(scenario):
+    """The metric histograms draw what a campaign flight of the scenario
+    returns (a name it does not return was a panel silently missing)."""
+    from rotorloss.campaign.flight import fly
+    from rotorloss.campaign.outputs import FIGURE_METRICS
+    p = Plan(scenarios=[scenario], rotors=[1], n=1, seed=7, duration=12.0, dispersions=dsp.load("tolerance10"))
+    metrics = fly(p.spec(0))["metrics"]
+    assert [m for m in FIGURE_METRICS[scenario] if m not in metrics] == []
+
+
+def test_the_campaign_help_names_every_preset(capsys):
+    from rotorloss import cli
+    from rotorloss.campaign.dispersions import PRESET_DIR
+    with pytest.raises(SystemExit):
+        cli.main(["campaign", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for f in PRESET_DIR.glob("*.toml"):
+        assert f.stem in text
+
+
+def test_a_campaign_where_nothing_tells_the_outcomes_apart_says_so(capsys):
+    from rotorloss.campaign.cli import _print
+    zero = [{"quantity": q, "mutual_information_bits": 0.0} for q in ("IR", "Ixx", "Izz")]
+    summary = {"campaign": {"stored": 4, "flights": 4, "errors": 0},
+               "success": {"failure": {"1": {"rate": 1.0, "n": 4, "wilson95": [0.5, 1.0]}}},
+               "ranking": {"failure": zero}}
+    _print(summary, "DIR")
+    out = capsys.readouterr().out
+    assert "nothing measurable" in out and "IR (0.000 bit)" not in out
+    summary["ranking"]["failure"] = [{"quantity": "m", "mutual_information_bits": 0.057}] + zero
+    _print(summary, "DIR")
+    out = capsys.readouterr().out
+    assert "matters most: m (0.057 bit)" in out and "IR" not in out

@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 
 from ..cliargs import positive_arg, text_arg, whole_arg
-from .dispersions import load, parse_grid
+from .dispersions import PRESET_DIR, load, parse_grid
 from ..outer_design import CONTROLLERS
 from .plan import ROTORS, SCENARIOS, CampaignError, Plan, vehicle_mapping
 
@@ -35,7 +35,8 @@ def register(subparsers):
                    help="flights per failed rotor and scenario (with --grid: per grid point; "
                         f"default {DEFAULTS['n']}, with --grid 1)")
     p.add_argument("--dispersions", metavar="FILE|PRESET", type=text_arg("--dispersions"),
-                   help="dispersion TOML file or preset: tolerance10, tolerance20, ideal "
+                   help="dispersion TOML file or preset: "
+                        f"{', '.join(sorted(f.stem for f in PRESET_DIR.glob('*.toml')))} "
                         f"(default {DEFAULTS['dispersions']})")
     p.add_argument("--grid", action="append", metavar="KEY=LO:HI:N",
                    help="fly a map over KEY instead of drawing it (repeatable)")
@@ -158,10 +159,13 @@ def _print(summary, out):
             lo, hi = e["wilson95"]
             cells.append(f"rotor {j}: {rate} of {e['n']} [{100 * lo:.1f}, {100 * hi:.1f}]")
         print(f"  {s:<8} " + "; ".join(cells))
-        top = summary["ranking"].get(s, [])[:3]
+        top = [e for e in summary["ranking"].get(s, [])[:3] if e["mutual_information_bits"] > 0]
         if top:
             print("           matters most: " + ", ".join(
                 f"{e['quantity']} ({e['mutual_information_bits']:.3f} bit)" for e in top))
+        elif summary["ranking"].get(s):
+            print("           matters most: nothing measurable (no drawn quantity tells the "
+                  "unsuccessful flights apart)")
 
 
 def main(argv=None):

@@ -83,7 +83,7 @@ def top_two(rows, ranking, scenario, path):
     ax.set_xlabel(kx)
     ax.set_ylabel(ky)
     ax.legend()
-    ax.set_title(f"{scenario}: the two quantities with the most information on the outcome")
+    ax.set_title(f"{scenario}: the two quantities with the most\ninformation on the outcome", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     return True

@@ -87,11 +87,11 @@ def build_summary(plan, rows):
 
 FIGURE_METRICS = {
     "healthy": ("max_tilt", "largest_distance_from_target_m", "min_altitude_m", "duration_flown_s"),
-    "failure": ("final_position_error_m", "max_tilt_after_failure_rad", "altitude_lost_m",
-                "largest_distance_from_target_m", "time_to_recover_s", "time_to_spin_up_s",
+    "failure": ("final_position_error_m", "max_tilt_after_failure_rad", "drop_below_failure_altitude_m",
+                "largest_distance_from_target_m", "max_position_error_last_10s_m", "max_speed_last_10s_mps",
                 "min_altitude_m", "duration_flown_s"),
     "outer": ("max_position_error_last_10s_m", "final_position_error_m", "max_tilt",
-              "largest_distance_from_target_m", "settling_time_0.05m_s", "min_altitude_m",
+              "largest_distance_from_target_m", "max_speed_last_10s_mps", "min_altitude_m",
               "duration_flown_s"),
     "inner": ("max_abs_last_5s.phi", "max_abs_last_5s.theta", "max_abs_last_5s.r_minus_r_bar",
               "settling_time_s.phi_1e-3", "settling_time_s.r_1e-2", "max_tilt", "duration_flown_s"),
