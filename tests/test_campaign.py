@@ -849,4 +849,4 @@ def test_a_campaign_where_nothing_tells_the_outcomes_apart_says_so(capsys):
     summary["ranking"]["failure"] = [{"quantity": "m", "mutual_information_bits": 0.057}] + zero
     _print(summary, "DIR")
     out = capsys.readouterr().out
-    assert "matters most: m (0.057 bit)" in out and "IR" not in out
+    assert "matters most: m (0.057 bit)\n" in out and "IR (" not in out
