@@ -850,3 +850,30 @@ def test_a_campaign_where_nothing_tells_the_outcomes_apart_says_so(capsys):
     _print(summary, "DIR")
     out = capsys.readouterr().out
     assert "matters most: m (0.057 bit)\n" in out and "IR (" not in out
+
+
+def test_mutual_information_against_its_closed_forms():
+    """The ranking's measure, against values worked out by hand: an outcome
+    that the quantity decides (1 bit, less the Miller-Madow bias of 10 bins
+    and 2 outcomes over n flights, 9 / (2 n ln 2)), one the quantity cannot
+    tell apart (every bin half and half: 0), and one outcome only (0 and 0,
+    not the rounding of log2(1): it once ranked 3e-16 bit as "matters most",
+    with 2.0 of the outcome's entropy)."""
+    import math
+    from rotorloss.campaign.analysis import mutual_information, rank_quantities
+    n = 1000
+    x = np.arange(n, dtype=float)
+    decided = (x >= n / 2).astype(int)
+    mi, hs = mutual_information(x, decided)
+    assert hs == pytest.approx(1.0, abs=1e-12)
+    assert mi == pytest.approx(1.0 - 9 / (2 * n * math.log(2)), abs=1e-12)
+    alternating = (np.arange(n) % 2).astype(int)        # 50 of each outcome in every bin of 100
+    assert mutual_information(x, alternating) == (0.0, pytest.approx(1.0, abs=1e-12))
+    assert mutual_information(x, np.ones(n, dtype=int)) == (0.0, 0.0)
+    rows = [{"success": bool(d), "drawn": {"a": float(i % 7), "b": float(i)}} for i, d in enumerate(decided)]
+    ranked = rank_quantities(rows, ["a", "b"])
+    assert [e["quantity"] for e in ranked] == ["b", "a"]
+    assert all(0.0 <= e["fraction_of_outcome_entropy"] <= 1.0 for e in ranked)
+    same = [{"success": True, "drawn": r["drawn"]} for r in rows]
+    assert all(e["mutual_information_bits"] == 0.0 and e["fraction_of_outcome_entropy"] == 0.0
+               for e in rank_quantities(same, ["a", "b"]))

@@ -95,6 +95,11 @@ def test_a_scalar_gyro_bias_is_drawn_per_axis_within_its_bound(case):
     assert np.all(np.abs(biases) <= 0.01)
     assert biases.min() < 0 < biases.max()
     assert np.all(np.ptp(biases, axis=1) > 0)        # not one value for the three axes
+    # a campaign's flights.csv gives each flight's bias per axis: the one its world applied
+    from rotorloss.campaign.outputs import GYRO_COLUMNS, _drawn
+    for seed, applied in enumerate(biases):
+        row = _drawn({"drawn": {}, "world": {"gyro_bias": 0.01, "seed": seed}})
+        np.testing.assert_allclose([row[c] for c in GYRO_COLUMNS], applied, atol=1e-15)
 
 
 # docs/guarantees.md, --world FILE: (low, high) per key

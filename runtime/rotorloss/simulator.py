@@ -125,6 +125,12 @@ def _finite(name, value, lo=None, hi=None):
     return v
 
 
+def gyro_bias_axes(bound, seed):
+    """A flight's constant gyro bias (p, q, r) for the world key ``gyro_bias``
+    = ``bound``: uniform within +-bound per axis, from the world's seed."""
+    return np.random.default_rng(seed).uniform(-bound, bound, 3) if bound else np.zeros(3)
+
+
 def _whole(name, value, lo, hi):
     """A whole number within [lo, hi], exactly: an integer as given (never
     through a float, which would round one above 2**53), or a float that is
@@ -373,10 +379,7 @@ class Simulator:
         W.latency_samples = wd.get("latency_samples", 0)
         W.seed = wd.get("seed", 0)
         gb = wd.get("gyro_bias", 0.0)
-        if np.isscalar(gb):
-            # a per-flight constant bias, uniform within +-gyro_bias per axis
-            gb = np.random.default_rng(W.seed).uniform(-gb, gb, 3) if gb else np.zeros(3)
-        W.gyro_bias[:] = list(gb)
+        W.gyro_bias[:] = list(gyro_bias_axes(gb, W.seed) if np.isscalar(gb) else gb)
         # The motors start at the true vehicle's hover (failure and healthy
         # flights) or at the design's equilibrium allocation (outer and inner
         # flights, fault tolerant from the start).  The controller's thrust

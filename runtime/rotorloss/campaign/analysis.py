@@ -49,6 +49,8 @@ def mutual_information(x, s, n_bins=10):
     np.add.at(joint, (bins, s), 1)
     p = joint / n
     px, ps = p.sum(1, keepdims=True), p.sum(0, keepdims=True)
+    if np.count_nonzero(ps) < 2:
+        return 0.0, 0.0   # one outcome only: nothing to tell apart (not the rounding of log2(1))
     nz = p > 0
     mi = float(np.sum(p[nz] * np.log2(p[nz] / (px @ ps)[nz])))
     # Miller-Madow: E[plug-in] - I ~ (Bx - 1)(Bs - 1) / (2 n ln 2)
@@ -74,7 +76,7 @@ def rank_quantities(rows, keys, n_bins=10):
         x = np.array([r["drawn"][k] for r in rows], dtype=float)
         mi, hs = mutual_information(x, s, n_bins)
         out.append({"quantity": k, "mutual_information_bits": mi,
-                    "fraction_of_outcome_entropy": mi / hs if hs > 0 else 0.0})
+                    "fraction_of_outcome_entropy": min(1.0, mi / hs) if hs > 0 else 0.0})
     out.sort(key=lambda e: (-e["mutual_information_bits"], e["quantity"]))
     return out
 

@@ -159,7 +159,7 @@ def _print(summary, out):
             lo, hi = e["wilson95"]
             cells.append(f"rotor {j}: {rate} of {e['n']} [{100 * lo:.1f}, {100 * hi:.1f}]")
         print(f"  {s:<8} " + "; ".join(cells))
-        top = [e for e in summary["ranking"].get(s, [])[:3] if e["mutual_information_bits"] > 0]
+        top = [e for e in summary["ranking"].get(s, [])[:3] if round(e["mutual_information_bits"], 3) > 0]
         if top:
             print("           matters most: " + ", ".join(
                 f"{e['quantity']} ({e['mutual_information_bits']:.3f} bit)" for e in top))

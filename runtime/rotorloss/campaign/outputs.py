@@ -19,6 +19,28 @@ from .flight import REPORTED, SUCCESS_CRITERIA
 HEAD = ("flight", "seed", "scenario", "rotor", "status", "success")
 
 
+GYRO_COLUMNS = ("gyro_bias_p", "gyro_bias_q", "gyro_bias_r")
+
+
+def _drawn(spec):
+    """A flight's drawn values, with the gyro bias per axis its world drew
+    from the bound ``gyro_bias`` (simulator.gyro_bias_axes: the same draw)."""
+    drawn = dict(spec["drawn"])
+    world = spec.get("world", {})
+    bound = world.get("gyro_bias", 0.0)
+    if isinstance(bound, (int, float)) and not isinstance(bound, bool) and "seed" in world:
+        from ..simulator import gyro_bias_axes
+        drawn.update(zip(GYRO_COLUMNS, (float(b) for b in gyro_bias_axes(bound, world["seed"]))))
+    return drawn
+
+
+def drawn_columns(plan, rows):
+    """The plan's drawn columns, and the gyro bias per axis when a flight had one."""
+    biased = rows and all(c in r["drawn"] for r in rows for c in GYRO_COLUMNS) and \
+        any(r["drawn"][c] != 0.0 for r in rows for c in GYRO_COLUMNS)
+    return [*plan.columns(), *(GYRO_COLUMNS if biased else ())]
+
+
 def analysis_rows(flights):
     """Stored flights -> flat rows (flight, scenario, rotor, status, success, drawn, metrics, ...)."""
     rows = []
@@ -26,7 +48,7 @@ def analysis_rows(flights):
         spec = f["spec"]
         rows.append({"flight": f["flight"], "seed": spec["seed"], "scenario": spec["scenario"],
                      "rotor": spec["rotor"], "status": f["status"], "success": f["success"],
-                     "drawn": spec["drawn"], "metrics": f["result"].get("metrics", {}),
+                     "drawn": _drawn(spec), "metrics": f["result"].get("metrics", {}),
                      "reported": {k: f["result"][k] for k in REPORTED if k in f["result"]},
                      "error": f["error"]})
     return rows
@@ -77,7 +99,7 @@ def build_summary(plan, rows):
     for s in plan.scenarios:
         mine = [r for r in flown if r["scenario"] == s]
         summary["metrics"][s] = an.percentiles(mine, metric_names(mine))
-        summary["ranking"][s] = an.rank_quantities(mine, plan.columns())
+        summary["ranking"][s] = an.rank_quantities(mine, drawn_columns(plan, rows))
         summary["worst_flights"][s] = an.worst_flights([r for r in rows if r["scenario"] == s], s)
     if plan.grid:
         summary["grid"] = {s: an.grid_feasibility([r for r in rows if r["scenario"] == s], plan.grid)
@@ -104,7 +126,7 @@ def write_figures(plan, rows, summary, directory: Path):
         mine = [r for r in rows if r["scenario"] == s and r["status"] != "error"]
         if not mine:
             continue
-        if fg.success_vs_quantities(mine, plan.columns(), s, directory / f"success_vs_quantities_{s}"):
+        if fg.success_vs_quantities(mine, drawn_columns(plan, rows), s, directory / f"success_vs_quantities_{s}"):
             written.append(f"success_vs_quantities_{s}")
         if fg.top_two(mine, summary["ranking"][s], s, directory / f"top_two_{s}"):
             written.append(f"top_two_{s}")
@@ -132,7 +154,7 @@ def write_outputs(out, plan, flights, figures=True):
     summary = build_summary(plan, rows)
     tmp = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
     try:
-        write_csv(rows, plan.columns(), tmp / "flights.csv")
+        write_csv(rows, drawn_columns(plan, rows), tmp / "flights.csv")
         if figures:
             (tmp / "figures").mkdir()
             summary["figures"] = write_figures(plan, rows, summary, tmp / "figures")
