@@ -877,3 +877,24 @@ def test_mutual_information_against_its_closed_forms():
     same = [{"success": True, "drawn": r["drawn"]} for r in rows]
     assert all(e["mutual_information_bits"] == 0.0 and e["fraction_of_outcome_entropy"] == 0.0
                for e in rank_quantities(same, ["a", "b"]))
+
+
+def test_a_grid_campaign_maps_its_points_and_draws_the_sizing_rule(tmp_path):
+    """Every grid point's cell counts its own flights (checked against
+    flights.csv), and a grid over f_max carries the rule 2 f_max >= m g of
+    the design vehicle (0.5 kg: 2.4525 N) into summary.json and its map."""
+    import csv as _csv
+    grid = [("f_max", [3.0, 5.0]), ("rate_limit", [30.0, 50.0])]
+    plan = small_plan(rotors=[1], n=2, grid=grid)
+    d = tmp_path / "g"
+    summary = run_campaign(plan, d, progress=False, figures=True)
+    rows = list(_csv.DictReader((d / "flights.csv").open()))
+    cells = summary["grid"]["outer"]
+    assert len(cells) == 4
+    for c in cells:
+        mine = [r for r in rows if float(r["f_max"]) == c["point"]["f_max"]
+                and float(r["rate_limit"]) == c["point"]["rate_limit"]]
+        assert c["n"] == len(mine) == 2
+        assert c["successes"] == sum(int(r["success"]) for r in mine)
+    assert summary["grid_rule"]["f_max_hover_N"] == pytest.approx(0.5 * 9.81 / 2, rel=1e-12)
+    assert (d / "figures" / "feasibility_outer.png").stat().st_size > 0

@@ -11,6 +11,17 @@ import numpy as np
 from .analysis import equal_count_bins, varying, wilson
 
 
+def _label(key):
+    """A quantity with its unit, from the vehicle's and the dispersions' tables."""
+    from ..vehicle import PARAMETER_TABLE
+    from .dispersions import SCENARIO_KEYS, WORLD_KEYS
+    unit = (PARAMETER_TABLE[key].unit if key in PARAMETER_TABLE else
+            WORLD_KEYS[key][1] if key in WORLD_KEYS else
+            SCENARIO_KEYS[key][1] if key in SCENARIO_KEYS else
+            "rad/s" if key.startswith("gyro_bias_") else "")
+    return f"{key} ({unit})" if unit else key
+
+
 def _plt():
     import matplotlib
     matplotlib.use("Agg")
@@ -58,7 +69,7 @@ def success_vs_quantities(rows, keys, scenario, path, n_bins=8):
             hi.append(max(0.0, w[1] - m / n))
         a.errorbar(centres, rate, yerr=[lo, hi], fmt="o-", ms=3, capsize=2)
         a.set_ylim(-0.05, 1.05)
-        a.set_xlabel(k)
+        a.set_xlabel(_label(k))
         a.set_ylabel("success rate")
         a.grid(alpha=0.3)
     fig.suptitle(f"{scenario}: success against each dispersed quantity (Wilson 95 %)")
@@ -80,8 +91,8 @@ def top_two(rows, ranking, scenario, path):
         if pts:
             p = np.array(pts, dtype=float)
             ax.scatter(p[:, 0], p[:, 1], s=8, c=colour, label=f"{label} ({len(pts)})", alpha=0.7)
-    ax.set_xlabel(kx)
-    ax.set_ylabel(ky)
+    ax.set_xlabel(_label(kx))
+    ax.set_ylabel(_label(ky))
     ax.legend()
     ax.set_title(f"{scenario}: the two quantities with the most\ninformation on the outcome", fontsize=10)
     fig.tight_layout()
@@ -105,9 +116,12 @@ def histograms(rows, metrics, scenario, path):
     return True
 
 
-def feasibility_map(cells, grid, scenario, path):
+def feasibility_map(cells, grid, scenario, path, rotors=(1, 2, 3, 4), pair_hover=None):
     """Success rate over the grid: a heat map for two grid quantities (rates
-    pooled over any further ones), a line with Wilson bars for one."""
+    pooled over any further ones), a line with Wilson bars for one.  With
+    f_max on the grid and ``pair_hover`` (m g / 2 of the design vehicle),
+    the sizing rule is drawn where it lies: the two working rotors of a
+    failure must at least hold the vehicle, 2 f_max >= m g."""
     plt = _plt()
     keys = [k for k, _ in grid]
     fig, ax = plt.subplots(figsize=(6.5, 5))
@@ -117,7 +131,7 @@ def feasibility_map(cells, grid, scenario, path):
         r = [c["rate"] for c in cells]
         ax.errorbar(x, r, yerr=[[max(0.0, c["rate"] - c["wilson95"][0]) for c in cells],
                                 [max(0.0, c["wilson95"][1] - c["rate"]) for c in cells]], fmt="o-", capsize=2)
-        ax.set_xlabel(k)
+        ax.set_xlabel(_label(k))
         ax.set_ylabel("success rate")
         ax.set_ylim(-0.05, 1.05)
     else:
@@ -133,9 +147,15 @@ def feasibility_map(cells, grid, scenario, path):
         im = ax.imshow(rate, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn",
                        extent=(vx[0] - dx, vx[-1] + dx, vy[0] - dy, vy[-1] + dy))
         fig.colorbar(im, ax=ax, label="success rate")
-        ax.set_xlabel(kx)
-        ax.set_ylabel(ky)
-    ax.set_title(f"{scenario}: feasibility map (all failed rotors)")
+        ax.set_xlabel(_label(kx))
+        ax.set_ylabel(_label(ky))
+    if pair_hover is not None and "f_max" in keys[:2]:
+        draw = ax.axvline if keys[0] == "f_max" else ax.axhline
+        draw(pair_hover, color="k", ls="--", lw=1.2,
+             label=f"2 f_max = m g: f_max = {pair_hover:.3g} N (the working pair holds the weight)")
+        ax.legend(loc="best", fontsize=8)
+    which = f"rotor {rotors[0]}" if len(rotors) == 1 else f"rotors {', '.join(map(str, rotors))} pooled"
+    ax.set_title(f"{scenario}: feasibility map ({which})", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     return True

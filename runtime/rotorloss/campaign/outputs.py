@@ -104,6 +104,12 @@ def build_summary(plan, rows):
     if plan.grid:
         summary["grid"] = {s: an.grid_feasibility([r for r in rows if r["scenario"] == s], plan.grid)
                            for s in plan.scenarios}
+        if "f_max" in plan.grid_keys:
+            d = plan.design
+            summary["grid_rule"] = {
+                "rule": "2 f_max >= m g: the working pair of a failure holds the weight "
+                        "(m and g of the design vehicle)",
+                "f_max_hover_N": d["m"] * d["g"] / 2}
     return summary
 
 
@@ -133,7 +139,8 @@ def write_figures(plan, rows, summary, directory: Path):
         if fg.histograms(mine, FIGURE_METRICS[s], s, directory / f"metrics_{s}"):
             written.append(f"metrics_{s}")
         if plan.grid and summary["grid"][s]:
-            fg.feasibility_map(summary["grid"][s], plan.grid, s, directory / f"feasibility_{s}")
+            fg.feasibility_map(summary["grid"][s], plan.grid, s, directory / f"feasibility_{s}",
+                               rotors=list(plan.rotors), pair_hover=summary.get("grid_rule", {}).get("f_max_hover_N"))
             written.append(f"feasibility_{s}")
     return written
 
