@@ -2,6 +2,7 @@
 resume after kill -9, error flights, refused dispersion files, replay."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -494,8 +495,11 @@ def test_resume_compares_only_the_options_given(tmp_path):
     assert p.returncode == 2 and p.stderr.rstrip().endswith("in --duration (stored 2.0, given 3.0)")
     v = out.parent / "kr.toml"
     v.write_text('extends = "paper"\nname = "paper"\nkr = 0.0061\n')
+    p = resume("--vehicle", str(v))
+    assert p.returncode == 2 and p.stderr.rstrip().endswith("in --vehicle (kr)"), p.stderr
+    # (this campaign is outer only: --detector does not apply to it, and says so)
     p = resume("--vehicle", str(v), "--detector")
-    assert p.returncode == 2 and p.stderr.rstrip().endswith("in --detector, --vehicle (kr)"), p.stderr
+    assert p.returncode == 2 and "--detector applies to the failure scenario only" in p.stderr, p.stderr
 
 
 def test_a_new_campaigns_directory_is_checked_before_its_flights(tmp_path):
@@ -525,6 +529,13 @@ def test_resume_with_the_stored_dispersions_needs_no_detector_option(tmp_path):
         assert p.returncode == 0, (opts, p.stderr)
     p = resume("--dispersions", "tolerance10")
     assert p.returncode == 2 and "dispersions" in p.stderr and "detector" not in p.stderr, p.stderr
+    # a failure campaign flown without the detector: --detector is the difference, named as typed
+    plain = tmp_path / "plain"
+    run_campaign(dataclasses.replace(plan, dispersions=dsp.load("ideal")), plain, workers=1, progress=False,
+                 figures=False)
+    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures", "--out", str(plain),
+                        "--detector"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.rstrip().endswith("in --detector"), p.stderr
 
 
 def test_a_campaign_database_damaged_inside_or_with_a_bad_plan_is_refused_unchanged(tmp_path):
