@@ -298,17 +298,26 @@ def test_a_campaign_resumes_and_replays_only_in_its_own_world(tmp_path, capfd):
     run_campaign(plan, out, workers=1, progress=False, figures=False)
     with Store(out) as st:
         stored = st.plan_json()
-    assert stored["world"] == {"motors": "exact", "max_step_s": 1e-3}
-    del stored["world"]                                       # as the builds before stored it
-    with sqlite3.connect(out / "campaign.sqlite") as c:
-        c.execute("UPDATE meta SET value = ? WHERE key = 'plan'", (json.dumps(stored),))
-    p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures", "--out", str(out)],
-                       cwd=ROOT, capture_output=True, text=True)
-    assert p.returncode == 2 and p.stderr.count("\n") == 1
-    assert "another world (motors staircase, RK4 steps of at most 0.5 ms)" in p.stderr
-    capfd.readouterr()
-    replay(out, 0)
-    assert "flown in another world" in capfd.readouterr().err
+    assert stored["world"] == {"motors": "exact", "max_step_s": 1e-3, "thrust_model": "design"}
+    # the builds before 817e9e0 stored no thrust_model: their world seeded the
+    # controller's thrust model with the true vehicle's hover; before dfdd0f6, no world
+    for older, said in (({"motors": "exact", "max_step_s": 1e-3},
+                         "another world (motors exact, RK4 steps of at most 1 ms, the controller's "
+                         "thrust model started at the true vehicle's hover)"),
+                        (None, "another world (motors staircase, RK4 steps of at most 0.5 ms")):
+        if older is None:
+            del stored["world"]
+        else:
+            stored["world"] = older
+        with sqlite3.connect(out / "campaign.sqlite") as c:
+            c.execute("UPDATE meta SET value = ? WHERE key = 'plan'", (json.dumps(stored),))
+        p = subprocess.run([PY, "-m", "rotorloss.campaign", "--resume", "--quiet", "--no-figures", "--out",
+                            str(out)], cwd=ROOT, capture_output=True, text=True)
+        assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+        assert said in p.stderr, p.stderr
+        capfd.readouterr()
+        replay(out, 0)
+        assert "flown in another world" in capfd.readouterr().err
 
 
 def test_a_campaign_resumes_and_replays_only_with_its_own_controller(tmp_path, capfd):
@@ -497,9 +506,8 @@ def test_resume_compares_only_the_options_given(tmp_path):
     v.write_text('extends = "paper"\nname = "paper"\nkr = 0.0061\n')
     p = resume("--vehicle", str(v))
     assert p.returncode == 2 and p.stderr.rstrip().endswith("in --vehicle (kr)"), p.stderr
-    # (this campaign is outer only: --detector does not apply to it, and says so)
     p = resume("--vehicle", str(v), "--detector")
-    assert p.returncode == 2 and "--detector applies to the failure scenario only" in p.stderr, p.stderr
+    assert p.returncode == 2 and p.stderr.rstrip().endswith("in --detector, --vehicle (kr)"), p.stderr
 
 
 def test_a_new_campaigns_directory_is_checked_before_its_flights(tmp_path):
@@ -909,3 +917,21 @@ def test_a_grid_campaign_maps_its_points_and_draws_the_sizing_rule(tmp_path):
         assert c["successes"] == sum(int(r["success"]) for r in mine)
     assert summary["grid_rule"]["f_max_hover_N"] == pytest.approx(0.5 * 9.81 / 2, rel=1e-12)
     assert (d / "figures" / "feasibility_outer.png").stat().st_size > 0
+
+
+def test_a_campaign_stored_before_the_idle_option_refusals_is_resumed_and_replayed(tmp_path):
+    """The grid and --detector refusals judge new campaigns only: a stored
+    plan with --detector and no failure scenario (as older builds stored
+    them) is read, resumed and replayed."""
+    from rotorloss.campaign.runner import open_campaign
+    plan = small_plan(n=1, dispersions={**dsp.parse(SMALL),
+                                        "detector": dsp.Dispersion("scenario", "detector", "constant", (1,))})
+    with pytest.raises(CampaignError, match="--detector applies to the failure scenario only"):
+        run_campaign(plan, tmp_path / "new", progress=False, figures=False)
+    out = tmp_path / "old"
+    store, _ = open_campaign(plan, out)   # (stored as before the refusal)
+    store.close()
+    run_campaign(None, out, resume=True, progress=False, figures=False)
+    p = subprocess.run([PY, "-m", "rotorloss.cli", "simulate", "--replay", str(out), "--flight", "0",
+                        "--no-plots", "--out", str(tmp_path / "replay")], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr

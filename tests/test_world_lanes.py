@@ -638,11 +638,13 @@ def test_the_dask_client_s_error_log_is_off_while_a_campaign_flies():
     reconnection's traceback at ERROR: docs/world.md.)"""
     import logging
     from rotorloss.campaign.pool import _client_log_quiet
-    log = logging.getLogger("distributed.client")
-    before = log.level
-    with _client_log_quiet():
-        assert not log.isEnabledFor(logging.ERROR)
-    assert log.level == before
+    import distributed  # noqa: F401  (its loggers)
+    for name in ("distributed.client", "distributed.batched", "distributed.core"):
+        log = logging.getLogger(name)
+        before = log.level
+        with _client_log_quiet():
+            assert not log.isEnabledFor(logging.ERROR), name
+        assert log.level == before
 
 
 def test_a_dask_worker_that_flies_other_code_is_refused(tmp_path):
@@ -701,6 +703,69 @@ def test_a_dask_campaign_without_workers_is_refused_and_waits_for_them_without_t
             gone.cancel()
             back.cancel()
     assert sorted(got) == list(range(12)) and all(err is None for err in got.values()), got
+
+
+def test_an_answer_without_a_code_digest_is_a_worker_of_other_code():
+    """A worker of a build before the digest answers with its results alone:
+    that is a worker of other code (one CampaignError), not each flight's
+    error ("not enough values to unpack", stored for good)."""
+    from rotorloss.campaign.plan import CampaignError
+    from rotorloss.campaign.pool import _from_worker, code_digest
+    ours = code_digest()
+    good = (ours, "tcp://w", [("ok", 0, {})])
+    assert _from_worker(good, ours) == good
+    for old in ([("ok", 0, {})], ("0" * 64, "tcp://w", []), (None, None, None)):
+        with pytest.raises(CampaignError, match="flies other code than this campaign"):
+            _from_worker(old, ours)
+
+
+def test_a_dask_flight_is_never_moved_behind_a_cancelled_one():
+    """One worker held by a flight past its time limit, and the free one
+    leaving: the flights sent to it are sent again, not moved onto the held
+    worker behind the cancelled flight (where one was recorded as timed
+    out); the held worker is restarted and flies them."""
+    pytest.importorskip("dask")
+    import threading
+    from dask.distributed import Client, LocalCluster
+    from rotorloss.campaign.pool import _executing, run_dask
+    specs = [{"flight": 0, "hang": 25.0}] + [{"flight": i, "hang": 1.0} for i in range(1, 9)]
+    got = {}
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            Client(cl.scheduler_address) as side:
+        def retire_the_free_one():
+            hung = [w for w, keys in side.run(_executing).items() if any("flights-0-" in k for k in keys)]
+            side.retire_workers([w for w in side.nthreads() if w not in hung], close_workers=True, remove=True)
+        timer = threading.Timer(4.5, retire_the_free_one)   # (flight 0 past its 3 s: its worker held)
+        timer.start()
+        try:
+            for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=3.0, connect_timeout=5.0,
+                                              fn="tests.test_world_lanes:_worker_window", lanes=1):
+                got[spec["flight"]] = err
+        finally:
+            timer.cancel()
+    assert sorted(got) == list(range(9))
+    assert "timed out" in got[0] and [f for f, err in got.items() if err and f != 0] == [], got
+
+
+def test_a_dask_campaign_whose_workers_all_leave_ends_in_one_line():
+    """Every worker gone and none back within the wait (a scheduler
+    restarted under the campaign leaves it so): one CampaignError, not a
+    campaign that waits forever."""
+    pytest.importorskip("dask")
+    from dask.distributed import LocalCluster
+    from rotorloss.campaign.plan import CampaignError
+    from rotorloss.campaign.pool import run_dask
+    specs = [{"flight": i} for i in range(30)]
+    rows = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        with pytest.raises(Exception) as raised:
+            for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=60.0, connect_timeout=3.0,
+                                              fn="tests.test_world_lanes:_worker_window", lanes=1):
+                rows.append(err)
+                if len(rows) == 2:
+                    cl.scale(0)
+    assert isinstance(raised.value, CampaignError) and "has had no worker for 3 s" in str(raised.value), raised.value
+    assert all(err is None for err in rows)
 
 
 def test_dask_in_batches_records_the_flight_that_broke_it():

@@ -76,16 +76,6 @@ class Plan:
         keys = [k for k, _ in self.grid]
         if len(set(keys)) != len(keys):
             raise CampaignError(f"--grid names a quantity twice: {', '.join(keys)}")
-        for k in keys:
-            # (a scenario that does not use it would fly the same flights at every grid point)
-            idle = [s for s in self.scenarios if not applies(k, s)]
-            if idle:
-                raise CampaignError(f"--grid {k}: the {' and '.join(idle)} scenario{'s' if len(idle) > 1 else ''} "
-                                    f"fl{'y' if len(idle) > 1 else 'ies'} no {k} (grid the scenarios it "
-                                    f"applies to on their own)")
-        if "detector" in self.dispersions and "failure" not in self.scenarios:
-            raise CampaignError("--detector applies to the failure scenario only (the healthy "
-                                "scenario always flies the detector; outer and inner start fault tolerant)")
         if self.n_flights > MAX_FLIGHTS:
             raise CampaignError(f"the campaign would fly {self.n_flights:.4g} flights, over the limit of "
                                 f"{MAX_FLIGHTS:,} (fewer --n, scenarios, rotors or grid points)")
@@ -99,6 +89,22 @@ class Plan:
             raise CampaignError(str(e)) from None
         self._check_design_vehicle()
         self._check_feasible()
+
+    def refuse_idle_options(self):
+        """Refuse, for a new campaign, options that some of its flights would not
+        use: a --grid over a quantity a scenario does not fly (its flights would
+        be the same at every grid point), --detector without the failure
+        scenario.  (Not part of a stored plan's validation: a campaign stored
+        before these refusals is still resumed and replayed.)"""
+        for k in self.grid_keys:
+            idle = [s for s in self.scenarios if not applies(k, s)]
+            if idle:
+                raise CampaignError(f"--grid {k}: the {' and '.join(idle)} scenario{'s' if len(idle) > 1 else ''} "
+                                    f"fl{'y' if len(idle) > 1 else 'ies'} no {k} (grid the scenarios it "
+                                    f"applies to on their own)")
+        if "detector" in self.dispersions and "failure" not in self.scenarios:
+            raise CampaignError("--detector applies to the failure scenario only (the healthy "
+                                "scenario always flies the detector; outer and inner start fault tolerant)")
 
     def _check_design_vehicle(self):
         """A design vehicle that can be flown and designed on: a vehicle, and
@@ -311,11 +317,16 @@ def world_json():
     campaign is resumed, and its flights replay as stored, only in the world
     it was flown in."""
     from ..defaults import MAX_DEFAULT_STEP
-    return {"motors": "exact", "max_step_s": MAX_DEFAULT_STEP}
+    # thrust_model: what the world seeds the controller's thrust model with at
+    # a failure or healthy flight's start ("design": nothing, the design's own
+    # hover; a world stored without the key seeded the true vehicle's hover)
+    return {"motors": "exact", "max_step_s": MAX_DEFAULT_STEP, "thrust_model": "design"}
 
 
 def describe_world(world):
-    return f"motors {world['motors']}, RK4 steps of at most {1e3 * world['max_step_s']:g} ms"
+    seed = {"design": "the design's hover"}.get(world.get("thrust_model"), "the true vehicle's hover")
+    return (f"motors {world['motors']}, RK4 steps of at most {1e3 * world['max_step_s']:g} ms, "
+            f"the controller's thrust model started at {seed}")
 
 
 def controller_designs_json(name):

@@ -526,6 +526,21 @@ def run_dask(specs, address, time_limit=300.0, fn=FLY, batch_fn=None, lanes=None
                                 f"stored so far are kept, and --resume finishes the campaign") from None
 
 
+def _from_worker(answer, ours):
+    """(digest, worker, results) of a task's answer, or the CampaignError of
+    a worker that flies other code: another digest, or an answer of another
+    shape (a worker of a build before the digest sends its results alone)."""
+    ok = isinstance(answer, tuple) and len(answer) == 3 and isinstance(answer[0], str)
+    if ok and answer[0] == ours:
+        return answer
+    from .plan import CampaignError
+    where = answer[1] if ok else "an unknown address"
+    theirs = f"code digest {answer[0][:12]}" if ok else "no code digest: an older rotorloss"
+    raise CampaignError(f"the Dask worker at {where} flies other code than this campaign ({theirs}; "
+                        f"this campaign's {ours[:12]}): start the workers from the same rotorloss, "
+                        f"e.g. with the same PYTHONPATH")
+
+
 def _connected(client):
     """Whether a Dask client still has its scheduler."""
     return getattr(client, "status", None) == "running"
@@ -533,16 +548,20 @@ def _connected(client):
 
 @contextmanager
 def _client_log_quiet():
-    """The Dask client's own error log off while a campaign flies (a lost
-    scheduler is the campaign's one-line error, not the client's traceback)."""
+    """dask.distributed's own logs (the client's, its connections') off in
+    this process while a campaign flies: a lost scheduler is the campaign's
+    one-line error, not their tracebacks (the workers log as they do)."""
     import logging
-    log = logging.getLogger("distributed.client")
-    level = log.level
-    log.setLevel(logging.CRITICAL)
+    names = ["distributed", *(n for n in logging.root.manager.loggerDict if n.startswith("distributed."))]
+    logs = [logging.getLogger(n) for n in names]
+    levels = [log.level for log in logs]
+    for log in logs:
+        log.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
-        log.setLevel(level)
+        for log, level in zip(logs, levels):
+            log.setLevel(level)
 
 
 def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes, wait_s=30.0):
@@ -562,21 +581,43 @@ def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes, wait_s=30.0):
     batch_fn, lanes, batchable = _batching(fn, batch_fn, lanes, view.first_lanes)
     view.lanes_fixed = view.lanes_fixed or batch_fn is None   # (one flight a task: no lanes)
     running = {}
+    restricted = {}   # future -> the free workers it was sent to (while a worker was held)
+    empty_since = None
     while pending or alone or running:
         # workers that joined since the last look share the work, in their own lanes
         view.look(time.monotonic())
         window, lanes = view.window(), view.lanes(lanes)
-        for fut, (batch, t0) in running.items():
-            if fut.key not in view.on_workers and not fut.done():
-                # waiting for a worker (none there, or all held): its time limit has not begun
-                running[fut] = (batch, max(t0, view.looked))
+        if view.threads:
+            empty_since = None
+        elif empty_since is None:
+            empty_since = view.looked
+        elif view.looked - empty_since > wait_s:
+            # (every worker gone, and none back: a scheduler restarted under it, say)
+            from .plan import CampaignError
+            raise CampaignError(f"the Dask scheduler at {client.scheduler.address} has had no worker for "
+                                f"{wait_s:g} s; the flights stored so far are kept, and --resume "
+                                f"finishes the campaign")
+        for fut, (batch, t0) in list(running.items()):
+            if fut.key in view.on_workers or fut.done():
+                continue
+            if fut in restricted and not set(restricted[fut]) & set(view.threads):
+                # the free workers it was sent to all left: sent again (never moved
+                # onto a held worker, where it would wait behind the cancelled task)
+                del running[fut], restricted[fut]
+                fut.cancel()
+                (alone if len(batch) == 1 else pending).extend(reversed(batch))
+                continue
+            # waiting for a worker (none there, or all held): its time limit has not begun
+            running[fut] = (batch, max(t0, view.looked))
         while (pending or alone) and len(running) < window:
             batch = _next_batch(pending, alone, lanes, window, batchable)
             key = f"rotorloss-flights-{batch[0]['flight']}-{len(batch)}-{time.monotonic_ns()}"
             free = view.free()   # not to a worker that still runs a cancelled task
-            where = {} if free is None else {"workers": free, "allow_other_workers": True}
+            where = {} if free is None else {"workers": free, "allow_other_workers": False}
             fut = client.submit(_fly_remote, batch, fn, batch_fn, pure=False, key=key, **where)
             running[fut] = (batch, time.monotonic())
+            if free is not None:
+                restricted[fut] = free
         if not running:   # no worker there, or every one holds a cancelled task: wait
             view.restart_held(time.monotonic(), time_limit)
             time.sleep(view.every)
@@ -593,22 +634,20 @@ def _dask_flights(client, specs, time_limit, fn, batch_fn, lanes, wait_s=30.0):
             batch, t0 = running[fut]
             if fut in done:
                 del running[fut]
+                restricted.pop(fut, None)
                 try:
-                    digest, where, results = fut.result()
+                    answer = fut.result()
                 except Exception as e:  # KilledWorker, lost data, ...
                     if not _connected(client):
                         raise   # (the scheduler lost: no flight's error)
                     yield from _broken(batch, alone, _message(e), now - t0)
                     continue
-                if digest != ours:   # (before any of its rows is stored)
-                    from .plan import CampaignError
-                    raise CampaignError(f"the Dask worker at {where} flies other code than this campaign "
-                                        f"(code digest {digest[:12]}, this campaign's {ours[:12]}): start the "
-                                        f"workers from the same rotorloss, e.g. with the same PYTHONPATH")
+                digest, where, results = _from_worker(answer, ours)   # (before any of its rows is stored)
                 yield from _batch_results(batch, [(k, r) for k, _, r in results],
                                           [f for _, f, _ in results], now - t0)
             elif now - t0 > time_limit:
                 del running[fut]
+                restricted.pop(fut, None)
                 view.held(fut.key)   # (its thread runs on: its worker is sent nothing more)
                 fut.cancel()
                 yield from _broken(batch, alone, f"timed out after {time_limit:g} s", now - t0)

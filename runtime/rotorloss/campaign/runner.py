@@ -227,6 +227,7 @@ def run_campaign(plan, out, workers=None, scheduler=None, resume=False, time_lim
     specs = None
     if not resume:
         _check_new_out(out)   # the directory first: a bad --out is refused before any planning
+        plan.refuse_idle_options()
         specs = [plan.spec(k) for k in range(plan.n_flights)]
         _check_flyable(specs)
         check_specs(specs)
