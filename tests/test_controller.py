@@ -94,6 +94,27 @@ def test_commands_depend_only_on_design_and_measurements(precision, mass):
     assert np.abs(r.measurements[1:, 3] - states[:-1, 3]).max() > 1e-3
 
 
+@pytest.mark.parametrize("f_max", [5.0, 2.3])
+def test_an_outer_flight_s_controller_starts_from_its_design_alone(f_max):
+    """An outer flight (fault tolerant from the start) seeds the controller's
+    thrust model with the design's allocation, as it is: a true vehicle
+    whose f_max lies below it (2.3 N against 2.4525 N) changes the motors'
+    start, not the controller's (the seed was clipped to the true f_max)."""
+    case = FailureCase(1)
+    true = Vehicle.paper(f_max=f_max, m=0.45, name="true")
+    sim = sc.outer_simulator(case, true_vehicle=true, world={"noise_position": 1e-3, "seed": 3})
+    x0 = sc.inner_initial_state(case)
+    r = sim.run(3.0, x0=x0, outer={"target": tuple(sc.OUTER_TARGET)}, measurements=True)
+    ctl = OnboardController(sim.onboard, position=x0[6:9], yaw=x0[2])
+    ctl.set_target(sc.OUTER_TARGET)
+    ctl.report_failure(case.rotor)
+    ctl.set_thrust_estimate(case.allocation(case.u_eq))   # the design's own, unclipped
+    cmds = np.c_[r["f1_cmd"], r["f2_cmd"], r["f3_cmd"], r["f4_cmd"]]
+    for k in range(len(r.t)):
+        mode, f = ctl.step(r.measurements[k])
+        np.testing.assert_array_equal(f, cmds[k], err_msg=f"sample {k}")
+
+
 def test_true_vehicle_changes_the_flight_not_the_controller():
     case = FailureCase(2)
     heavy = Vehicle.paper(m=0.55, name="heavy")

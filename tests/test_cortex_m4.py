@@ -228,3 +228,28 @@ def test_bundle_replays_the_simulators_failure_flight(bundles, vehicle):
     m4_float = outs["float"][1]
     assert np.array_equal(m4_float.mode, flight.mode)
     assert np.max(normwise(m4_float.cmd, flight.cmd)) <= 1e-5
+
+
+def test_a_simulated_flight_of_another_true_vehicle_replays_on_the_host(bundles):
+    """A failure flight the simulator flew with a lighter true vehicle and
+    noise (flight_from_simulation) replays on the host build bit for bit:
+    the replay, like the world, seeds nothing of the true vehicle (it once
+    seeded m_true g / 4, 1.6e-3 N off the world's commands)."""
+    from rotorloss import scenarios as sc
+    from rotorloss.failure_case import FailureCase
+    from rotorloss.vehicle import Vehicle
+    case = FailureCase(2)
+    true = Vehicle.paper(m=0.45, name="lighter")
+    sim = sc.outer_simulator(case, true_vehicle=true, world={"noise_rate": 1e-3, "seed": 5})
+    result, _ = sc.run_failure(case, duration=2.0, fail_at=0.6, detect_delay=None, sim=sim, measurements=True)
+    x0 = sc.failure_initial_state()
+    flight = rp.flight_from_simulation(result, x0, sc.FAILURE_TARGET, 1000.0)
+    assert flight.thrust0 is None
+    b = bundles["double"]
+    rp.write_replay_header(flight, b / "replay" / "replay_data.h", "double")
+    make(b, "replay")
+    host = subprocess.run([str(b / "build/host/replay")], capture_output=True, text=True)
+    assert host.returncode == 0
+    out = rp.parse_replay_output(host.stdout, "double", len(flight.meas))
+    assert np.array_equal(out.mode, flight.mode)
+    assert np.max(normwise(out.cmd, flight.cmd)) <= 1e-12

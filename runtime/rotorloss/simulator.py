@@ -386,11 +386,14 @@ class Simulator:
         # model is seeded only with the second, a value of its own design;
         # otherwise it starts at its design's hover (rl_init_design), never
         # at the true vehicle's, and never at thrusts a caller gives the motors.
-        seed_from_design = f0 is None and not failure
+        seed = None if f0 is not None or failure else np.asarray(case.allocation(case.u_eq), dtype=float)
         if f0 is None:
-            f0 = (np.full(4, tv.m * tv.g / 4) if failure else case.allocation(case.u_eq))
-        f0 = np.clip(_vector("initial thrusts", f0, 4), tv.f_min, tv.f_max)
-        W.seed_thrusts = int(seed_from_design)
+            f0 = np.full(4, tv.m * tv.g / 4) if failure else seed
+        f0 = np.clip(_vector("initial thrusts", f0, 4), tv.f_min, tv.f_max)   # (the motors' own range)
+        if seed is not None:   # (the design's values as they are: the controller clamps to its own limits)
+            W.seed_thrusts, W.f_seed[:] = 2, list(seed)
+        else:
+            W.seed_thrusts = 0
         log_arr = np.empty((n_samples + 1, ncol)) if log else None
         meas = np.empty((n_samples + 1, 12)) if measurements else None
         summ = self._flight.structs["rl_world_summary"]()

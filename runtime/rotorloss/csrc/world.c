@@ -314,7 +314,7 @@ static int config_ok(const rl_world_config* w) {
       w->latency_samples > 64 || w->n_waypoints < 0 || w->n_waypoints > RL_WORLD_MAX_WAYPOINTS || w->fail_rotor < 0 || w->fail_rotor > 4 || !(w->tilt_limit > 0.0) ||
       !(w->f_max > w->f_min) || !(w->rate_limit > 0.0) || !(w->tau_motor >= 0.0) ||
       !(w->fail_fraction >= 0.0 && w->fail_fraction <= 1.0) || !(w->window >= 0.0) ||
-      (w->staircase_motors != 0 && w->staircase_motors != 1))
+      (w->staircase_motors != 0 && w->staircase_motors != 1) || w->seed_thrusts < 0 || w->seed_thrusts > 2)
     return 0;
   for (i = 0; i < 10; ++i)
     if (!isfinite(w->params[i])) return 0;
@@ -397,9 +397,12 @@ static int flight_start(rl_flight* fl, const rl_world_config* w, const rl_design
     if (rl_set_attitude_reference(&fl->ctl, fl->pos) != 0) return 0;
   }
   if (w->fail_rotor && !(w->t_fail > 0.0)) fl->failed = 1; /* failed from the start */
-  if (w->seed_thrusts) {
+  if (w->seed_thrusts == 1) {
     delivered(w, fl->failed, fl->f, fl->fd);
     for (i = 0; i < 4; ++i) tmp[i] = (rl_real)fl->fd[i];
+    rl_set_thrust_estimate(&fl->ctl, tmp);
+  } else if (w->seed_thrusts == 2) {
+    for (i = 0; i < 4; ++i) tmp[i] = (rl_real)w->f_seed[i];
     rl_set_thrust_estimate(&fl->ctl, tmp);
   }
   sm->status = RL_WORLD_OK;

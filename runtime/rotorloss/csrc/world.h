@@ -65,7 +65,10 @@ typedef struct {
   double target[3];
   int attitude_only;     /* 1: rl_set_attitude_reference(att_ref) (inner loop only) */
   double att_ref[3];
-  int seed_thrusts;      /* 1: rl_set_thrust_estimate(f0) after rl_init */
+  int seed_thrusts;      /* after rl_init, rl_set_thrust_estimate of: 0 nothing, 1 the thrusts the
+                          * motors start at (f0, delivered), 2 f_seed (the controller's own
+                          * values: its design's allocation, whatever the true limits) */
+  double f_seed[4];
   double window;         /* summary: the last `window` seconds (s) */
   double ramp_until;     /* > 0: until then the set point moves from ramp_from at ramp_rate, fed
                           * forward as a velocity (a commanded climb or cruise), then

@@ -46,7 +46,8 @@ class FailureFlight:
     meas : (N, 12) measurements (phi, theta, psi, p, q, r, x, y, z, vx, vy, vz)
     cmd : (N, 4) thrust commands of the recording build (N)
     mode : (N,) rl_step return values
-    hold, yaw, thrust0 : rl_init position (m) and yaw (rad); seeded thrusts (N)
+    hold, yaw, thrust0 : rl_init position (m) and yaw (rad); seeded thrusts (N;
+        None: none, the controller starts at its design's hover as the world's does)
     fail_sample, rotor : rl_report_failure(rotor) is called before sample fail_sample
     target : rl_set_target after rl_init (None: not called)
     """
@@ -56,7 +57,7 @@ class FailureFlight:
     mode: np.ndarray
     hold: np.ndarray
     yaw: float
-    thrust0: np.ndarray
+    thrust0: np.ndarray | None
     fail_sample: int
     rotor: int
     rate_hz: float
@@ -144,9 +145,10 @@ def flight_from_simulation(result, x0, target, rate_hz) -> FailureFlight:
     """The failure flight the simulator flew (``Simulator.run(..., measurements=True)``):
     the measurements it handed the controller and the commands it got back.
 
-    The world calls rl_init_design(x0[6:9], x0[2]), rl_set_target(target),
-    rl_set_thrust_estimate(m g / 4 each) and, at the sample it reports the
-    failure (``summary['declared_at']``), rl_report_failure(rotor).
+    The world calls rl_init_design(x0[6:9], x0[2]) and rl_set_target(target),
+    seeds nothing (the controller's thrust model starts at its design's
+    hover, never at the true vehicle's), and at the sample it reports the
+    failure (``summary['declared_at']``) calls rl_report_failure(rotor).
     """
     from ..simulator import LOG_COLUMNS
     if result.measurements is None:
@@ -156,14 +158,13 @@ def flight_from_simulation(result, x0, target, rate_hz) -> FailureFlight:
         raise ReplayError("the simulated flight never handed over to the fault-tolerant loops")
     log = result.log
     cmd = np.c_[[log[:, LOG_COLUMNS.index(f"f{j}_cmd")] for j in range(1, 5)]].T
-    tv = result.vehicle
     mode = log[:, LOG_COLUMNS.index("mode")].astype(int)
     # the replay reports the failure at the first sample flown fault tolerant (a
     # detector's declaring call still flies the healthy law; the replayed
     # controller's own detector then declares at the same sample)
     return FailureFlight(meas=np.asarray(result.measurements, float), cmd=cmd, mode=mode,
                          hold=np.asarray(x0[6:9], float), yaw=float(x0[2]),
-                         thrust0=np.full(4, tv.m * tv.g / 4.0),
+                         thrust0=None,
                          fail_sample=int(np.argmax(mode == 1)), rotor=result.rotor,
                          rate_hz=rate_hz, target=np.asarray(target, float))
 
@@ -193,7 +194,9 @@ def write_replay_header(flight: FailureFlight, path, precision, switch_probe=Fal
         + ("#define RL_REPLAY_SWITCH_PROBE 1\n" if switch_probe else "") + "\n"
         f"static const rl_real rl_replay_hold[3] = {{{arr(flight.hold)}}};\n"
         f"static const rl_real rl_replay_yaw = {c_real(flight.yaw, precision)};\n"
-        f"static const rl_real rl_replay_thrust0[4] = {{{arr(flight.thrust0)}}};\n"
+        + ("" if flight.thrust0 is None else
+           "#define RL_REPLAY_HAS_THRUST0 1\n"
+           f"static const rl_real rl_replay_thrust0[4] = {{{arr(flight.thrust0)}}};\n")
         + ("" if flight.target is None else
            "#define RL_REPLAY_HAS_TARGET 1\n"
            f"static const rl_real rl_replay_target[3] = {{{arr(flight.target)}}};\n")

@@ -78,7 +78,9 @@ int main(void) {
 #ifdef RL_REPLAY_HAS_TARGET
   status |= rl_set_target(&replay_ctl, rl_replay_target);
 #endif
+#ifdef RL_REPLAY_HAS_THRUST0
   status |= rl_set_thrust_estimate(&replay_ctl, rl_replay_thrust0);
+#endif
   for (k = 0; k < RL_REPLAY_N; ++k) {
     if (k == RL_REPLAY_FAIL_SAMPLE) {
       status |= rl_report_failure(&replay_ctl, RL_REPLAY_FAIL_ROTOR);

@@ -34,7 +34,9 @@ static int replay(rl_controller* ctl, long long* per_step, volatile rl_real* sin
 #ifdef RL_REPLAY_HAS_TARGET
   status |= rl_set_target(ctl, rl_replay_target);
 #endif
+#ifdef RL_REPLAY_HAS_THRUST0
   status |= rl_set_thrust_estimate(ctl, rl_replay_thrust0);
+#endif
   for (k = 0; k < RL_REPLAY_N; ++k) {
     if (k == RL_REPLAY_FAIL_SAMPLE) {
       status |= rl_report_failure(ctl, RL_REPLAY_FAIL_ROTOR);
