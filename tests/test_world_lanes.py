@@ -755,16 +755,26 @@ def test_a_dask_campaign_whose_workers_all_leave_ends_in_one_line():
     from dask.distributed import LocalCluster
     from rotorloss.campaign.plan import CampaignError
     from rotorloss.campaign.pool import run_dask
+    import threading
     specs = [{"flight": i} for i in range(30)]
-    rows = []
+    rows, raised = [], []
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
-        with pytest.raises(Exception) as raised:
-            for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=60.0, connect_timeout=3.0,
-                                              fn="tests.test_world_lanes:_worker_window", lanes=1):
-                rows.append(err)
-                if len(rows) == 2:
-                    cl.scale(0)
-    assert isinstance(raised.value, CampaignError) and "has had no worker for 3 s" in str(raised.value), raised.value
+        def campaign():
+            try:
+                for spec, row, err, _ in run_dask(specs, cl.scheduler_address, time_limit=60.0,
+                                                  connect_timeout=3.0, lanes=1,
+                                                  fn="tests.test_world_lanes:_worker_window"):
+                    rows.append(err)
+                    if len(rows) == 2:
+                        cl.scale(0)
+            except Exception as e:
+                raised.append(e)
+        flying = threading.Thread(target=campaign, daemon=True)
+        flying.start()
+        flying.join(40)
+        assert not flying.is_alive(), "the campaign still waits for a worker after 40 s"
+    assert len(raised) == 1 and isinstance(raised[0], CampaignError), raised
+    assert "has had no worker for 3 s" in str(raised[0])
     assert all(err is None for err in rows)
 
 
