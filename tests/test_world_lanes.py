@@ -715,8 +715,10 @@ def test_an_answer_without_a_code_digest_is_a_worker_of_other_code():
     good = (ours, "tcp://w", [("ok", 0, {})])
     assert _from_worker(good, ours) == good
     for old in ([("ok", 0, {})], ("0" * 64, "tcp://w", []), (None, None, None)):
-        with pytest.raises(CampaignError, match="flies other code than this campaign"):
+        with pytest.raises(Exception) as raised:
             _from_worker(old, ours)
+        assert isinstance(raised.value, CampaignError), raised.value
+        assert "flies other code than this campaign" in str(raised.value)
 
 
 def test_a_dask_flight_is_never_moved_behind_a_cancelled_one():
