@@ -97,21 +97,27 @@ def test_a_design_built_again_is_the_same_bytes_in_a_struct_of_its_own():
     assert bytes(heavier.struct) != fresh
 
 
-def test_an_argument_compared_by_identity_is_built_each_time():
-    """A nominal design that is not a value (no frozen dataclass) is not a key:
-    what it says at each call is what the design holds."""
+def _drifting(gain, value):
+    """A nominal law, compared by identity, whose ``gain`` a test changes
+    between calls (``law.value``)."""
     from rotorloss.outer_design import NominalDesign
     base = NominalDesign().gains()
 
     class Drifting:
-        kp = 1.0
-
         def gains(self):
-            return {**base, "kp_pos": self.kp}
+            return {**base, gain: self.value}
 
-    d = Drifting()
+    law = Drifting()
+    law.value = value
+    return law
+
+
+def test_an_argument_compared_by_identity_is_built_each_time():
+    """A nominal design that is not a value (no frozen dataclass) is not a key:
+    what it says at each call is what the design holds."""
+    d = _drifting("kp_pos", 1.0)
     first = dz.build_design(Vehicle.paper(), nominal=d).struct.kp_pos
-    d.kp = 2.0
+    d.value = 2.0
     assert (first, dz.build_design(Vehicle.paper(), nominal=d).struct.kp_pos) == (1.0, 2.0)
 
 
@@ -119,18 +125,9 @@ def test_a_value_holding_an_identity_compared_object_is_built_each_time():
     """The check goes all the way down: a frozen law whose base is a mutable
     object is no key either (its base may change between calls)."""
     from rotorloss.campaign.flight import _CoastingNominal
-    from rotorloss.outer_design import NominalDesign
-    base = NominalDesign().gains()
-
-    class Drifting:
-        kd = 0.5
-
-        def gains(self):
-            return {**base, "kd_att": self.kd}
-
-    d = Drifting()
+    d = _drifting("kd_att", 0.5)
     first = dz.build_design(Vehicle.paper(), nominal=_CoastingNominal(d)).struct.kd_att
-    d.kd = 0.9
+    d.value = 0.9
     assert (first, dz.build_design(Vehicle.paper(), nominal=_CoastingNominal(d)).struct.kd_att) == (0.5, 0.9)
 
 

@@ -134,7 +134,8 @@ def gyro_bias_axes(bound, seed):
 def _whole(name, value, lo, hi):
     """A whole number within [lo, hi], exactly: an integer as given (never
     through a float, which would round one above 2**53), or a float that is
-    a whole number no larger than 2**53 (where every integer is a float)."""
+    a whole number below 2**53 (where every integer is a float, and a float
+    is the number written)."""
     if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
         v = int(value)
     else:

@@ -96,10 +96,11 @@ def build_summary(plan, rows):
                                               "rotors pooled per scenario (see campaign/analysis.py)")},
         "worst_flights": {},
     }
+    columns = drawn_columns(plan, rows)
     for s in plan.scenarios:
         mine = [r for r in flown if r["scenario"] == s]
         summary["metrics"][s] = an.percentiles(mine, metric_names(mine))
-        summary["ranking"][s] = an.rank_quantities(mine, drawn_columns(plan, rows))
+        summary["ranking"][s] = an.rank_quantities(mine, columns)
         summary["worst_flights"][s] = an.worst_flights([r for r in rows if r["scenario"] == s], s)
     if plan.grid:
         summary["grid"] = {s: an.grid_feasibility([r for r in rows if r["scenario"] == s], plan.grid)
@@ -128,11 +129,12 @@ FIGURE_METRICS = {
 
 def write_figures(plan, rows, summary, directory: Path):
     written = []
+    columns = drawn_columns(plan, rows)
     for s in plan.scenarios:
         mine = [r for r in rows if r["scenario"] == s and r["status"] != "error"]
         if not mine:
             continue
-        if fg.success_vs_quantities(mine, drawn_columns(plan, rows), s, directory / f"success_vs_quantities_{s}"):
+        if fg.success_vs_quantities(mine, columns, s, directory / f"success_vs_quantities_{s}"):
             written.append(f"success_vs_quantities_{s}")
         if fg.top_two(mine, summary["ranking"][s], s, directory / f"top_two_{s}"):
             written.append(f"top_two_{s}")
